@@ -1,0 +1,32 @@
+"""Command-line interface: ``welch-sim {run,list,info,view,...}``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from welch_sim import __version__
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="welch-sim",
+        description="MuJoCo testbed for the WelCH hexapod and its constrained predictive "
+        "tracking controller.",
+    )
+    parser.add_argument("--version", action="version", version=f"welch-sim {__version__}")
+    parser.add_subparsers(dest="command", metavar="COMMAND")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
