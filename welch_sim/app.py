@@ -1,0 +1,298 @@
+"""``welch-sim run``, ``list`` and ``view``: running scenarios and writing their outputs."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+from welch_sim.exceptions import WelchSimError
+from welch_sim.scenario import (
+    Scenario,
+    load_scenario,
+    shipped_scenarios,
+    with_overrides,
+)
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+EXIT_UNSAFE = 3  # the run finished but the robot fell, detached or violated a limit
+EXIT_INTERRUPTED = 130
+
+
+def add_run_parser(sub) -> None:
+    p = sub.add_parser(
+        "run",
+        help="run a scenario headless and write CSV, summary, plots and video",
+        description="Run a scenario (a TOML file or the name of a shipped one) and write "
+        "timeseries.csv, periods.csv, summary.json, PNG plots and (physics mode) video.mp4 "
+        "into --out. Flags override the file. Exit codes: 0 success, 2 bad input, 3 the "
+        "robot fell, detached from the wall or violated a joint limit, 130 interrupted.",
+    )
+    p.add_argument("scenario", help="scenario TOML file or shipped scenario name (see 'list')")
+    p.add_argument("--out", type=Path, help="output directory (default runs/<scenario>/)")
+    p.add_argument("--mode", choices=["kinematic", "physics"], help="plant: Eq. 3 or MuJoCo")
+    p.add_argument("--duration", type=float, help="simulated time [s] (default: the reference's)")
+    p.add_argument("--reference-csv", type=Path, help="reference trajectory file t,x,y[,theta]")
+    p.add_argument(
+        "--initial-pose",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "THETA"),
+        help="start pose in the support plane [m m rad]",
+    )
+    p.add_argument(
+        "--no-limb-constraints",
+        action="store_true",
+        help="drop the stretch/yaw constraints of Eq. 8-11 from the MPC",
+    )
+    p.add_argument(
+        "--reference-stride",
+        choices=["common", "replanned"],
+        help="reference stride of each period: common (Eq. 19) or replanned (Eq. 20)",
+    )
+    p.add_argument("--scene", choices=["floor", "wall"], help="physics scene")
+    p.add_argument("--seed", type=int, help="random seed (noise, disturbances)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "--video",
+        dest="video",
+        action="store_true",
+        default=None,
+        help="write video.mp4 (physics mode)",
+    )
+    g.add_argument("--no-video", dest="video", action="store_false", help="no video")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite an existing --out that is not a previous run",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary lines")
+    p.set_defaults(func=cmd_run)
+
+
+def add_list_parser(sub) -> None:
+    p = sub.add_parser("list", help="list the shipped scenarios")
+    p.set_defaults(func=cmd_list)
+
+
+def add_view_parser(sub) -> None:
+    p = sub.add_parser("view", help="run a scenario in MuJoCo's interactive viewer")
+    p.add_argument("scenario")
+    p.set_defaults(func=cmd_view)
+
+
+def apply_flags(s: Scenario, args) -> Scenario:
+    """Scenario with the command-line overrides applied (validated like the file)."""
+    run, ctrl, initial = {}, {}, {}
+    if args.mode:
+        run["mode"] = args.mode
+    if args.scene:
+        run["scene"] = args.scene
+    if args.duration is not None:
+        if not (math.isfinite(args.duration) and args.duration > 0):
+            raise WelchSimError(f"--duration: must be > 0, got {args.duration}")
+        run["duration"] = args.duration
+    if getattr(args, "seed", None) is not None:
+        run["seed"] = args.seed
+    if args.video is not None:
+        run["video"] = args.video
+    if args.no_limb_constraints:
+        ctrl["limb_constraints"] = False
+    if args.reference_stride:
+        ctrl["reference_stride"] = args.reference_stride
+    if args.initial_pose is not None:
+        if not all(math.isfinite(v) for v in args.initial_pose):
+            raise WelchSimError(
+                f"--initial-pose: must be 3 finite numbers, got {args.initial_pose}"
+            )
+        initial["pose"] = tuple(args.initial_pose)
+    changes = {}
+    if run:
+        changes["run"] = run
+    if ctrl:
+        changes["controller"] = ctrl
+    if initial:
+        changes["initial"] = initial
+    if args.reference_csv is not None:
+        changes["reference"] = {"type": "csv", "path": str(Path(args.reference_csv).resolve())}
+    return with_overrides(s, **changes) if changes else s
+
+
+class Progress:
+    """A tqdm bar of simulated time with the real-time factor, only on a terminal."""
+
+    def __init__(self, total: float, enabled: bool):
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=round(total, 2),
+                unit="sim s",
+                file=sys.stderr,
+                bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}] {postfix}",
+            )
+        self.last = 0.0
+
+    def __call__(self, t_sim: float, wall: float) -> None:
+        if self.bar is None or t_sim - self.last < 0.25:
+            return
+        self.bar.update(t_sim - self.last)
+        self.last = t_sim
+        if wall > 0:
+            self.bar.set_postfix_str(f"{t_sim / wall:.1f}x real time")
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def run_scenario(
+    s: Scenario, out: Path, *, plots=True, force=False, quiet=True, controller=None
+) -> tuple[dict, Path]:
+    """Run ``s`` and write all outputs into ``out`` (atomically). Returns (summary, out)."""
+    from welch_sim import outputs
+    from welch_sim.metrics import summarize
+    from welch_sim.runner import run_loop
+
+    out = Path(out)
+    tmp = outputs.prepare_output_dir(out, force=force)
+    try:
+        video = {}
+        on_start = on_tick = None
+        if s.run.video and s.run.mode == "physics":
+            from welch_sim.video import VideoRecorder
+
+            def on_start(plant, reference, seg):
+                import numpy as np
+
+                ts = np.linspace(reference.t_start, reference.t_end, 600)
+                path_xy = reference.sample(ts)[0][:, :2]
+                video["rec"] = VideoRecorder(
+                    plant,
+                    tmp / "video.mp4",
+                    s.video.width,
+                    s.video.height,
+                    s.video.fps,
+                    path_xy=path_xy,
+                )
+                video["rec"].capture(0.0)
+
+            def on_tick(plant, t):
+                video["rec"].capture(t)
+
+        duration = s.run.duration
+        progress = Progress(duration or 50.0, enabled=not quiet and sys.stderr.isatty())
+        try:
+            result = run_loop(
+                s, progress=progress, controller=controller, on_start=on_start, on_tick=on_tick
+            )
+        finally:
+            progress.close()
+            if "rec" in video:
+                video["rec"].close()
+        summary = summarize(result)
+        if "rec" in video:
+            summary["video_frames"] = video["rec"].frames
+            summary["video_fps"] = video["rec"].fps
+        outputs.write_timeseries(result, tmp / "timeseries.csv")
+        outputs.write_periods(result, tmp / "periods.csv")
+        if plots:
+            from welch_sim.plots import plot_all
+
+            plot_all(result, tmp)
+        outputs.write_summary(summary, tmp / "summary.json")
+    except BaseException:
+        import shutil
+
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    outputs.commit_output_dir(tmp, out)
+    return summary, out
+
+
+def unsafe_reasons(summary: dict) -> list[str]:
+    """Why a finished run is not a safe one (empty if it is)."""
+    why = []
+    if summary.get("fell"):
+        why.append(
+            "the robot fell" if summary.get("scene") == "floor" else "the robot fell off the wall"
+        )
+    if summary.get("joint_limit_violations", 0) > 0:
+        why.append(
+            f"{summary['joint_limit_violations']} joint-limit violations "
+            f"(max excess {summary['max_joint_limit_excess_rad']:.4f} rad)"
+        )
+    if summary.get("mode") == "physics" and summary.get("cup_detachments", 0) > 0:
+        why.append(f"{summary['cup_detachments']} cup detachments during stance")
+    return why
+
+
+def cmd_run(args) -> int:
+    s = apply_flags(load_scenario(args.scenario), args)
+    out = args.out if args.out is not None else Path("runs") / s.name
+    t0 = time.perf_counter()
+    summary, out = run_scenario(s, out, plots=not args.no_plots, force=args.force, quiet=args.quiet)
+    why = unsafe_reasons(summary)
+    if not args.quiet:
+        print(
+            f"{s.name}: {summary['mode']} {summary['scene']}, {summary['duration_s']:.1f} s in "
+            f"{time.perf_counter() - t0:.1f} s; RMS position error after "
+            f"{summary['settle_time_s']:.0f} s: {summary['rms_position_error_m'] * 100:.2f} cm; "
+            f"joint-limit violations: {summary['joint_limit_violations']}"
+        )
+        print(f"outputs in {out}/")
+    if summary.get("interrupted"):
+        print(f"welch-sim: {s.name}: interrupted; partial outputs in {out}/", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if why:
+        print(f"welch-sim: {s.name}: " + "; ".join(why), file=sys.stderr)
+        return EXIT_UNSAFE
+    return EXIT_OK
+
+
+def cmd_list(args) -> int:
+    for name, path in shipped_scenarios().items():
+        try:
+            desc = load_scenario(str(path)).description
+        except WelchSimError as exc:
+            desc = f"(invalid: {exc})"
+        print(f"{name:24s} {desc}")
+    return EXIT_OK
+
+
+def cmd_view(args) -> int:
+    if (
+        not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+        or sys.platform == "win32"
+    ):
+        print(
+            "welch-sim view: no display found (DISPLAY/WAYLAND_DISPLAY unset); "
+            "use 'welch-sim run --video' for an offscreen video",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    import mujoco.viewer
+
+    from welch_sim.runner import run_loop
+
+    s = load_scenario(args.scenario)
+    s = with_overrides(s, run={"mode": "physics", "video": False})
+    state = {}
+
+    def on_start(plant, reference, seg):
+        state["v"] = mujoco.viewer.launch_passive(plant.model, plant.data)
+
+    def on_tick(plant, t):
+        v = state["v"]
+        if not v.is_running():
+            raise KeyboardInterrupt
+        v.sync()
+        time.sleep(max(0.0, plant.ts * 0.5))
+
+    run_loop(s, on_start=on_start, on_tick=on_tick)
+    return EXIT_OK

@@ -1,0 +1,98 @@
+"""Summary metrics of a run (what ``summary.json`` holds)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controllers.stride import wrap_angle
+
+
+def position_error(result) -> np.ndarray:
+    """Euclidean position error |(x, y) - (x_ref, y_ref)| per control step [m]."""
+    d = result.pose[:, :2] - result.pose_ref[:, :2]
+    return np.hypot(d[:, 0], d[:, 1])
+
+
+def heading_error(result) -> np.ndarray:
+    """Wrapped heading error theta - theta_ref per control step [rad]."""
+    return wrap_angle(result.pose[:, 2] - result.pose_ref[:, 2])
+
+
+def time_to_converge(t: np.ndarray, err: np.ndarray, tol: float) -> float | None:
+    """First time after which ``err`` stays below ``tol`` (None if it never does)."""
+    if len(err) == 0 or err[-1] >= tol:
+        return None
+    above = np.nonzero(err >= tol)[0]
+    if len(above) == 0:
+        return float(t[0])
+    return float(t[above[-1] + 1]) if above[-1] + 1 < len(t) else None
+
+
+def summarize(result) -> dict:
+    """The summary dictionary of a :class:`welch_sim.runner.RunResult`."""
+    s = result.scenario
+    t = result.t
+    e = position_error(result)
+    he = heading_error(result)
+    settle = s.run.settle_time
+    after = t >= t[0] + settle if len(t) else np.zeros(0, dtype=bool)
+    if not np.any(after):
+        after = np.ones_like(t, dtype=bool)
+
+    def rms(x):
+        return float(np.sqrt(np.mean(np.square(x)))) if len(x) else float("nan")
+
+    ms = result.mpc_ms
+    duration = float(result.n * s.controller.ts)
+    wall = result.wall_time_s
+    summary = {
+        "scenario": s.name,
+        "mode": s.run.mode,
+        "scene": s.run.scene,
+        "reference_stride": s.controller.reference_stride,
+        "limb_constraints": s.controller.limb_constraints,
+        "duration_s": duration,
+        "settle_time_s": settle,
+        "rms_position_error_m": rms(e[after]),
+        "max_position_error_m": float(e.max()) if len(e) else float("nan"),
+        "final_position_error_m": float(e[-1]) if len(e) else float("nan"),
+        "rms_heading_error_rad": rms(he[after]),
+        "position_error_at_10s_m": _at(t, e, t[0] + 10.0) if len(t) else None,
+        "time_to_converge_s": time_to_converge(t - t[0], e, s.run.converge_tol) if len(t) else None,
+        "joint_limit_violations": int(result.violations.sum()),
+        "max_joint_limit_excess_rad": float(result.max_excess.max()) if len(t) else 0.0,
+        "max_joint_limit_excess_by_joint_rad": _excess_by_joint(result),
+        "max_stretch_m": float(result.stretch.max()) if len(t) else 0.0,
+        "command_clamps": int(result.clamps.sum()),
+        "cup_detachments": int(result.detached.sum()),
+        "mpc_ms_median": float(np.median(ms)) if len(ms) else None,
+        "mpc_ms_p99": float(np.percentile(ms, 99)) if len(ms) else None,
+        "mpc_fallbacks": int(result.mpc_fallback.sum()),
+        "n_periods": int(len(result.segmentation.periods)),
+        "reference_stride_m": result.stride_length,
+        "wall_time_s": wall,
+        "real_time_factor": duration / wall if wall > 0 else None,
+        "fell": bool(result.fell),
+        "diverged": bool(result.diverged),
+        "interrupted": bool(result.interrupted),
+        "events": [{"t": float(tt), "what": w} for tt, w in result.events],
+        "timing_s": {k: float(v) for k, v in result.timing.items()},
+    }
+    return summary
+
+
+def _at(t, x, when):
+    idx = np.searchsorted(t, when - 1e-9)
+    return float(x[idx]) if idx < len(x) else None
+
+
+def _excess_by_joint(result) -> dict:
+    if result.n == 0:
+        return {}
+    from controllers.geometry import RobotGeometry
+
+    geom = RobotGeometry.from_params()
+    lo, hi = np.asarray(geom.joint_lower), np.asarray(geom.joint_upper)
+    q = result.q.reshape(-1, 4)
+    exc = np.maximum(np.maximum(lo - q, q - hi), 0.0).max(axis=0)
+    return {f"q{k + 1}": float(exc[k]) for k in range(4)}

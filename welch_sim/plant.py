@@ -1,0 +1,299 @@
+"""Plants the closed loop drives: the paper's kinematic model and the MuJoCo robot.
+
+Both expose the same small interface so the controller runs unchanged on either:
+
+* ``reset(pose)`` puts the robot at a plane pose (x, y, theta) in the home posture;
+* ``pose()`` is the measured body pose in the support-plane coordinates;
+* ``advance(t, u, gait) -> TickRecord`` runs one control period ``ts`` with stride u
+  (the gait turns it into joint targets and cup commands) and returns what happened
+  at every physics step inside it (limit checks on measured joints, clamps, ...).
+
+Support-plane coordinates: on the floor the world's x, y and the yaw about +z; on the
+wall those of the scene's ``support`` site, whose y axis points up the wall, so the
+same references apply on both (see ``models/welch/README.md``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from controllers.geometry import RobotGeometry
+from controllers.ik import clamp_to_limits
+from controllers.stride import nominal_model, wrap_angle
+
+
+@dataclasses.dataclass
+class TickRecord:
+    """What one control period did to the robot."""
+
+    q_measured: np.ndarray  # (6, 4) [rad] joints at the end of the tick (kinematic: the IK)
+    q_command: np.ndarray  # (6, 4) [rad] joint targets sent (after the safety clamp)
+    q_request: np.ndarray  # (6, 4) [rad] joint targets the gait asked for (before the clamp)
+    suction: np.ndarray  # (6,) cup commands in [0, 1]
+    phase: np.ndarray  # (6,) gait phase per leg
+    violations: int  # joint-steps outside their range by more than the tolerance
+    max_excess: float  # [rad] largest excess over a limit in this tick (0 if none)
+    clamps: int  # joint targets the safety layer clamped in this tick
+    max_stretch: float  # [m] largest horizontal foot-to-hip distance in this tick
+    unreachable: int  # leg targets beyond reach (IK flags) in this tick
+    detached: int  # stance cups (suction on) not touching the surface at the tick end
+
+
+LIMIT_TOLERANCE = 1e-3  # [rad] a measured joint counts as violating beyond this
+
+
+def limit_excess(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
+    """Per-joint excess over the joint range [rad] (0 inside), any leading shape."""
+    lo, hi = geom.q_lower, geom.q_upper
+    return np.maximum(np.maximum(lo - q, q - hi), 0.0)
+
+
+def horizontal_stretch(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
+    """Horizontal foot-to-hip distance of every leg from joint angles (FK)."""
+    rho, _ = geom.leg_plane_fk(q)
+    return np.abs(rho)
+
+
+class KinematicPlant:
+    """The paper's MATLAB-level simulation: the body follows Eq. 3 exactly.
+
+    The joint angles are the gait's IK for the integrated body pose, not clamped, so
+    a limb constraint that is not met shows as a joint outside its range.
+    """
+
+    mode = "kinematic"
+
+    def __init__(self, geom: RobotGeometry, ts: float, substeps: int = 5):
+        self.geom = geom
+        self.ts = ts
+        self.substeps = substeps
+        self.z = np.zeros(3)
+
+    def reset(self, pose) -> None:
+        self.z = np.asarray(pose, dtype=float).copy()
+
+    def pose(self) -> np.ndarray:
+        return self.z.copy()
+
+    def advance(self, t, u, gait, gamma_fn) -> TickRecord:
+        """Integrate Eq. 3 over one control period (RK4 on ``substeps`` sub-steps)."""
+        cmd = gait.step(t, u, body_pose=self.z)
+        q = cmd.q
+        exc = limit_excess(q, self.geom)
+        viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))
+        h = self.ts / self.substeps
+        z = self.z
+        for s in range(self.substeps):
+            ta = t + s * h
+
+            def f(zz, tt):
+                g, gd = gamma_fn(tt)
+                return nominal_model(zz, u, g, gd)
+
+            k1 = f(z, ta)
+            k2 = f(z + 0.5 * h * k1, ta + 0.5 * h)
+            k3 = f(z + 0.5 * h * k2, ta + 0.5 * h)
+            k4 = f(z + h * k3, ta + h)
+            z = z + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.z = z
+        _, clamps = clamp_to_limits(q, self.geom)
+        return TickRecord(
+            q_measured=q,
+            q_command=q,
+            q_request=q,
+            suction=cmd.suction,
+            phase=cmd.phase,
+            violations=viol,
+            max_excess=float(exc.max()),
+            clamps=int(clamps),
+            max_stretch=float(horizontal_stretch(q, self.geom).max()),
+            unreachable=int(np.count_nonzero(~cmd.ik.reachable)),
+            detached=0,
+        )
+
+
+def _quat_to_mat(q):
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _mat_to_quat(m):
+    import mujoco
+
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.asarray(m, dtype=float).reshape(9))
+    return q
+
+
+class PhysicsPlant:
+    """The multibody WelCH in MuJoCo, driven through its position and adhesion actuators."""
+
+    mode = "physics"
+
+    def __init__(
+        self, geom: RobotGeometry, ts: float, scene: str, timestep: float = 0.002, params=None
+    ):
+        import mujoco
+
+        from welch_sim.model import load_scene
+
+        self.mj = mujoco
+        self.geom = geom
+        self.ts = ts
+        self.scene = scene
+        self.model = load_scene(scene, params=params)
+        self.model.opt.timestep = timestep
+        self.data = mujoco.MjData(self.model)
+        self.nsub = int(round(ts / timestep))
+        m = self.model
+        names = [[f"leg{j}_q{k}" for k in range(1, 5)] for j in range(1, 7)]
+        self.qadr = np.array([[m.joint(n).qposadr[0] for n in row] for row in names])
+        self.dadr = np.array([[m.joint(n).dofadr[0] for n in row] for row in names])
+        self.act_q = np.array([[m.actuator(n).id for n in row] for row in names])
+        self.act_s = np.array([m.actuator(f"leg{j}_suction").id for j in range(1, 7)])
+        self.base = m.body("base").id
+        self.root_q = m.joint("root").qposadr[0]
+        self.root_v = m.joint("root").dofadr[0]
+        self.cup_bodies = np.array([m.body(f"leg{j}_cup").id for j in range(1, 7)])
+        sid = m.site("support").id
+        mujoco.mj_kinematics(m, self.data)
+        self.support_pos = self.data.site_xpos[sid].copy()
+        self.support_rot = self.data.site_xmat[sid].reshape(3, 3).copy()
+        self._theta_prev = 0.0
+        self.t_sim = 0.0
+        self._lo = geom.q_lower
+        self._hi = geom.q_upper
+        self.disturbance_hooks = []  # callables (plant, t) run before every physics step
+
+    # ---- frames ------------------------------------------------------------------
+    def plane_to_world(self, pose, height=None):
+        """World position and rotation of the base for a plane pose (x, y, theta)."""
+        h = self.geom.height if height is None else height
+        x, y, th = pose
+        pos = self.support_pos + self.support_rot @ np.array([x, y, h])
+        c, s = np.cos(th), np.sin(th)
+        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return pos, self.support_rot @ rz
+
+    def plane_point_to_world(self, xy, height=0.0):
+        p = np.asarray(xy, dtype=float)
+        local = np.concatenate([p[..., :2], np.full(p.shape[:-1] + (1,), height)], axis=-1)
+        return self.support_pos + local @ self.support_rot.T
+
+    def reset(self, pose, settle: float = 0.5) -> None:
+        """Home posture at ``pose``, cups on, then ``settle`` seconds standing still."""
+        m, d = self.model, self.data
+        self.mj.mj_resetData(m, d)
+        key = m.keyframe("home").id if m.nkey else None
+        if key is not None:
+            self.mj.mj_resetDataKeyframe(m, d, key)
+        pos, rot = self.plane_to_world(pose)
+        d.qpos[self.root_q : self.root_q + 3] = pos
+        d.qpos[self.root_q + 3 : self.root_q + 7] = _mat_to_quat(rot)
+        d.qpos[self.qadr.ravel()] = 0.0
+        d.qvel[:] = 0.0
+        d.ctrl[self.act_q.ravel()] = 0.0
+        d.ctrl[self.act_s] = 1.0
+        self._theta_prev = float(pose[2])
+        self.mj.mj_forward(m, d)
+        n = int(round(settle / m.opt.timestep))
+        if n:
+            self.mj.mj_step(m, d, nstep=n)
+        d.time = 0.0
+        self.t_sim = 0.0
+
+    def pose(self) -> np.ndarray:
+        """Measured body pose in plane coordinates; theta unwrapped continuously."""
+        d = self.data
+        p = d.qpos[self.root_q : self.root_q + 3]
+        rot = _quat_to_mat(d.qpos[self.root_q + 3 : self.root_q + 7])
+        local = self.support_rot.T @ (p - self.support_pos)
+        xaxis = self.support_rot.T @ rot[:, 0]
+        th = np.arctan2(xaxis[1], xaxis[0])
+        th = self._theta_prev + wrap_angle(th - self._theta_prev)
+        self._theta_prev = float(th)
+        return np.array([local[0], local[1], th])
+
+    def height(self) -> float:
+        """Base height above the support surface [m]."""
+        p = self.data.qpos[self.root_q : self.root_q + 3]
+        return float((self.support_rot.T @ (p - self.support_pos))[2])
+
+    def tilt(self) -> float:
+        """Angle between the body normal and the surface normal [rad]."""
+        rot = _quat_to_mat(self.data.qpos[self.root_q + 3 : self.root_q + 7])
+        c = float(np.clip(rot[:, 2] @ self.support_rot[:, 2], -1.0, 1.0))
+        return float(np.arccos(c))
+
+    def joint_positions(self) -> np.ndarray:
+        return self.data.qpos[self.qadr]
+
+    def cup_contacts(self) -> np.ndarray:
+        """Whether each cup body touches anything (bool (6,))."""
+        d = self.data
+        touching = np.zeros(6, dtype=bool)
+        if d.ncon:
+            b1 = self.model.geom_bodyid[d.contact.geom1[: d.ncon]]
+            b2 = self.model.geom_bodyid[d.contact.geom2[: d.ncon]]
+            for j, b in enumerate(self.cup_bodies):
+                touching[j] = bool(np.any(b1 == b) or np.any(b2 == b))
+        return touching
+
+    def advance(self, t, u, gait, gamma_fn=None) -> TickRecord:
+        """One control period: ``nsub`` physics steps, gait targets at every step."""
+        m, d = self.model, self.data
+        h = m.opt.timestep
+        viol = 0
+        max_exc = 0.0
+        clamps = 0
+        max_stretch = 0.0
+        unreachable = 0
+        for s in range(self.nsub):
+            ts = t + s * h
+            cmd = gait.step(ts, u)
+            qc, nclamp = clamp_to_limits(cmd.q, self.geom)
+            clamps += int(nclamp)
+            unreachable += int(np.count_nonzero(~cmd.ik.reachable))
+            d.ctrl[self.act_q] = qc
+            d.ctrl[self.act_s] = cmd.suction
+            for hook in self.disturbance_hooks:
+                hook(self, ts)
+            self.mj.mj_step(m, d)
+            q = d.qpos[self.qadr]
+            exc = np.maximum(np.maximum(self._lo - q, q - self._hi), 0.0)
+            n = int(np.count_nonzero(exc > LIMIT_TOLERANCE))
+            if n:
+                viol += n
+            e = float(exc.max())
+            if e > max_exc:
+                max_exc = e
+            st = float(horizontal_stretch(q, self.geom).max())
+            if st > max_stretch:
+                max_stretch = st
+        self.t_sim = t + self.nsub * h
+        on = cmd.suction > 0.5
+        contacts = self.cup_contacts()
+        return TickRecord(
+            q_measured=d.qpos[self.qadr].copy(),
+            q_command=qc,
+            q_request=cmd.q,
+            suction=cmd.suction,
+            phase=cmd.phase,
+            violations=viol,
+            max_excess=max_exc,
+            clamps=clamps,
+            max_stretch=max_stretch,
+            unreachable=unreachable,
+            detached=int(np.count_nonzero(on & (cmd.phase == 0) & ~contacts)),
+        )
+
+    def diverged(self) -> bool:
+        return not bool(np.all(np.isfinite(self.data.qpos)))

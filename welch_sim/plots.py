@@ -1,0 +1,109 @@
+"""Plots of a run like the paper's figures (read from a RunResult, written as PNG)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from controllers.geometry import RobotGeometry  # noqa: E402
+from welch_sim.metrics import heading_error, position_error  # noqa: E402
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_trajectory(result, path: Path) -> Path:
+    """Trajectory against the reference with the key points (Fig. 8/9/11/13b)."""
+    fig, ax = plt.subplots(figsize=(7, 5))
+    ax.plot(result.pose_ref[:, 0], result.pose_ref[:, 1], "k--", lw=1, label="reference")
+    seg = result.segmentation
+    ax.plot(seg.poses[:, 0], seg.poses[:, 1], "k.", ms=3, label="key points $P_i$")
+    ax.plot(result.pose[:, 0], result.pose[:, 1], "C0", lw=1.5, label="robot")
+    if result.n:
+        ax.plot(*result.pose[0, :2], "C0o", label="start")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", "datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{result.scenario.name}: trajectory ({result.scenario.run.mode})")
+    return _save(fig, path)
+
+
+def plot_errors(result, path: Path) -> Path:
+    """Position and heading errors over time (Fig. 12)."""
+    fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    axs[0].plot(result.t, position_error(result), "C0")
+    axs[0].axhline(result.scenario.run.converge_tol, color="k", lw=0.8, ls=":")
+    axs[0].set_ylabel("position error [m]")
+    axs[0].set_yscale("log")
+    axs[1].plot(result.t, heading_error(result), "C1")
+    axs[1].set_ylabel("heading error [rad]")
+    axs[1].set_xlabel("t [s]")
+    for a in axs:
+        a.grid(alpha=0.3)
+    axs[0].set_title(f"{result.scenario.name}: tracking errors")
+    return _save(fig, path)
+
+
+def plot_joints(result, path: Path, geom: RobotGeometry | None = None) -> Path:
+    """All 24 joint angles against their limits (Fig. 10)."""
+    geom = geom or RobotGeometry.from_params()
+    fig, axs = plt.subplots(4, 6, figsize=(16, 9), sharex=True)
+    for k in range(4):
+        for j in range(6):
+            a = axs[k, j]
+            a.plot(result.t, result.q[:, j, k], "C0", lw=0.8, label="measured")
+            a.plot(result.t, result.q_cmd[:, j, k], "C1", lw=0.6, alpha=0.7, label="command")
+            a.axhline(geom.joint_lower[k], color="r", lw=0.8, ls="--")
+            a.axhline(geom.joint_upper[k], color="r", lw=0.8, ls="--")
+            a.set_title(f"leg{j + 1}_q{k + 1}", fontsize=8)
+            a.tick_params(labelsize=7)
+    axs[0, 0].legend(fontsize=6)
+    for a in axs[-1]:
+        a.set_xlabel("t [s]", fontsize=8)
+    fig.suptitle(f"{result.scenario.name}: joint angles [rad] and their limits")
+    return _save(fig, path)
+
+
+def plot_strides(result, path: Path) -> Path:
+    """Applied strides against the reference strides of each period (Fig. 14)."""
+    fig, axs = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+    labels = ["$S_l$ [m]", r"$\Psi$ [rad]", "$S_z$ [rad]"]
+    for i, a in enumerate(axs):
+        a.plot(result.t, result.u[:, i], "C0", lw=1, label="applied $u$")
+        a.plot(result.t, result.u_ref[:, i], "k--", lw=0.8, label="reference stride")
+        a.set_ylabel(labels[i])
+        a.grid(alpha=0.3)
+    axs[0].legend(fontsize=8)
+    axs[-1].set_xlabel("t [s]")
+    axs[0].set_title(
+        f"{result.scenario.name}: strides ({result.scenario.controller.reference_stride})"
+    )
+    return _save(fig, path)
+
+
+def plot_all(result, out_dir: Path) -> list[Path]:
+    """Every plot of a run into ``out_dir``; returns the written paths."""
+    out_dir = Path(out_dir)
+    paths = [
+        plot_trajectory(result, out_dir / "trajectory.png"),
+        plot_errors(result, out_dir / "errors.png"),
+        plot_joints(result, out_dir / "joints.png"),
+        plot_strides(result, out_dir / "strides.png"),
+    ]
+    try:
+        from welch_sim.plots_planning import plot_feasible_region
+
+        paths.append(plot_feasible_region(result.region, out_dir / "feasible_region.png"))
+    except ImportError:
+        pass
+    return [Path(p) for p in paths]

@@ -1,0 +1,286 @@
+"""The closed loop of Fig. 5 and the scenario runner that records its outputs.
+
+reference -> segmentation (Eq. 17-18) -> reference stride (Eq. 19 common or Eq. 20
+replanned) -> MPC (Eq. 13-15) -> u = u_r + upsilon* -> tripod gait -> IK -> joint
+targets + cup commands -> plant -> measured pose -> back.
+
+Decisions (see README):
+
+* The stride correction upsilon_{k-1} is reset to zero at the start of every stride
+  period. The replanned reference stride of Eq. 20 already starts from the measured
+  pose; carrying the previous period's correction over would count it twice.
+* The MPC runs every ``ts``; the physics plant calls the gait at every physics step
+  inside a control period with the same stride.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from controllers.feasible import FeasibleRegion
+from controllers.gait import GaitConfig, TripodGait
+from controllers.geometry import RobotGeometry
+from controllers.limb import LimbBounds
+from controllers.mpc import MpcConfig, StrideMpc
+from controllers.params import load_params
+from controllers.planning import segment
+from controllers.references import reference_from_config
+from controllers.stride import gamma_b, wrap_angle
+from welch_sim.exceptions import ScenarioError
+from welch_sim.scenario import Scenario
+
+
+@dataclasses.dataclass
+class RunResult:
+    """Everything a run produced, as arrays (one row per control step)."""
+
+    scenario: Scenario
+    t: np.ndarray  # (n,) [s]
+    pose: np.ndarray  # (n, 3) measured
+    pose_ref: np.ndarray  # (n, 3)
+    u: np.ndarray  # (n, 3) applied stride
+    u_ref: np.ndarray  # (n, 3) reference stride of the current period
+    period: np.ndarray  # (n,) int
+    mpc_iters: np.ndarray  # (n,) int
+    mpc_status: list  # (n,) str
+    mpc_ms: np.ndarray  # (n,)
+    mpc_fallback: np.ndarray  # (n,) bool
+    q: np.ndarray  # (n, 6, 4) measured joints
+    q_cmd: np.ndarray  # (n, 6, 4) commanded joints
+    suction: np.ndarray  # (n, 6)
+    violations: np.ndarray  # (n,) joint-steps over the limits inside each tick
+    max_excess: np.ndarray  # (n,) [rad]
+    clamps: np.ndarray  # (n,)
+    stretch: np.ndarray  # (n,) [m]
+    detached: np.ndarray  # (n,)
+    segmentation: object
+    region: object
+    stride_length: float
+    wall_time_s: float
+    fell: bool
+    diverged: bool
+    interrupted: bool
+    n: int  # rows filled
+    events: list  # (t, text) disturbances and notes
+    timing: dict  # seconds per stage
+
+
+def make_geometry(s: Scenario) -> tuple[RobotGeometry, object]:
+    params = load_params(s.physics.params) if s.physics.params else load_params()
+    return RobotGeometry.from_params(params), params
+
+
+def make_controller(s: Scenario, geom: RobotGeometry) -> StrideMpc:
+    c = s.controller
+    cfg = MpcConfig(
+        ts=c.ts,
+        n_p=c.n_p,
+        n_c=c.n_c,
+        q_weight=tuple(c.q_weight),
+        r_weight=tuple(c.r_weight),
+        limb_constraints=c.limb_constraints,
+        stretch_margin=c.stretch_margin,
+        yaw_margin=c.yaw_margin,
+    )
+    return StrideMpc(geom, cfg)
+
+
+def make_gait(s: Scenario, geom: RobotGeometry) -> TripodGait:
+    kw = {}
+    if s.gait.lift_height is not None:
+        kw["lift_height"] = s.gait.lift_height
+    if s.gait.suction_lead is not None:
+        kw["suction_lead"] = s.gait.suction_lead
+    return TripodGait(geom, GaitConfig(**kw))
+
+
+def reference_stride_length(s: Scenario, geom: RobotGeometry):
+    """Eq. 16 mean stride of the feasible region (the MPC's margins included)."""
+    c = s.controller
+    bounds = LimbBounds.from_geometry(
+        geom, stretch_max=geom.s_hor_max - c.stretch_margin, yaw_margin=c.yaw_margin
+    )
+    region = FeasibleRegion.compute(geom, bounds)
+    length = c.reference_stride_m if c.reference_stride_m is not None else region.mean_stride
+    return region, float(length)
+
+
+def run_loop(
+    s: Scenario, plant_factory=None, progress=None, controller=None, on_start=None, on_tick=None
+) -> RunResult:
+    """Run scenario ``s`` and return its :class:`RunResult` (no files written).
+
+    ``progress(t, wall)`` is called every control step when given. ``controller``
+    replaces the MPC (fault injection in tests). KeyboardInterrupt stops the loop and
+    returns what was recorded, marked ``interrupted``. ``on_start(plant, reference,
+    segmentation)`` runs once after the reset; ``on_tick(plant, t)`` after every tick
+    (video capture).
+    """
+    geom, params = make_geometry(s)
+    ts = s.controller.ts
+    reference = reference_from_config(s.reference, base_dir=s.base_dir)
+    duration = s.run.duration if s.run.duration is not None else reference.t_end - reference.t_start
+    t0 = reference.t_start
+    if t0 + duration > reference.t_end + 1e-9:
+        raise ScenarioError(
+            f"{s.source}: run.duration: must be <= the reference's length "
+            f"{reference.t_end - t0:.3f} s, got {duration}"
+        )
+    region, stride_len = reference_stride_length(s, geom)
+    seg = segment(reference, stride_len, dt=ts)
+    mpc = controller if controller is not None else make_controller(s, geom)
+    gait = make_gait(s, geom)
+    if plant_factory is None:
+        plant_factory = default_plant_factory
+    plant = plant_factory(s, geom, params)
+    plant.reset(
+        np.asarray(s.initial.pose, dtype=float),
+        **({"settle": s.physics.settle} if plant.mode == "physics" else {}),
+    )
+
+    if on_start is not None:
+        on_start(plant, reference, seg)
+    n = int(round(duration / ts))
+    rec = _allocate(n)
+    timing = {"mpc": 0.0, "plant": 0.0, "record": 0.0}
+    events: list = []
+    period_i = -1
+    u_r = np.zeros(3)
+    upsilon = np.zeros(3)
+    start_wall = time.perf_counter()
+    fell = diverged = interrupted = False
+    k = 0
+    tp_start, tp_len = t0, 1.0
+
+    def gamma_fn(tt):
+        return gamma_b(tt - tp_start, tp_len)
+
+    try:
+        for k in range(n):
+            t = t0 + k * ts
+            z = plant.pose()
+            if not np.all(np.isfinite(z)):
+                diverged = fell = True
+                events.append((t, "simulation diverged (non-finite pose)"))
+                break
+            i = int(seg.period_index(t + 1e-9))
+            if i != period_i:
+                period_i = i
+                tp_start, tp_len = float(seg.times[i]), float(seg.periods[i])
+                if s.controller.reference_stride == "common":
+                    u_r = np.asarray(seg.common_stride(i), dtype=float)
+                else:
+                    u_r = np.asarray(seg.replanned_stride(i, z, stride_len), dtype=float)
+                upsilon = np.zeros(3)
+                gait.start_period(tp_start, tp_len, z)
+            g, gd = gamma_fn(t)
+            z_ref, _ = reference.sample(np.asarray(t))
+            z_ref = np.asarray(z_ref, dtype=float)
+            xi = z - z_ref
+            xi[2] = wrap_angle(xi[2])
+            w0 = time.perf_counter()
+            res = mpc.step(xi, z_ref, u_r, float(g), float(gd), upsilon)
+            w1 = time.perf_counter()
+            upsilon = np.asarray(res.upsilon, dtype=float)
+            u = np.asarray(res.u, dtype=float)
+            tick = plant.advance(t, u, gait, gamma_fn)
+            w2 = time.perf_counter()
+            _store(rec, k, t, z, z_ref, u, u_r, i, res, tick)
+            timing["mpc"] += w1 - w0
+            timing["plant"] += w2 - w1
+            timing["record"] += time.perf_counter() - w2
+            if plant.mode == "physics":
+                if plant.diverged():
+                    diverged = fell = True
+                    events.append((t, "simulation diverged (non-finite state)"))
+                    k += 1
+                    break
+                if _has_fallen(plant, s):
+                    fell = True
+                    events.append((t, "robot fell (body height or tilt out of bounds)"))
+                    k += 1
+                    break
+            if on_tick is not None:
+                on_tick(plant, t + ts - t0)
+            if progress is not None:
+                progress(t + ts - t0, time.perf_counter() - start_wall)
+        else:
+            k = n
+    except KeyboardInterrupt:
+        interrupted = True
+        events.append((t0 + k * ts, "interrupted"))
+    wall = time.perf_counter() - start_wall
+    return RunResult(
+        scenario=s,
+        segmentation=seg,
+        region=region,
+        stride_length=stride_len,
+        wall_time_s=wall,
+        fell=fell,
+        diverged=diverged,
+        interrupted=interrupted,
+        n=k,
+        events=events,
+        timing=timing,
+        **{key: (val[:k] if isinstance(val, np.ndarray) else val[:k]) for key, val in rec.items()},
+    )
+
+
+def _has_fallen(plant, s: Scenario) -> bool:
+    h = plant.height()
+    return bool(h < 0.5 * plant.geom.height or h > plant.geom.height + 0.15 or plant.tilt() > 0.6)
+
+
+def default_plant_factory(s: Scenario, geom, params):
+    from welch_sim.plant import KinematicPlant, PhysicsPlant
+
+    if s.run.mode == "kinematic":
+        return KinematicPlant(geom, s.controller.ts)
+    return PhysicsPlant(geom, s.controller.ts, s.run.scene, s.physics.timestep, params=params)
+
+
+def _allocate(n: int) -> dict:
+    return {
+        "t": np.zeros(n),
+        "pose": np.zeros((n, 3)),
+        "pose_ref": np.zeros((n, 3)),
+        "u": np.zeros((n, 3)),
+        "u_ref": np.zeros((n, 3)),
+        "period": np.zeros(n, dtype=int),
+        "mpc_iters": np.zeros(n, dtype=int),
+        "mpc_status": [""] * n,
+        "mpc_ms": np.zeros(n),
+        "mpc_fallback": np.zeros(n, dtype=bool),
+        "q": np.zeros((n, 6, 4)),
+        "q_cmd": np.zeros((n, 6, 4)),
+        "suction": np.zeros((n, 6)),
+        "violations": np.zeros(n, dtype=int),
+        "max_excess": np.zeros(n),
+        "clamps": np.zeros(n, dtype=int),
+        "stretch": np.zeros(n),
+        "detached": np.zeros(n, dtype=int),
+    }
+
+
+def _store(rec, k, t, z, z_ref, u, u_r, i, res, tick) -> None:
+    rec["t"][k] = t
+    rec["pose"][k] = z
+    rec["pose_ref"][k] = z_ref
+    rec["u"][k] = u
+    rec["u_ref"][k] = u_r
+    rec["period"][k] = i
+    rec["mpc_iters"][k] = res.sqp_iters
+    rec["mpc_status"][k] = res.status
+    rec["mpc_ms"][k] = res.solve_ms
+    rec["mpc_fallback"][k] = res.fallback
+    rec["q"][k] = tick.q_measured
+    rec["q_cmd"][k] = tick.q_command
+    rec["suction"][k] = tick.suction
+    rec["violations"][k] = tick.violations
+    rec["max_excess"][k] = tick.max_excess
+    rec["clamps"][k] = tick.clamps
+    rec["stretch"][k] = tick.max_stretch
+    rec["detached"][k] = tick.detached

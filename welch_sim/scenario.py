@@ -1,0 +1,331 @@
+"""Scenarios: one TOML file per experiment, validated into frozen dataclasses.
+
+A scenario file has the tables ``[run]``, ``[reference]``, ``[initial]``,
+``[controller]``, ``[gait]``, ``[physics]``, ``[video]`` and ``[disturbance]``; every
+key is optional except where noted, defaults reproduce the paper's set-up (Sec. 5).
+Every problem is reported as one :class:`ScenarioError` line naming the file, the
+key and the allowed values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from welch_sim.exceptions import ScenarioError
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    mode: str = "physics"  # "kinematic" | "physics"
+    scene: str = "floor"  # "floor" | "wall"
+    duration: float | None = None  # [s]; None = until the reference ends
+    seed: int = 0
+    video: bool = False
+    settle_time: float = 15.0  # [s] tracking statistics are taken after this time
+    converge_tol: float = 0.05  # [m] position error counted as converged
+
+
+@dataclasses.dataclass(frozen=True)
+class InitialConfig:
+    pose: tuple[float, float, float] = (0.0, -1.0, 0.0)  # [m, m, rad] in the support plane
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerConfig:
+    ts: float = 0.01  # [s] control period
+    n_p: int = 30  # prediction horizon [steps]
+    n_c: int = 2  # control horizon [steps]
+    q_weight: tuple[float, float, float] = (10.0, 10.0, 10.0)  # diag Q
+    r_weight: tuple[float, float, float] = (500.0, 500.0, 500.0)  # diag R
+    limb_constraints: bool = True
+    reference_stride: str = "replanned"  # "common" (Eq. 19) | "replanned" (Eq. 20)
+    stretch_margin: float = 0.0  # [m] L_s <= S_hor,max - margin in the MPC
+    yaw_margin: float = 0.0  # [rad] q1 kept this far inside its range in the MPC
+    reference_stride_m: float | None = None  # [m] None = Eq. 16 mean of the feasible region
+
+
+@dataclasses.dataclass(frozen=True)
+class GaitSettings:
+    lift_height: float | None = None  # [m] None = the gait's default
+    suction_lead: float | None = None  # [s] None = the gait's default
+
+
+@dataclasses.dataclass(frozen=True)
+class PhysicsConfig:
+    timestep: float = 0.002  # [s]
+    settle: float = 0.5  # [s] standing still with cups on before t = 0
+    params: str | None = None  # robot parameter file (default models/welch/params.toml)
+
+
+@dataclasses.dataclass(frozen=True)
+class VideoConfig:
+    width: int = 640  # [px]
+    height: int = 480  # [px]
+    fps: int = 30  # [1/s]
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    run: RunConfig
+    reference: dict  # table handed to controllers.references.reference_from_config
+    initial: InitialConfig
+    controller: ControllerConfig
+    gait: GaitSettings
+    physics: PhysicsConfig
+    video: VideoConfig
+    disturbance: dict
+    source: str  # file the scenario came from
+    base_dir: Path  # for relative paths inside the file
+
+
+_TABLES = {
+    "run": RunConfig,
+    "initial": InitialConfig,
+    "controller": ControllerConfig,
+    "gait": GaitSettings,
+    "physics": PhysicsConfig,
+    "video": VideoConfig,
+}
+_CHOICES = {
+    "run.mode": ("kinematic", "physics"),
+    "run.scene": ("floor", "wall"),
+    "controller.reference_stride": ("common", "replanned"),
+}
+# key -> (kind, lower, lower_inclusive)  kinds: pos (> 0), nonneg (>= 0), int>=1
+_POSITIVE = {
+    "run.duration",
+    "run.converge_tol",
+    "controller.ts",
+    "physics.timestep",
+    "video.width",
+    "video.height",
+    "video.fps",
+    "gait.lift_height",
+    "controller.reference_stride_m",
+}
+_NONNEG = {
+    "run.settle_time",
+    "controller.stretch_margin",
+    "controller.yaw_margin",
+    "gait.suction_lead",
+    "physics.settle",
+    "run.seed",
+}
+_TOP_KEYS = {"name", "description", "reference", "disturbance", *_TABLES}
+
+
+def _err(src: str, key: str, msg: str) -> ScenarioError:
+    return ScenarioError(f"{src}: {key}: {msg}")
+
+
+def _did_you_mean(word: str, options) -> str:
+    close = difflib.get_close_matches(word, list(options), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _coerce(src: str, key: str, value: Any, field: dataclasses.Field) -> Any:
+    tp = field.type if not isinstance(field.type, str) else eval(field.type)  # noqa: S307
+    origin = getattr(tp, "__origin__", None)
+    args = getattr(tp, "__args__", ())
+    optional = type(None) in args
+    if optional:
+        inner = [a for a in args if a is not type(None)][0]
+        tp, origin, args = inner, getattr(inner, "__origin__", None), getattr(inner, "__args__", ())
+    if origin is tuple:
+        n = len(args)
+        if not isinstance(value, list) or len(value) != n:
+            raise _err(src, key, f"must be a list of {n} numbers, got {value!r}")
+        out = []
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise _err(src, key, f"must be a list of {n} numbers, got {value!r}")
+            if not math.isfinite(v):
+                raise _err(src, key, f"must hold finite numbers, got {value!r}")
+            out.append(float(v))
+        return tuple(out)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise _err(src, key, f"must be true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise _err(src, key, f"must be an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise _err(src, key, f"must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise _err(src, key, f"must be finite, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise _err(src, key, f"must be a string, got {value!r}")
+        return value
+    raise _err(src, key, f"has unsupported type {_type_name(tp)}")
+
+
+def _check_value(src: str, key: str, value: Any) -> None:
+    if value is None:
+        return
+    if key in _CHOICES and value not in _CHOICES[key]:
+        allowed = ", ".join(_CHOICES[key])
+        raise _err(src, key, f"must be one of {allowed}, got {value!r}")
+    if key in _POSITIVE and not value > 0:
+        raise _err(src, key, f"must be > 0, got {value!r}")
+    if key in _NONNEG and not value >= 0:
+        raise _err(src, key, f"must be >= 0, got {value!r}")
+
+
+def _build_table(src: str, name: str, table: Any, cls):
+    if not isinstance(table, dict):
+        raise _err(src, name, f"must be a table ([{name}]), got {table!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    values = {}
+    for k, v in table.items():
+        key = f"{name}.{k}"
+        if k not in fields:
+            allowed = ", ".join(fields)
+            raise _err(src, key, f"unknown key{_did_you_mean(k, fields)}; allowed: {allowed}")
+        values[k] = _coerce(src, key, v, fields[k])
+        _check_value(src, key, values[k])
+    return cls(**values)
+
+
+def _cross_checks(src: str, s: Scenario) -> None:
+    c = s.controller
+    if c.n_p < 1:
+        raise _err(src, "controller.n_p", f"must be >= 1, got {c.n_p}")
+    if c.n_c < 1:
+        raise _err(src, "controller.n_c", f"must be >= 1, got {c.n_c}")
+    if c.n_c > c.n_p:
+        raise _err(src, "controller.n_c", f"must be <= controller.n_p = {c.n_p}, got {c.n_c}")
+    if any(w <= 0 for w in c.q_weight):
+        raise _err(
+            src, "controller.q_weight", f"must be > 0 (Q positive definite), got {list(c.q_weight)}"
+        )
+    if any(w < 0 for w in c.r_weight):
+        raise _err(src, "controller.r_weight", f"must be >= 0, got {list(c.r_weight)}")
+    if s.physics.timestep > c.ts:
+        raise _err(
+            src, "physics.timestep", f"must be <= controller.ts = {c.ts}, got {s.physics.timestep}"
+        )
+    ratio = c.ts / s.physics.timestep
+    if abs(ratio - round(ratio)) > 1e-9:
+        raise _err(
+            src,
+            "physics.timestep",
+            f"must divide controller.ts = {c.ts} into whole steps, got {s.physics.timestep}",
+        )
+    if not isinstance(s.reference, dict) or "type" not in s.reference:
+        raise _err(src, "reference.type", 'is missing (e.g. type = "paper")')
+
+
+def scenario_from_dict(
+    data: dict, source: str = "<dict>", base_dir: Path | None = None
+) -> Scenario:
+    """Validate a nested dict (as parsed from TOML) into a :class:`Scenario`."""
+    for k in data:
+        if k not in _TOP_KEYS:
+            raise _err(
+                source,
+                k,
+                f"unknown key{_did_you_mean(k, _TOP_KEYS)}; allowed: "
+                + ", ".join(sorted(_TOP_KEYS)),
+            )
+    tables = {
+        name: _build_table(source, name, data.get(name, {}), cls) for name, cls in _TABLES.items()
+    }
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name:
+        raise _err(source, "name", f"must be a non-empty string, got {name!r}")
+    desc = data.get("description", "")
+    if not isinstance(desc, str):
+        raise _err(source, "description", f"must be a string, got {desc!r}")
+    reference = data.get("reference", {"type": "paper"})
+    disturbance = data.get("disturbance", {})
+    if not isinstance(disturbance, dict):
+        raise _err(source, "disturbance", f"must be a table, got {disturbance!r}")
+    s = Scenario(
+        name=name,
+        description=desc,
+        reference=reference,
+        disturbance=disturbance,
+        source=source,
+        base_dir=base_dir or Path.cwd(),
+        **tables,
+    )
+    _cross_checks(source, s)
+    return s
+
+
+def shipped_scenarios() -> dict[str, Path]:
+    """Names and paths of the scenarios shipped in ``scenarios/``."""
+    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.toml"))}
+
+
+def resolve_scenario_path(name_or_path: str) -> Path:
+    """A TOML path, or the name of a shipped scenario."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise ScenarioError(f"{p}: scenario file not found")
+        return p
+    shipped = shipped_scenarios()
+    if name_or_path in shipped:
+        return shipped[name_or_path]
+    raise ScenarioError(
+        f"{name_or_path}: unknown scenario{_did_you_mean(name_or_path, shipped)}; "
+        f"shipped: {', '.join(shipped)}"
+    )
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """Read and validate a scenario by shipped name or TOML path."""
+    path = resolve_scenario_path(name_or_path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot be read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
+    return scenario_from_dict(data, source=str(path), base_dir=path.parent)
+
+
+def with_overrides(s: Scenario, **changes: dict[str, Any]) -> Scenario:
+    """A copy with some table fields replaced, e.g. ``with_overrides(s, run={"mode": ...})``.
+
+    Values are validated like the file's.
+    """
+    kwargs = {}
+    for table, fields in changes.items():
+        if table in _TABLES:
+            cur = dataclasses.asdict(getattr(s, table))
+            for k, v in fields.items():
+                key = f"{table}.{k}"
+                f = {f.name: f for f in dataclasses.fields(_TABLES[table])}
+                if k not in f:
+                    raise _err("<override>", key, "unknown key")
+                cur[k] = v
+            kwargs[table] = _TABLES[table](**cur)
+        elif table in ("reference", "disturbance"):
+            kwargs[table] = fields
+        else:
+            raise _err("<override>", table, "unknown table")
+    out = dataclasses.replace(s, **kwargs)
+    _cross_checks(s.source, out)
+    return out

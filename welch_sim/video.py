@@ -1,0 +1,118 @@
+"""Offscreen video of a physics run (``MUJOCO_GL=egl`` by default, osmesa as fallback).
+
+The camera follows the robot's body; the reference path is drawn into the scene as a
+thin line just above the support surface. Frames are taken every ``1/fps`` seconds of
+simulated time, so the file plays back at real-time speed.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def gl_backend() -> str:
+    return os.environ.get("MUJOCO_GL", "egl")
+
+
+def _make_renderer(model, width, height):
+    import mujoco
+
+    try:
+        return mujoco.Renderer(model, height=height, width=width)
+    except Exception as exc:  # noqa: BLE001 - any GL failure means: try the fallback
+        if gl_backend() != "egl":
+            raise
+        print(
+            f"welch-sim: EGL rendering failed ({exc}); retrying with OSMesa "
+            "(set MUJOCO_GL=osmesa to skip this attempt)",
+            file=sys.stderr,
+        )
+        from mujoco import osmesa
+        from mujoco import renderer as mj_renderer
+
+        mj_renderer.gl_context.GLContext = osmesa.GLContext
+        os.environ["MUJOCO_GL"] = "osmesa"
+        return mujoco.Renderer(model, height=height, width=width)
+
+
+class VideoRecorder:
+    """Write frames of a :class:`welch_sim.plant.PhysicsPlant` to an MP4 file."""
+
+    def __init__(self, plant, path: Path, width=640, height=480, fps=30, path_xy=None):
+        import imageio_ffmpeg
+        import mujoco
+
+        self.mj = mujoco
+        self.plant = plant
+        self.fps = int(fps)
+        self.renderer = _make_renderer(plant.model, width, height)
+        self.cam = mujoco.MjvCamera()
+        self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.cam.distance = 2.2
+        n = plant.support_rot[:, 2]
+        if abs(n[2]) > 0.9:  # floor
+            self.cam.azimuth, self.cam.elevation = -60.0, -35.0
+        else:  # wall: look at its face
+            self.cam.azimuth = float(np.degrees(np.arctan2(-n[1], -n[0])))
+            self.cam.elevation = -12.0
+            self.cam.distance = 2.6
+        self.path_world = None
+        if path_xy is not None and len(path_xy) > 1:
+            self.path_world = plant.plane_point_to_world(np.asarray(path_xy), height=0.004)
+        self.frames = 0
+        self.next_t = 0.0
+        self.writer = imageio_ffmpeg.write_frames(
+            str(path),
+            (width, height),
+            fps=self.fps,
+            codec="libx264",
+            pix_fmt_out="yuv420p",
+            quality=6,
+            macro_block_size=8,
+            output_params=["-loglevel", "error"],
+        )
+        self.writer.send(None)
+
+    def _draw_path(self):
+        if self.path_world is None:
+            return
+        scn = self.renderer.scene
+        pts = self.path_world
+        for a, b in zip(pts[:-1], pts[1:], strict=True):
+            if scn.ngeom >= scn.maxgeom:
+                break
+            g = scn.geoms[scn.ngeom]
+            self.mj.mjv_initGeom(
+                g,
+                self.mj.mjtGeom.mjGEOM_LINE,
+                np.zeros(3),
+                np.zeros(3),
+                np.zeros(9),
+                np.array([0.9, 0.2, 0.1, 1.0], dtype=np.float32),
+            )
+            self.mj.mjv_connector(g, self.mj.mjtGeom.mjGEOM_LINE, 3.0, a, b)
+            scn.ngeom += 1
+
+    def capture(self, t: float) -> None:
+        """Render a frame if ``t`` reached the next frame time."""
+        while t + 1e-9 >= self.next_t:
+            d = self.plant.data
+            self.cam.lookat[:] = d.xpos[self.plant.base]
+            self.renderer.update_scene(d, self.cam)
+            self._draw_path()
+            img = self.renderer.render()
+            self.writer.send(np.ascontiguousarray(img))
+            self.frames += 1
+            self.next_t = self.frames / self.fps
+
+    def close(self) -> None:
+        try:
+            self.writer.close()
+        finally:
+            self.renderer.close()
