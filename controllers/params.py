@@ -80,6 +80,7 @@ class CupParams:
     top_radius: float  # [m]
     height: float  # [m]
     adhesion_force: float  # [N] at ctrl = 1
+    adhesion_distance: float  # [m] distance to the surface within which suction grips
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,12 +88,14 @@ class ContactParams:
     friction: float  # sliding coefficient [-]
     torsional_friction: float  # [m]
     rolling_friction: float  # [m]
+    timeconst: float  # [s] time constant of the cup contacts (MuJoCo solref), >= 2 timesteps
 
 
 @dataclasses.dataclass(frozen=True)
 class SimParams:
     timestep: float  # [s]
     noslip_iterations: int  # [-]
+    impratio: float  # [-] ratio of frictional to normal constraint impedance
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,0 +1,53 @@
+"""WelCH model files: builder (MJCF, URDF, meshes, README) and helpers to load and index them.
+
+Public API:
+
+* :func:`build_model_files` ``(params=None, out_dir=None) -> dict[Path, str]`` and
+  :func:`write_model_files` ``(files) -> None`` (CLI: ``python -m welch_sim.model.build``);
+* :func:`scene_path` ``(name) -> Path`` and :func:`load_scene` ``(name, params=None) ->
+  mujoco.MjModel`` for ``name`` in ``"floor"``, ``"wall"``;
+* index helpers in (leg, joint) order: :func:`joint_qpos_adr`, :func:`joint_dof_adr`,
+  :func:`position_actuator_ids` (6, 4); :func:`suction_actuator_ids`,
+  :func:`foot_site_ids`, :func:`cup_body_ids` (6,); :func:`base_body_id`,
+  :func:`root_qpos_adr`, :func:`support_frame`, :func:`home_key_id`, :func:`reset_to_home`.
+"""
+
+from welch_sim.model.generate import MODEL_DIR, build_model_files, write_model_files
+from welch_sim.model.scene import (
+    HOME_KEY,
+    base_body_id,
+    cup_body_ids,
+    foot_site_ids,
+    home_key_id,
+    joint_dof_adr,
+    joint_ids,
+    joint_qpos_adr,
+    load_scene,
+    position_actuator_ids,
+    reset_to_home,
+    root_qpos_adr,
+    scene_path,
+    suction_actuator_ids,
+    support_frame,
+)
+
+__all__ = [
+    "HOME_KEY",
+    "MODEL_DIR",
+    "base_body_id",
+    "build_model_files",
+    "cup_body_ids",
+    "foot_site_ids",
+    "home_key_id",
+    "joint_dof_adr",
+    "joint_ids",
+    "joint_qpos_adr",
+    "load_scene",
+    "position_actuator_ids",
+    "reset_to_home",
+    "root_qpos_adr",
+    "scene_path",
+    "suction_actuator_ids",
+    "support_frame",
+    "write_model_files",
+]

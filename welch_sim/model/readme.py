@@ -1,0 +1,237 @@
+"""The model folder's README, generated from the parameters so its numbers never go stale."""
+
+from __future__ import annotations
+
+import math
+
+from controllers.geometry import RobotGeometry
+from controllers.params import WelchParams
+from welch_sim.model import mjcf
+from welch_sim.model.layout import build_tree, total_mass
+from welch_sim.model.meshes import CUP_SECTIONS
+from welch_sim.model.urdf import URDF_VELOCITY_LIMIT
+
+GRAVITY = 9.81  # [m/s^2]
+
+
+def com_height(params: WelchParams) -> float:
+    """Height of the robot's centre of mass above the support surface at home [m]."""
+    h = mjcf.home_body_height(params)
+    g = params.geometry
+    moment = 0.0
+    mass = 0.0
+    # Link frames at home: coxa/femur/base in the hip plane, tibia below joint 3 (z = 0),
+    # shank below joint 4 (z = -L3), cup at z = -(L3 + L4).
+    offsets = {"base": 0.0, "coxa": 0.0, "femur": 0.0, "tibia": 0.0, "shank": -g.l3, "cup": -h}
+    for link in build_tree(params):
+        z = h + offsets[link.role] + link.inertial.com[2]
+        moment += link.inertial.mass * z
+        mass += link.inertial.mass
+    return moment / mass
+
+
+def wall_hold_numbers(params: WelchParams) -> dict[str, float]:
+    """Loads of the static wall hold on one tripod (three cups in stance).
+
+    Returns weight W [N], the adhesion per cup that friction needs, ``W / (3 mu)`` [N],
+    the tension the upper cup needs against the peeling moment, ``W h / d`` [N] (h: centre
+    of mass above the wall, d: vertical spread of the tripod's feet), and the shipped
+    adhesion force per cup [N].
+    """
+    geo = RobotGeometry.from_params(params)
+    weight = total_mass(build_tree(params)) * GRAVITY
+    mu = params.contact.friction
+    feet = geo.nominal_foot_in_body
+    spreads = []
+    for tripod in ((0, 2, 4), (1, 3, 5)):
+        y = feet[list(tripod), 1]
+        spreads.append(float(y.max() - y.min()))
+    d = min(spreads)
+    h = com_height(params)
+    return {
+        "weight": weight,
+        "friction_adhesion": weight / (3.0 * mu),
+        "peel_tension": weight * h / d,
+        "adhesion": params.cup.adhesion_force,
+        "com_height": h,
+        "spread": d,
+    }
+
+
+def _f(x: float, digits: int = 3) -> str:
+    return f"{x:.{digits}f}"
+
+
+def readme_text(params: WelchParams) -> str:
+    """The Markdown text of ``models/welch/README.md``."""
+    g, j, m, a, c, ct, s = (
+        params.geometry,
+        params.joints,
+        params.mass,
+        params.actuator,
+        params.cup,
+        params.contact,
+        params.sim,
+    )
+    geo = RobotGeometry.from_params(params)
+    mass = total_mass(build_tree(params))
+    hold = wall_hold_numbers(params)
+    friction_margin = hold["adhesion"] / hold["friction_adhesion"]
+    peel_margin = hold["adhesion"] / hold["peel_tension"]
+    w = hold["weight"]
+
+    def rng(r: tuple[float, float]) -> str:
+        lo, hi = math.degrees(r[0]), math.degrees(r[1])
+        return f"[{r[0]:.4f}, {r[1]:.4f}] rad ([{lo:.0f}, {hi:.0f}] deg)"
+
+    lines = [
+        "# WelCH model",
+        "",
+        "Radially symmetric hexapod with suction cups for glass curtain walls (Table 1 of",
+        '"Constrained Predictive Tracking Control for Unmanned Hexapod Robot with Tripod Gait",',
+        "Drones 2022, 6(9), 246). Every file here except `params.toml` and `welch.png` is",
+        "generated from `params.toml` by `make models` (`python -m welch_sim.model.build`);",
+        "a test checks that regenerating reproduces the committed files byte for byte.",
+        "",
+        "| file | what |",
+        "|---|---|",
+        "| `welch.xml` | the robot (MJCF): free body `base`, 24 hinge joints, 24 position "
+        "servos, 6 adhesion actuators, sensors, tracking camera `track` |",
+        "| `scene_floor.xml` | the robot on a floor (`home` keyframe, `support` site = world) |",
+        "| `scene_wall.xml` | the robot on a vertical glass wall, gravity along the wall |",
+        "| `welch.urdf` | same kinematics, inertias and meshes for ROS / rviz / yourdfpy |",
+        "| `assets/*.obj` | meshes generated with trimesh, each in its body's frame |",
+        "| `welch.png` | offscreen rendering of `scene_floor.xml` at home "
+        "(`python -m welch_sim.model.picture`) |",
+        "",
+        "Open a scene in MuJoCo's viewer: `python -m mujoco.viewer --mjcf "
+        "models/welch/scene_wall.xml`, then load the `home` keyframe.",
+        "",
+        "## Frames and names",
+        "",
+        "Body frame at the body centre in the hip plane (the plane of the six joint-1 axes' "
+        "feet), z along the body normal. Leg j sits at azimuth "
+        f"alpha_j = {g.leg1_azimuth:.4f} + (j-1) pi/3. Joint `leg{{j}}_q1` turns about +z "
+        "at the hip; `q2`, `q3`, `q4` about the leg frame's -y axis (positive q2 raises link "
+        "2, positive q3/q4 swing the next link outward). All joints 0: links 1 and 2 "
+        "horizontal outward, links 3 and 4 straight down; the cup's contact face (site "
+        "`leg{j}_foot`, body `leg{j}_cup`) at radius R + L1 + L2 and depth L3 + L4. The "
+        "cup mesh sits inside link 4's length, above the face. `controllers/geometry.py` "
+        "holds the same forward kinematics in closed form.",
+        "",
+        "Actuators: `leg{j}_q{k}` (position servo of joint `leg{j}_q{k}`, ctrl = target "
+        "angle, ctrlrange = joint range) then `leg{j}_suction` (adhesion, ctrl 0..1). "
+        "Sensors: `base_pos`, `base_quat`, `base_linvel`, `base_angvel` (site `imu` at the "
+        "body origin), `imu_gyro`, `imu_accel`, `leg{j}_q{k}_pos`, `leg{j}_touch`.",
+        "",
+        "Each scene has a site `support`: its xy plane is the support surface and its z axis "
+        "the outward normal; on the wall x is horizontal and y points up. The base at plane "
+        "pose (x, y, theta) sits at `support_pos + R_support (x, y, L3 + L4)`. In "
+        "`scene_wall.xml` the glass face is the plane y = 0 of the world (normal -y), the "
+        f"support origin is {mjcf.WALL_ORIGIN_HEIGHT:.1f} m above the floor and the wall "
+        f"spans x in [{mjcf.WALL_X_RANGE[0]:.0f}, {mjcf.WALL_X_RANGE[1]:.0f}] m, "
+        f"height {mjcf.WALL_HEIGHT:.0f} m.",
+        "",
+        "## Parameters (Table 1)",
+        "",
+        "| item | symbol | value |",
+        "|---|---|---|",
+        f"| body radius (centre to joint-1 axis) | R | {_f(g.body_radius, 3)} m |",
+        f"| link 1 (joint 1 -> joint 2) | L1 | {_f(g.l1, 3)} m |",
+        f"| link 2 (joint 2 -> joint 3) | L2 | {_f(g.l2, 3)} m |",
+        f"| link 3 (joint 3 -> joint 4) | L3 | {_f(g.l3, 3)} m |",
+        f"| link 4 (joint 4 -> cup face) | L4 | {_f(g.l4, 3)} m |",
+        f"| joint 1 (yaw) | q1 | {rng(j.q1_range)} |",
+        f"| joint 2 (pitch) | q2 | {rng(j.q2_range)} |",
+        f"| joint 3 (pitch) | q3 | {rng(j.q3_range)} |",
+        f"| joint 4 (cup pitch) | q4 | {rng(j.q4_range)} |",
+        "",
+        "## Derived quantities",
+        "",
+        "| quantity | value |",
+        "|---|---|",
+        f"| standing height H_ver = L3 + L4 (hip plane above the support) | {_f(geo.height)} m |",
+        f"| nominal foot radius R + L1 + L2 | {_f(g.body_radius + g.l1 + g.l2)} m |",
+        f"| nominal stretch foot-to-hip L1 + L2 | {_f(geo.nominal_stretch)} m |",
+        f"| S_hor,max = L1 + sqrt(L2^2 + 2 L2 L3 sin q3,max) | {_f(geo.s_hor_max, 4)} m |",
+        f"| total mass | {_f(mass, 2)} kg (body {_f(m.body, 2)} kg, leg {_f(m.leg, 2)} kg) |",
+        f"| weight W | {_f(w, 1)} N |",
+        f"| centre of mass above the support at home | {_f(hold['com_height'])} m |",
+        "",
+        "## Assumed values (not in the paper) and why",
+        "",
+        "| value | setting | why |",
+        "|---|---|---|",
+        f"| leg 1 azimuth | {_f(g.leg1_azimuth, 3)} rad | leg 1 on the body x axis; "
+        "the paper leaves 0 or 30 deg open |",
+        f"| body shell thickness | {_f(g.body_thickness)} m | hexagonal aluminium shell "
+        "holding batteries and electronics, centred on the hip plane |",
+        f"| masses | body {m.body} kg, links 1-4 {m.coxa}/{m.femur}/{m.tibia}/{m.shank} kg, "
+        f"cup {m.cup} kg | {_f(mass, 1)} kg in all, a plausible aluminium hexapod of this "
+        "size; each link mass includes the servo at its distal joint |",
+        "| inertias | closed-form solids | boxes of 40 x 30 mm section for the links, a "
+        "cylinder for the shell, a cylinder of the cup's mean radius for the cup |",
+        f"| positioning servos (q1-q3) | kp {a.kp} N m/rad, kv {a.kv} N m s/rad, "
+        f"limit {a.force_limit} N m | Dynamixel-Pro-class (e.g. PH54-200: 44.7 N m stall, "
+        "~25 N m continuous) |",
+        f"| cup-pitch servo (q4) | kp {a.cup_kp} N m/rad, limit {a.cup_force_limit} N m | "
+        "smaller servo; the flat cup face on the surface carries most of the moment |",
+        f"| joint armature, damping, friction | {a.armature} kg m^2, {a.damping} N m s/rad, "
+        f"{a.frictionloss} N m | reflected rotor inertia and gearbox losses of such servos |",
+        f"| URDF velocity limit | {URDF_VELOCITY_LIMIT} rad/s | no-load speed of the servo "
+        "class (~29 rpm) |",
+        f"| cup | face radius {c.radius} m, top radius {c.top_radius} m, height {c.height} m "
+        f"| {CUP_SECTIONS}-facet frustum: a 70 mm suction cup |",
+        f"| suction force | {c.adhesion_force} N per cup at ctrl = 1 | a 70 mm cup at "
+        f"~{c.adhesion_force / (math.pi * c.radius**2) / 1000:.0f} kPa below ambient |",
+        f"| suction reach | {c.adhesion_distance} m | the cup only grips within this distance "
+        "of the surface |",
+        f"| friction | {ct.friction} sliding, {ct.torsional_friction} m torsional, "
+        f"{ct.rolling_friction} m rolling | rubber on glass |",
+        f"| cup contact stiffness | solref ({ct.timeconst} s, 1) | the rubber lip "
+        "compresses well below a millimetre under full suction |",
+        f"| timestep, integrator | {s.timestep} s, implicitfast | stable with stiff "
+        "position servos |",
+        f"| friction cone, impratio, noslip | elliptic, {s.impratio}, {s.noslip_iterations} "
+        "iterations | MuJoCo's soft friction otherwise creeps under a static load on the "
+        "wall |",
+        "",
+        "## Contacts and suction",
+        "",
+        "Only the cups (mesh frustum, condim 6, priority 1 so their friction applies) and the "
+        "body shell (cylinder) collide, and only with the scene; the links are visual only. "
+        "Each adhesion actuator `leg{j}_suction` acts on body `leg{j}_cup` alone, with "
+        "total force `ctrl x gain`, spread over that cup's contacts. MuJoCo (3.9 and later) "
+        "activates a contact when the distance is below `margin` and detects it up to "
+        "`margin + gap`; the cups use `margin = 0` and "
+        f"`gap = {c.adhesion_distance}` m, so the contact force starts only on touch while "
+        "suction already grips across the last "
+        f"{c.adhesion_distance * 1000:.0f} mm, and a cup lifted further away feels no "
+        "suction.",
+        "",
+        "## Wall hold: is it physically honest?",
+        "",
+        "On the wall, gravity lies in the wall plane: the only thing that carries the weight "
+        "is friction at the stance cups, whose normal force comes from suction (the servos "
+        "cannot push the robot into the wall). During the tripod gait three cups are in "
+        "stance:",
+        "",
+        f"- weight W = {_f(mass, 2)} kg x {GRAVITY} m/s^2 = {_f(w, 1)} N;",
+        f"- friction needs 3 mu F >= W, i.e. F >= W / (3 x {ct.friction}) = "
+        f"{_f(hold['friction_adhesion'], 1)} N per cup;",
+        f"- the centre of mass {_f(hold['com_height'])} m off the glass makes a peeling "
+        f"moment W h = {_f(w * hold['com_height'], 1)} N m; the tripod's feet span "
+        f"{_f(hold['spread'])} m vertically, so the upper cup needs a tension of at least "
+        f"W h / d = {_f(hold['peel_tension'], 1)} N;",
+        f"- shipped suction F = {_f(c.adhesion_force, 0)} N per cup: "
+        f"{friction_margin:.1f} x the friction requirement and {peel_margin:.1f} x the peel "
+        f"requirement; with all six cups on, the friction capacity is "
+        f"{_f(6 * ct.friction * c.adhesion_force, 0)} N against {_f(w, 1)} N.",
+        "",
+        "The tests (`tests/welch_sim/test_model.py`) check that with suction on the robot "
+        "holds (drift < 2 mm over 10 s after 1 s of settling), that one tripod alone holds, "
+        "that a tripod with less suction than the friction requirement slides, and that "
+        "with suction off the robot falls off the wall.",
+        "",
+    ]
+    return "\n".join(lines)
