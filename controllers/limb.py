@@ -76,8 +76,10 @@ def stretch_yaw(u, geom: RobotGeometry, jacobian: bool = False, lam=None):
     dp_dsl = np.stack([lam * 0.5 * cb, lam * 0.5 * sb], axis=-1)
     dp_dpsi = np.stack([-lam * (s_l / 2.0) * sb, lam * (s_l / 2.0) * cb], axis=-1)
     dp_dsz = np.stack(
-        [-(lam / 2.0) * ry + lam * (s_l / 2.0) * sb * 0.5,
-         (lam / 2.0) * rx - lam * (s_l / 2.0) * cb * 0.5],
+        [
+            -(lam / 2.0) * ry + lam * (s_l / 2.0) * sb * 0.5,
+            (lam / 2.0) * rx - lam * (s_l / 2.0) * cb * 0.5,
+        ],
         axis=-1,
     )
     dp = np.stack([dp_dsl, dp_dpsi, dp_dsz], axis=-1)  # [..., 6, 2, 3]
@@ -94,8 +96,9 @@ class LimbBounds:
     upper: np.ndarray  # (12,)
 
     @classmethod
-    def from_geometry(cls, geom: RobotGeometry, stretch_max: float | None = None,
-                      yaw_margin: float = 0.0) -> LimbBounds:
+    def from_geometry(
+        cls, geom: RobotGeometry, stretch_max: float | None = None, yaw_margin: float = 0.0
+    ) -> LimbBounds:
         """Eq. 10-11: ``0 <= L_s <= S_hor,max`` and ``q1 in [q1,min, q1,max]``.
 
         ``stretch_max`` (default S_hor,max) and ``yaw_margin`` [rad] let a user keep
