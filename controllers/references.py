@@ -474,8 +474,8 @@ _KEYS = {
         ("center", "directed", "phase", "heading", "clockwise"),
     ),
     "figure_eight": (
-        ("half_width", "half_height", "period", "duration"),
-        ("center", "directed", "heading"),
+        ("period", "duration"),
+        ("size", "half_width", "half_height", "center", "directed", "heading"),
     ),
     "polyline": (("waypoints", "speed"), ("directed", "heading")),
     "csv": (("path",), ()),
@@ -492,8 +492,9 @@ def reference_from_config(
     * ``paper``: none (Eq. 21).
     * ``line``: start, velocity, duration; heading.
     * ``circle``: radius, period, duration; center, directed, phase, heading, clockwise.
-    * ``figure_eight``: half_width, half_height, period, duration; center, directed,
-      heading.
+    * ``figure_eight``: period, duration and either size = [width, height] (the
+      bounding box of the whole eight, so half_width = width/2, half_height =
+      height/2) or half_width and half_height; center, directed, heading.
     * ``polyline``: waypoints, speed; directed, heading.
     * ``csv``: path (relative to ``base_dir`` unless absolute).
 
@@ -527,11 +528,20 @@ def reference_from_config(
             raise TrajectoryError(f"{source}: key '{key}' must be true or false, got {cfg[key]!r}")
     args = {k: v for k, v in cfg.items() if k != "type"}
     for key, val in args.items():
-        if key in ("directed", "clockwise", "path", "waypoints", "start", "velocity", "center"):
+        if key in (
+            "directed",
+            "clockwise",
+            "path",
+            "waypoints",
+            "start",
+            "velocity",
+            "center",
+            "size",
+        ):
             continue
         if isinstance(val, bool) or not isinstance(val, (int, float)):
             raise TrajectoryError(f"{source}: key '{key}' must be a number, got {val!r}")
-    for key in ("start", "velocity", "center"):
+    for key in ("start", "velocity", "center", "size"):
         if key in args:
             val = args[key]
             if (
@@ -547,6 +557,17 @@ def reference_from_config(
     if kind == "circle":
         return CircleReference(source=source, **args)
     if kind == "figure_eight":
+        has_half = "half_width" in args or "half_height" in args
+        if ("size" in args) == has_half or (
+            has_half and len({"half_width", "half_height"} & set(args)) != 2
+        ):
+            raise TrajectoryError(
+                f"{source}: key 'size' or both 'half_width' and 'half_height' are required "
+                "for type 'figure_eight' (not both forms)"
+            )
+        if "size" in args:
+            w, h = args.pop("size")
+            args["half_width"], args["half_height"] = 0.5 * w, 0.5 * h
         return FigureEightReference(source=source, **args)
     if kind == "polyline":
         wp = args["waypoints"]

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from welch_sim import __version__
+from welch_sim.info import add_info_parser
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -15,7 +16,8 @@ def build_parser() -> argparse.ArgumentParser:
         "tracking controller.",
     )
     parser.add_argument("--version", action="version", version=f"welch-sim {__version__}")
-    parser.add_subparsers(dest="command", metavar="COMMAND")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    add_info_parser(subparsers)
     return parser
 
 
@@ -25,6 +27,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
+    if hasattr(args, "func"):
+        return args.func(args)
     return 0
 
 

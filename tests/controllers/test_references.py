@@ -330,3 +330,40 @@ def test_csv_config_path_relative_to_base_dir(tmp_path):
     np.testing.assert_allclose(ref.pose(1.0)[:2], [0.0, 0.5])
     with pytest.raises(TrajectoryError, match="r.csv"):
         reference_from_config({"type": "csv", "path": "r.csv"}, base_dir=tmp_path)
+
+
+def test_figure_eight_size_is_its_bounding_box():
+    ref = reference_from_config(
+        {
+            "type": "figure_eight",
+            "center": [1.0, -1.0],
+            "size": [2.0, 1.0],
+            "period": 40.0,
+            "duration": 40.0,
+        }
+    )
+    p = ref.pose(np.linspace(0.0, 40.0, 40001))
+    np.testing.assert_allclose([p[:, 0].min(), p[:, 0].max()], [0.0, 2.0], atol=1e-6)
+    np.testing.assert_allclose([p[:, 1].min(), p[:, 1].max()], [-1.5, -0.5], atol=1e-6)
+    with pytest.raises(TrajectoryError, match="'size' or both"):
+        reference_from_config(
+            {
+                "type": "figure_eight",
+                "size": [2.0, 1.0],
+                "half_width": 1.0,
+                "period": 4,
+                "duration": 4,
+            }
+        )
+
+
+def test_every_shipped_scenario_reference_builds():
+    import tomllib
+
+    from controllers.params import REPO_ROOT
+
+    files = sorted((REPO_ROOT / "scenarios").glob("*.toml"))
+    for f in files:
+        table = tomllib.loads(f.read_text()).get("reference", {"type": "paper"})
+        ref = reference_from_config(table, base_dir=f.parent, source=f"{f} [reference]")
+        assert ref.t_end > ref.t_start

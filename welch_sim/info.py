@@ -1,0 +1,122 @@
+"""``welch-sim info``: the robot's stride capability and the segmentation of a reference.
+
+Prints S_hor,max, the reference stride length of Eq. 16 (integral mean of the feasible
+region, Fig. 3), the S_z extent of the region D, and for the paper's reference (Eq. 21)
+-- or the ``[reference]`` table of a scenario file -- the number of stride periods of
+Eq. 17-18 and their shortest and longest duration. The region uses the structural
+limb bounds (Eq. 10-11 with S_hor,max and the joint-1 range).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tomllib
+from pathlib import Path
+
+from controllers.exceptions import WelchError
+from controllers.feasible import FeasibleRegion
+from controllers.geometry import RobotGeometry
+from controllers.limb import LimbBounds
+from controllers.params import REPO_ROOT
+from controllers.planning import segment
+from controllers.references import reference_from_config
+
+SCENARIO_DIR = REPO_ROOT / "scenarios"
+
+
+def add_info_parser(subparsers) -> argparse.ArgumentParser:
+    """Register the ``info`` sub-command on an argparse sub-parsers object."""
+    p = subparsers.add_parser(
+        "info",
+        help="print the stride capability and the stride periods of a reference",
+        description="Print S_hor,max, the reference stride length of Eq. 16, the S_z extent "
+        "of the feasible region D, and the number and range of the stride periods (Eq. 17-18) "
+        "of the paper's reference (Eq. 21) or of a scenario's [reference] table.",
+    )
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        metavar="SCENARIO",
+        help="scenario TOML file, or the name of one in scenarios/ (e.g. 'figure_eight'); "
+        "default: the paper's reference of Eq. 21",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    p.set_defaults(func=run_info)
+    return p
+
+
+def _scenario_path(arg: str) -> Path:
+    path = Path(arg)
+    if path.is_file():
+        return path
+    named = SCENARIO_DIR / f"{arg}.toml"
+    if path.suffix == "" and named.is_file():
+        return named
+    known = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+    raise WelchError(f"{arg}: no such scenario file (names in scenarios/: {', '.join(known)})")
+
+
+def _reference_table(arg: str | None):
+    if arg is None:
+        return {"type": "paper"}, None, "Eq. 21 (paper)"
+    path = _scenario_path(arg)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise WelchError(f"{path}: cannot be read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise WelchError(f"{path}: invalid TOML ({exc})") from None
+    table = data.get("reference")
+    if table is None:
+        raise WelchError(f"{path}: key 'reference' is missing (a [reference] table is required)")
+    return table, path, str(path)
+
+
+def compute_info(scenario: str | None = None) -> dict:
+    """The figures printed by ``welch-sim info`` as a dict (keys of the JSON output)."""
+    table, path, label = _reference_table(scenario)
+    source = f"{path} [reference]" if path is not None else "[reference]"
+    reference = reference_from_config(
+        table, base_dir=path.parent if path is not None else None, source=source
+    )
+    geom = RobotGeometry.from_params()
+    region = FeasibleRegion.compute(geom, LimbBounds.from_geometry(geom))
+    seg = segment(reference, region.mean_stride)
+    return {
+        "s_hor_max_m": geom.s_hor_max,
+        "reference_stride_m": region.mean_stride,
+        "sz_range_rad": [region.sz_range[0], region.sz_range[1]],
+        "n_periods": seg.n_periods,
+        "period_min_s": float(seg.periods.min()),
+        "period_max_s": float(seg.periods.max()),
+        "reference": label,
+        "reference_duration_s": reference.t_end - reference.t_start,
+    }
+
+
+def run_info(args: argparse.Namespace) -> int:
+    """Run ``welch-sim info``; returns the exit code (0, or 2 on a bad input)."""
+    try:
+        info = compute_info(getattr(args, "scenario", None))
+    except WelchError as exc:
+        print(f"welch-sim info: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(info))
+        return 0
+    lo, hi = info["sz_range_rad"]
+    print(f"S_hor,max (max horizontal foot-to-hip stretch) : {info['s_hor_max_m']:.4f} m")
+    print(f"reference stride length (Eq. 16)              : {info['reference_stride_m']:.4f} m")
+    print(f"S_z extent of the feasible region D            : [{lo:.4f}, {hi:.4f}] rad")
+    print(
+        f"reference                                      : {info['reference']}, "
+        f"{info['reference_duration_s']:.2f} s"
+    )
+    print(f"stride periods (Eq. 17-18)                     : {info['n_periods']}")
+    print(
+        f"T_sp min / max                                 : {info['period_min_s']:.4f} / "
+        f"{info['period_max_s']:.4f} s"
+    )
+    return 0
