@@ -12,6 +12,7 @@
     <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3" markrgb="0.8 0.8 0.8" width="300" height="300"/>
     <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0"/>
     <material name="glass" rgba="0.55 0.75 0.9 0.3" specular="0.8" shininess="0.9"/>
+    <material name="frame" rgba="0.6 0.62 0.65 1" specular="0.4"/>
   </asset>
   <worldbody>
     <light pos="0 -4 6" dir="0 0.6 -0.8" directional="true"/>
@@ -19,6 +20,20 @@
     <!-- Collision face of the wall (plane at world y = 0, normal towards -y). -->
     <geom name="wall" type="plane" pos="4 0 3" quat="0.707106781187 0.707106781187 0 0" size="6 3 0.05" group="3" rgba="0.55 0.75 0.9 0.3"/>
     <geom name="wall_glass" type="box" pos="4 0.01 3" size="6 0.01 3" material="glass" contype="0" conaffinity="0"/>
+    <!-- Curtain-wall frame behind the glass (visual only). -->
+    <geom name="mullion0" type="box" pos="-2 0.045 3" size="0.025 0.025 3" material="frame" contype="0" conaffinity="0"/>
+    <geom name="mullion1" type="box" pos="-0.5 0.045 3" size="0.025 0.025 3" material="frame" contype="0" conaffinity="0"/>
+    <geom name="mullion2" type="box" pos="1 0.045 3" size="0.025 0.025 3" material="frame" contype="0" conaffinity="0"/>
+    <geom name="mullion3" type="box" pos="2.5 0.045 3" size="0.025 0.025 3" material="frame" contype="0" conaffinity="0"/>
+    <geom name="mullion4" type="box" pos="4 0.045 3" size="0.025 0.025 3" material="frame" contype="0" conaffinity="0"/>
+    <geom name="mullion5" type="box" pos="5.5 0.045 3" size="0.025 0.025 3" material="frame" contype="0" conaffinity="0"/>
+    <geom name="mullion6" type="box" pos="7 0.045 3" size="0.025 0.025 3" material="frame" contype="0" conaffinity="0"/>
+    <geom name="mullion7" type="box" pos="8.5 0.045 3" size="0.025 0.025 3" material="frame" contype="0" conaffinity="0"/>
+    <geom name="mullion8" type="box" pos="10 0.045 3" size="0.025 0.025 3" material="frame" contype="0" conaffinity="0"/>
+    <geom name="transom1" type="box" pos="4 0.045 1.5" size="6 0.025 0.025" material="frame" contype="0" conaffinity="0"/>
+    <geom name="transom2" type="box" pos="4 0.045 3" size="6 0.025 0.025" material="frame" contype="0" conaffinity="0"/>
+    <geom name="transom3" type="box" pos="4 0.045 4.5" size="6 0.025 0.025" material="frame" contype="0" conaffinity="0"/>
+    <geom name="transom4" type="box" pos="4 0.045 6" size="6 0.025 0.025" material="frame" contype="0" conaffinity="0"/>
     <!-- Support frame: x along the wall, y up, z out of the wall. -->
     <site name="support" pos="0 0 3" quat="0.707106781187 0.707106781187 0 0" size="0.02" group="5"/>
   </worldbody>

@@ -358,3 +358,27 @@ def test_suction_reaches_only_a_cup_near_the_surface(models):
         qfrc = moment[a] * data.actuator_force[a]
         z_dof = model.jnt_dofadr[model.body_jntadr[base]] + 2
         assert (qfrc[z_dof] < -1.0) == pulled
+
+
+def test_sensors_report_body_pose_velocity_and_joints(models):
+    model = models["wall"]
+    data = _home(model)
+    rng = np.random.default_rng(11)
+    qadr = wm.joint_qpos_adr(model)
+    data.qpos[qadr] += rng.uniform(-0.1, 0.1, size=(6, 4))
+    data.qvel[:6] = rng.normal(size=6)
+    mujoco.mj_forward(model, data)
+
+    def sensor(name: str) -> np.ndarray:
+        return np.asarray(data.sensor(name).data)
+
+    np.testing.assert_allclose(sensor("base_pos"), data.qpos[:3], atol=1e-12)
+    np.testing.assert_allclose(sensor("base_quat"), data.qpos[3:7], atol=1e-12)
+    # Free-joint qvel: world linear velocity, then angular velocity in the body frame.
+    rot = data.xmat[wm.base_body_id(model)].reshape(3, 3)
+    np.testing.assert_allclose(sensor("base_linvel"), data.qvel[:3], atol=1e-12)
+    np.testing.assert_allclose(sensor("base_angvel"), rot @ data.qvel[3:6], atol=1e-12)
+    for j in range(1, 7):
+        for k in range(1, 5):
+            got = sensor(f"leg{j}_q{k}_pos")[0]
+            assert got == pytest.approx(data.qpos[qadr[j - 1, k - 1]], abs=1e-12)

@@ -27,6 +27,8 @@ WALL_ORIGIN_HEIGHT = 3.0  # [m]
 WALL_X_RANGE = (-2.0, 10.0)  # [m] along the wall
 WALL_HEIGHT = 6.0  # [m]
 WALL_THICKNESS = 0.02  # [m] glass pane
+WALL_PANE = 1.5  # [m] spacing of the aluminium mullions and transoms behind the glass
+MULLION = 0.05  # [m] width of a mullion
 #: Rotation taking the world frame to the wall's support frame: x along the wall,
 #: y up, z out of the wall (towards -y of the world): a rotation by +pi/2 about x.
 WALL_QUAT = (math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0)
@@ -313,6 +315,7 @@ def _wall_scene(params: WelchParams) -> Element:
         ("specular", 0.8),
         ("shininess", 0.9),
     )
+    asset.add("material", ("name", "frame"), ("rgba", "0.6 0.62 0.65 1"), ("specular", 0.4))
     world = root.add("worldbody")
     world.add("light", ("pos", "0 -4 6"), ("dir", "0 0.6 -0.8"), ("directional", True))
     world.add(
@@ -344,6 +347,31 @@ def _wall_scene(params: WelchParams) -> Element:
         ("contype", 0),
         ("conaffinity", 0),
     )
+    y_frame = WALL_THICKNESS + MULLION / 2
+    n_mullions = int(round((x1 - x0) / WALL_PANE)) + 1
+    for i in range(n_mullions):
+        world.add(
+            "geom",
+            ("name", f"mullion{i}"),
+            ("type", "box"),
+            ("pos", (x0 + i * WALL_PANE, y_frame, WALL_HEIGHT / 2)),
+            ("size", (MULLION / 2, MULLION / 2, WALL_HEIGHT / 2)),
+            ("material", "frame"),
+            ("contype", 0),
+            ("conaffinity", 0),
+            comment="Curtain-wall frame behind the glass (visual only)." if i == 0 else None,
+        )
+    for i in range(1, int(round(WALL_HEIGHT / WALL_PANE)) + 1):
+        world.add(
+            "geom",
+            ("name", f"transom{i}"),
+            ("type", "box"),
+            ("pos", ((x0 + x1) / 2, y_frame, i * WALL_PANE)),
+            ("size", ((x1 - x0) / 2, MULLION / 2, MULLION / 2)),
+            ("material", "frame"),
+            ("contype", 0),
+            ("conaffinity", 0),
+        )
     world.add(
         "site",
         ("name", "support"),

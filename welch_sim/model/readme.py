@@ -130,7 +130,8 @@ def readme_text(params: WelchParams) -> str:
         "`scene_wall.xml` the glass face is the plane y = 0 of the world (normal -y), the "
         f"support origin is {mjcf.WALL_ORIGIN_HEIGHT:.1f} m above the floor and the wall "
         f"spans x in [{mjcf.WALL_X_RANGE[0]:.0f}, {mjcf.WALL_X_RANGE[1]:.0f}] m, "
-        f"height {mjcf.WALL_HEIGHT:.0f} m.",
+        f"height {mjcf.WALL_HEIGHT:.0f} m, with an aluminium frame every "
+        f"{mjcf.WALL_PANE} m behind the glass (visual only).",
         "",
         "## Parameters (Table 1)",
         "",
