@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from controllers.exceptions import TrajectoryError
+from controllers.params import REPO_ROOT
 from controllers.references import (
     CircleReference,
     CsvReference,
@@ -358,10 +360,6 @@ def test_figure_eight_size_is_its_bounding_box():
 
 
 def test_every_shipped_scenario_reference_builds():
-    import tomllib
-
-    from controllers.params import REPO_ROOT
-
     files = sorted((REPO_ROOT / "scenarios").glob("*.toml"))
     for f in files:
         table = tomllib.loads(f.read_text()).get("reference", {"type": "paper"})
