@@ -365,3 +365,12 @@ def test_every_shipped_scenario_reference_builds():
         table = tomllib.loads(f.read_text()).get("reference", {"type": "paper"})
         ref = reference_from_config(table, base_dir=f.parent, source=f"{f} [reference]")
         assert ref.t_end > ref.t_start
+
+
+def test_csv_tangent_heading_is_held_while_the_path_stands_still(tmp_path):
+    text = "t,x,y\n0,0,0\n1,0,1\n2,0,1\n3,0,1\n4,-1,1\n"
+    ref = CsvReference.from_file(write(tmp_path, text))
+    th = ref.pose(np.array([0.0, 2.0, 3.0, 4.0]))[:, 2]
+    # up (+pi/2) while moving, held while still, central difference at t = 3, then -x (pi)
+    np.testing.assert_allclose(th[:2], [math.pi / 2, math.pi / 2], atol=1e-12)
+    assert th[2] == pytest.approx(math.pi, abs=1e-12) and th[3] == pytest.approx(math.pi)
