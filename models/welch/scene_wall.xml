@@ -18,7 +18,7 @@
     <light pos="0 -4 6" dir="0 0.6 -0.8" directional="true"/>
     <geom name="floor" type="plane" size="0 0 0.05" material="groundplane"/>
     <!-- Collision face of the wall (plane at world y = 0, normal towards -y). -->
-    <geom name="wall" type="plane" pos="4 0 3" quat="0.707106781187 0.707106781187 0 0" size="6 3 0.05" group="3" rgba="0.55 0.75 0.9 0.3"/>
+    <geom name="wall" type="plane" pos="4 0 3" quat="0.707106781186548 0.707106781186547 0 0" size="6 3 0.05" group="3" rgba="0.55 0.75 0.9 0.3"/>
     <geom name="wall_glass" type="box" pos="4 0.01 3" size="6 0.01 3" material="glass" contype="0" conaffinity="0"/>
     <!-- Curtain-wall frame behind the glass (visual only). -->
     <geom name="mullion0" type="box" pos="-2 0.045 3" size="0.025 0.025 3" material="frame" contype="0" conaffinity="0"/>
@@ -35,9 +35,9 @@
     <geom name="transom3" type="box" pos="4 0.045 4.5" size="6 0.025 0.025" material="frame" contype="0" conaffinity="0"/>
     <geom name="transom4" type="box" pos="4 0.045 6" size="6 0.025 0.025" material="frame" contype="0" conaffinity="0"/>
     <!-- Support frame: x along the wall, y up, z out of the wall. -->
-    <site name="support" pos="0 0 3" quat="0.707106781187 0.707106781187 0 0" size="0.02" group="5"/>
+    <site name="support" pos="0 0 3" quat="0.707106781186548 0.707106781186547 0 0" size="0.02" group="5"/>
   </worldbody>
   <keyframe>
-    <key name="home" qpos="0 -0.31 3 0.707106781187 0.707106781187 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0" ctrl="0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 1 1 1 1 1 1"/>
+    <key name="home" qpos="0 -0.31 3 0.707106781186548 0.707106781186547 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0" ctrl="0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 1 1 1 1 1 1"/>
   </keyframe>
 </mujoco>

@@ -34,7 +34,7 @@
     <inertial>
       <origin xyz="0.045 0 0" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="4.16666666667e-05" ixy="0" ixz="0" iyy="0.00015" iyz="0" izz="0.000161666666667"/>
+      <inertia ixx="4.16666666666667e-05" ixy="0" ixz="0" iyy="0.00015" iyz="0" izz="0.000161666666666667"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -49,14 +49,14 @@
     <parent link="base"/>
     <child link="leg1_coxa"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.0471975512" upper="1.0471975512" effort="25" velocity="3"/>
+    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg1_femur">
     <inertial>
       <origin xyz="0.075 0 0" rpy="0 0 0"/>
       <mass value="0.25"/>
-      <inertia ixx="5.20833333333e-05" ixy="0" ixz="0" iyy="0.0004875" iyz="0" izz="0.000502083333333"/>
+      <inertia ixx="5.20833333333333e-05" ixy="0" ixz="0" iyy="0.0004875" iyz="0" izz="0.000502083333333333"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -71,14 +71,14 @@
     <parent link="leg1_coxa"/>
     <child link="leg1_femur"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="25" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg1_tibia">
     <inertial>
       <origin xyz="0 0 -0.08" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="0.000453333333333" ixy="0" ixz="0" iyy="0.000441666666667" iyz="0" izz="4.16666666667e-05"/>
+      <inertia ixx="0.000453333333333333" ixy="0" ixz="0" iyy="0.000441666666666667" iyz="0" izz="4.16666666666667e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -93,14 +93,14 @@
     <parent link="leg1_femur"/>
     <child link="leg1_tibia"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.785398163397" upper="1.3962634016" effort="25" velocity="3"/>
+    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg1_shank">
     <inertial>
       <origin xyz="0 0 -0.065" rpy="0 0 0"/>
       <mass value="0.1"/>
-      <inertia ixx="0.000145633333333" ixy="0" ixz="0" iyy="0.000143533333333" iyz="0" izz="7.5e-06"/>
+      <inertia ixx="0.000145633333333333" ixy="0" ixz="0" iyy="0.000143533333333333" iyz="0" izz="7.5e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -115,14 +115,14 @@
     <parent link="leg1_tibia"/>
     <child link="leg1_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="5" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="5" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg1_cup">
     <inertial>
-      <origin xyz="0 0 0.00822580645161" rpy="0 0 0"/>
+      <origin xyz="0 0 0.0082258064516129" rpy="0 0 0"/>
       <mass value="0.05"/>
-      <inertia ixx="1.11197916667e-05" ixy="0" ixz="0" iyy="1.11197916667e-05" iyz="0" izz="1.890625e-05"/>
+      <inertia ixx="1.11197916666667e-05" ixy="0" ixz="0" iyy="1.11197916666667e-05" iyz="0" izz="1.890625e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -153,7 +153,7 @@
     <inertial>
       <origin xyz="0.045 0 0" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="4.16666666667e-05" ixy="0" ixz="0" iyy="0.00015" iyz="0" izz="0.000161666666667"/>
+      <inertia ixx="4.16666666666667e-05" ixy="0" ixz="0" iyy="0.00015" iyz="0" izz="0.000161666666666667"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -164,18 +164,18 @@
     </visual>
   </link>
   <joint name="leg2_q1" type="revolute">
-    <origin xyz="0.09 0.155884572681 0" rpy="0 0 1.0471975512"/>
+    <origin xyz="0.09 0.155884572681199 0" rpy="0 0 1.0471975511966"/>
     <parent link="base"/>
     <child link="leg2_coxa"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.0471975512" upper="1.0471975512" effort="25" velocity="3"/>
+    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg2_femur">
     <inertial>
       <origin xyz="0.075 0 0" rpy="0 0 0"/>
       <mass value="0.25"/>
-      <inertia ixx="5.20833333333e-05" ixy="0" ixz="0" iyy="0.0004875" iyz="0" izz="0.000502083333333"/>
+      <inertia ixx="5.20833333333333e-05" ixy="0" ixz="0" iyy="0.0004875" iyz="0" izz="0.000502083333333333"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -190,14 +190,14 @@
     <parent link="leg2_coxa"/>
     <child link="leg2_femur"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="25" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg2_tibia">
     <inertial>
       <origin xyz="0 0 -0.08" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="0.000453333333333" ixy="0" ixz="0" iyy="0.000441666666667" iyz="0" izz="4.16666666667e-05"/>
+      <inertia ixx="0.000453333333333333" ixy="0" ixz="0" iyy="0.000441666666666667" iyz="0" izz="4.16666666666667e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -212,14 +212,14 @@
     <parent link="leg2_femur"/>
     <child link="leg2_tibia"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.785398163397" upper="1.3962634016" effort="25" velocity="3"/>
+    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg2_shank">
     <inertial>
       <origin xyz="0 0 -0.065" rpy="0 0 0"/>
       <mass value="0.1"/>
-      <inertia ixx="0.000145633333333" ixy="0" ixz="0" iyy="0.000143533333333" iyz="0" izz="7.5e-06"/>
+      <inertia ixx="0.000145633333333333" ixy="0" ixz="0" iyy="0.000143533333333333" iyz="0" izz="7.5e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -234,14 +234,14 @@
     <parent link="leg2_tibia"/>
     <child link="leg2_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="5" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="5" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg2_cup">
     <inertial>
-      <origin xyz="0 0 0.00822580645161" rpy="0 0 0"/>
+      <origin xyz="0 0 0.0082258064516129" rpy="0 0 0"/>
       <mass value="0.05"/>
-      <inertia ixx="1.11197916667e-05" ixy="0" ixz="0" iyy="1.11197916667e-05" iyz="0" izz="1.890625e-05"/>
+      <inertia ixx="1.11197916666667e-05" ixy="0" ixz="0" iyy="1.11197916666667e-05" iyz="0" izz="1.890625e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -272,7 +272,7 @@
     <inertial>
       <origin xyz="0.045 0 0" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="4.16666666667e-05" ixy="0" ixz="0" iyy="0.00015" iyz="0" izz="0.000161666666667"/>
+      <inertia ixx="4.16666666666667e-05" ixy="0" ixz="0" iyy="0.00015" iyz="0" izz="0.000161666666666667"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -283,18 +283,18 @@
     </visual>
   </link>
   <joint name="leg3_q1" type="revolute">
-    <origin xyz="-0.09 0.155884572681 0" rpy="0 0 2.09439510239"/>
+    <origin xyz="-0.09 0.155884572681199 0" rpy="0 0 2.0943951023932"/>
     <parent link="base"/>
     <child link="leg3_coxa"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.0471975512" upper="1.0471975512" effort="25" velocity="3"/>
+    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg3_femur">
     <inertial>
       <origin xyz="0.075 0 0" rpy="0 0 0"/>
       <mass value="0.25"/>
-      <inertia ixx="5.20833333333e-05" ixy="0" ixz="0" iyy="0.0004875" iyz="0" izz="0.000502083333333"/>
+      <inertia ixx="5.20833333333333e-05" ixy="0" ixz="0" iyy="0.0004875" iyz="0" izz="0.000502083333333333"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -309,14 +309,14 @@
     <parent link="leg3_coxa"/>
     <child link="leg3_femur"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="25" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg3_tibia">
     <inertial>
       <origin xyz="0 0 -0.08" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="0.000453333333333" ixy="0" ixz="0" iyy="0.000441666666667" iyz="0" izz="4.16666666667e-05"/>
+      <inertia ixx="0.000453333333333333" ixy="0" ixz="0" iyy="0.000441666666666667" iyz="0" izz="4.16666666666667e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -331,14 +331,14 @@
     <parent link="leg3_femur"/>
     <child link="leg3_tibia"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.785398163397" upper="1.3962634016" effort="25" velocity="3"/>
+    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg3_shank">
     <inertial>
       <origin xyz="0 0 -0.065" rpy="0 0 0"/>
       <mass value="0.1"/>
-      <inertia ixx="0.000145633333333" ixy="0" ixz="0" iyy="0.000143533333333" iyz="0" izz="7.5e-06"/>
+      <inertia ixx="0.000145633333333333" ixy="0" ixz="0" iyy="0.000143533333333333" iyz="0" izz="7.5e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -353,14 +353,14 @@
     <parent link="leg3_tibia"/>
     <child link="leg3_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="5" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="5" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg3_cup">
     <inertial>
-      <origin xyz="0 0 0.00822580645161" rpy="0 0 0"/>
+      <origin xyz="0 0 0.0082258064516129" rpy="0 0 0"/>
       <mass value="0.05"/>
-      <inertia ixx="1.11197916667e-05" ixy="0" ixz="0" iyy="1.11197916667e-05" iyz="0" izz="1.890625e-05"/>
+      <inertia ixx="1.11197916666667e-05" ixy="0" ixz="0" iyy="1.11197916666667e-05" iyz="0" izz="1.890625e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -391,7 +391,7 @@
     <inertial>
       <origin xyz="0.045 0 0" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="4.16666666667e-05" ixy="0" ixz="0" iyy="0.00015" iyz="0" izz="0.000161666666667"/>
+      <inertia ixx="4.16666666666667e-05" ixy="0" ixz="0" iyy="0.00015" iyz="0" izz="0.000161666666666667"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -402,18 +402,18 @@
     </visual>
   </link>
   <joint name="leg4_q1" type="revolute">
-    <origin xyz="-0.18 0 0" rpy="0 0 3.14159265359"/>
+    <origin xyz="-0.18 0 0" rpy="0 0 3.14159265358979"/>
     <parent link="base"/>
     <child link="leg4_coxa"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.0471975512" upper="1.0471975512" effort="25" velocity="3"/>
+    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg4_femur">
     <inertial>
       <origin xyz="0.075 0 0" rpy="0 0 0"/>
       <mass value="0.25"/>
-      <inertia ixx="5.20833333333e-05" ixy="0" ixz="0" iyy="0.0004875" iyz="0" izz="0.000502083333333"/>
+      <inertia ixx="5.20833333333333e-05" ixy="0" ixz="0" iyy="0.0004875" iyz="0" izz="0.000502083333333333"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -428,14 +428,14 @@
     <parent link="leg4_coxa"/>
     <child link="leg4_femur"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="25" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg4_tibia">
     <inertial>
       <origin xyz="0 0 -0.08" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="0.000453333333333" ixy="0" ixz="0" iyy="0.000441666666667" iyz="0" izz="4.16666666667e-05"/>
+      <inertia ixx="0.000453333333333333" ixy="0" ixz="0" iyy="0.000441666666666667" iyz="0" izz="4.16666666666667e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -450,14 +450,14 @@
     <parent link="leg4_femur"/>
     <child link="leg4_tibia"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.785398163397" upper="1.3962634016" effort="25" velocity="3"/>
+    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg4_shank">
     <inertial>
       <origin xyz="0 0 -0.065" rpy="0 0 0"/>
       <mass value="0.1"/>
-      <inertia ixx="0.000145633333333" ixy="0" ixz="0" iyy="0.000143533333333" iyz="0" izz="7.5e-06"/>
+      <inertia ixx="0.000145633333333333" ixy="0" ixz="0" iyy="0.000143533333333333" iyz="0" izz="7.5e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -472,14 +472,14 @@
     <parent link="leg4_tibia"/>
     <child link="leg4_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="5" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="5" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg4_cup">
     <inertial>
-      <origin xyz="0 0 0.00822580645161" rpy="0 0 0"/>
+      <origin xyz="0 0 0.0082258064516129" rpy="0 0 0"/>
       <mass value="0.05"/>
-      <inertia ixx="1.11197916667e-05" ixy="0" ixz="0" iyy="1.11197916667e-05" iyz="0" izz="1.890625e-05"/>
+      <inertia ixx="1.11197916666667e-05" ixy="0" ixz="0" iyy="1.11197916666667e-05" iyz="0" izz="1.890625e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -510,7 +510,7 @@
     <inertial>
       <origin xyz="0.045 0 0" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="4.16666666667e-05" ixy="0" ixz="0" iyy="0.00015" iyz="0" izz="0.000161666666667"/>
+      <inertia ixx="4.16666666666667e-05" ixy="0" ixz="0" iyy="0.00015" iyz="0" izz="0.000161666666666667"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -521,18 +521,18 @@
     </visual>
   </link>
   <joint name="leg5_q1" type="revolute">
-    <origin xyz="-0.09 -0.155884572681 0" rpy="0 0 4.18879020479"/>
+    <origin xyz="-0.0900000000000001 -0.155884572681199 0" rpy="0 0 4.18879020478639"/>
     <parent link="base"/>
     <child link="leg5_coxa"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.0471975512" upper="1.0471975512" effort="25" velocity="3"/>
+    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg5_femur">
     <inertial>
       <origin xyz="0.075 0 0" rpy="0 0 0"/>
       <mass value="0.25"/>
-      <inertia ixx="5.20833333333e-05" ixy="0" ixz="0" iyy="0.0004875" iyz="0" izz="0.000502083333333"/>
+      <inertia ixx="5.20833333333333e-05" ixy="0" ixz="0" iyy="0.0004875" iyz="0" izz="0.000502083333333333"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -547,14 +547,14 @@
     <parent link="leg5_coxa"/>
     <child link="leg5_femur"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="25" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg5_tibia">
     <inertial>
       <origin xyz="0 0 -0.08" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="0.000453333333333" ixy="0" ixz="0" iyy="0.000441666666667" iyz="0" izz="4.16666666667e-05"/>
+      <inertia ixx="0.000453333333333333" ixy="0" ixz="0" iyy="0.000441666666666667" iyz="0" izz="4.16666666666667e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -569,14 +569,14 @@
     <parent link="leg5_femur"/>
     <child link="leg5_tibia"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.785398163397" upper="1.3962634016" effort="25" velocity="3"/>
+    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg5_shank">
     <inertial>
       <origin xyz="0 0 -0.065" rpy="0 0 0"/>
       <mass value="0.1"/>
-      <inertia ixx="0.000145633333333" ixy="0" ixz="0" iyy="0.000143533333333" iyz="0" izz="7.5e-06"/>
+      <inertia ixx="0.000145633333333333" ixy="0" ixz="0" iyy="0.000143533333333333" iyz="0" izz="7.5e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -591,14 +591,14 @@
     <parent link="leg5_tibia"/>
     <child link="leg5_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="5" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="5" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg5_cup">
     <inertial>
-      <origin xyz="0 0 0.00822580645161" rpy="0 0 0"/>
+      <origin xyz="0 0 0.0082258064516129" rpy="0 0 0"/>
       <mass value="0.05"/>
-      <inertia ixx="1.11197916667e-05" ixy="0" ixz="0" iyy="1.11197916667e-05" iyz="0" izz="1.890625e-05"/>
+      <inertia ixx="1.11197916666667e-05" ixy="0" ixz="0" iyy="1.11197916666667e-05" iyz="0" izz="1.890625e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -629,7 +629,7 @@
     <inertial>
       <origin xyz="0.045 0 0" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="4.16666666667e-05" ixy="0" ixz="0" iyy="0.00015" iyz="0" izz="0.000161666666667"/>
+      <inertia ixx="4.16666666666667e-05" ixy="0" ixz="0" iyy="0.00015" iyz="0" izz="0.000161666666666667"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -640,18 +640,18 @@
     </visual>
   </link>
   <joint name="leg6_q1" type="revolute">
-    <origin xyz="0.09 -0.155884572681 0" rpy="0 0 5.23598775598"/>
+    <origin xyz="0.09 -0.155884572681199 0" rpy="0 0 5.23598775598299"/>
     <parent link="base"/>
     <child link="leg6_coxa"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.0471975512" upper="1.0471975512" effort="25" velocity="3"/>
+    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg6_femur">
     <inertial>
       <origin xyz="0.075 0 0" rpy="0 0 0"/>
       <mass value="0.25"/>
-      <inertia ixx="5.20833333333e-05" ixy="0" ixz="0" iyy="0.0004875" iyz="0" izz="0.000502083333333"/>
+      <inertia ixx="5.20833333333333e-05" ixy="0" ixz="0" iyy="0.0004875" iyz="0" izz="0.000502083333333333"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -666,14 +666,14 @@
     <parent link="leg6_coxa"/>
     <child link="leg6_femur"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="25" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg6_tibia">
     <inertial>
       <origin xyz="0 0 -0.08" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="0.000453333333333" ixy="0" ixz="0" iyy="0.000441666666667" iyz="0" izz="4.16666666667e-05"/>
+      <inertia ixx="0.000453333333333333" ixy="0" ixz="0" iyy="0.000441666666666667" iyz="0" izz="4.16666666666667e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -688,14 +688,14 @@
     <parent link="leg6_femur"/>
     <child link="leg6_tibia"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.785398163397" upper="1.3962634016" effort="25" velocity="3"/>
+    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg6_shank">
     <inertial>
       <origin xyz="0 0 -0.065" rpy="0 0 0"/>
       <mass value="0.1"/>
-      <inertia ixx="0.000145633333333" ixy="0" ixz="0" iyy="0.000143533333333" iyz="0" izz="7.5e-06"/>
+      <inertia ixx="0.000145633333333333" ixy="0" ixz="0" iyy="0.000143533333333333" iyz="0" izz="7.5e-06"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -710,14 +710,14 @@
     <parent link="leg6_tibia"/>
     <child link="leg6_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.57079632679" upper="1.57079632679" effort="5" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="5" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg6_cup">
     <inertial>
-      <origin xyz="0 0 0.00822580645161" rpy="0 0 0"/>
+      <origin xyz="0 0 0.0082258064516129" rpy="0 0 0"/>
       <mass value="0.05"/>
-      <inertia ixx="1.11197916667e-05" ixy="0" ixz="0" iyy="1.11197916667e-05" iyz="0" izz="1.890625e-05"/>
+      <inertia ixx="1.11197916666667e-05" ixy="0" ixz="0" iyy="1.11197916666667e-05" iyz="0" izz="1.890625e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>

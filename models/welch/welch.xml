@@ -4,7 +4,7 @@
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10" noslip_iterations="5"/>
   <visual>
     <global offwidth="1280" offheight="720"/>
-    <quality shadowsize="2048"/>
+    <quality shadowsize="1024"/>
     <map znear="0.01"/>
   </visual>
   <default>
@@ -12,20 +12,20 @@
       <joint damping="0.5" armature="0.01" frictionloss="0.05"/>
       <site group="4" rgba="0.9 0.2 0.2 1"/>
       <default class="coxa">
-        <joint axis="0 0 1" range="-1.0471975512 1.0471975512"/>
-        <position kp="200" kv="4" ctrlrange="-1.0471975512 1.0471975512" forcerange="-25 25"/>
+        <joint axis="0 0 1" range="-1.0471975511966 1.0471975511966"/>
+        <position kp="200" kv="4" ctrlrange="-1.0471975511966 1.0471975511966" forcerange="-25 25"/>
       </default>
       <default class="femur">
-        <joint axis="0 -1 0" range="-1.57079632679 1.57079632679"/>
-        <position kp="200" kv="4" ctrlrange="-1.57079632679 1.57079632679" forcerange="-25 25"/>
+        <joint axis="0 -1 0" range="-1.5707963267949 1.5707963267949"/>
+        <position kp="200" kv="4" ctrlrange="-1.5707963267949 1.5707963267949" forcerange="-25 25"/>
       </default>
       <default class="tibia">
-        <joint axis="0 -1 0" range="-0.785398163397 1.3962634016"/>
-        <position kp="200" kv="4" ctrlrange="-0.785398163397 1.3962634016" forcerange="-25 25"/>
+        <joint axis="0 -1 0" range="-0.785398163397448 1.39626340159546"/>
+        <position kp="200" kv="4" ctrlrange="-0.785398163397448 1.39626340159546" forcerange="-25 25"/>
       </default>
       <default class="ankle">
-        <joint axis="0 -1 0" range="-1.57079632679 1.57079632679"/>
-        <position kp="20" kv="4" ctrlrange="-1.57079632679 1.57079632679" forcerange="-5 5"/>
+        <joint axis="0 -1 0" range="-1.5707963267949 1.5707963267949"/>
+        <position kp="20" kv="4" ctrlrange="-1.5707963267949 1.5707963267949" forcerange="-5 5"/>
       </default>
       <default class="visual">
         <geom type="mesh" group="2" contype="0" conaffinity="0" density="0"/>
@@ -44,7 +44,6 @@
   <asset>
     <material name="shell" rgba="0.15 0.17 0.2 1" specular="0.3"/>
     <material name="link" rgba="0.72 0.74 0.78 1" specular="0.5"/>
-    <material name="servo" rgba="0.1 0.1 0.1 1"/>
     <material name="cup" rgba="0.95 0.45 0.1 1"/>
     <mesh name="base" file="base.obj"/>
     <mesh name="coxa" file="coxa.obj"/>
@@ -58,27 +57,27 @@
       <freejoint name="root"/>
       <inertial pos="0 0 0" mass="3" diaginertia="0.0252 0.0252 0.0486"/>
       <geom name="base_visual" class="visual" mesh="base" material="shell"/>
-      <camera name="track" mode="trackcom" pos="0 -1.5 0.7" xyaxes="1 0 0 0 0.422618261741 0.906307787037" fovy="50"/>
+      <camera name="track" mode="trackcom" pos="0 -1.5 0.7" xyaxes="1 0 0 0 0.422618261740699 0.90630778703665" fovy="50"/>
       <site name="imu" size="0.01"/>
       <geom name="base_collision" class="collision" type="cylinder" size="0.18 0.03"/>
       <body name="leg1_coxa" pos="0.18 0 0">
-        <inertial pos="0.045 0 0" mass="0.2" diaginertia="4.16666666667e-05 0.00015 0.000161666666667"/>
+        <inertial pos="0.045 0 0" mass="0.2" diaginertia="4.16666666666667e-05 0.00015 0.000161666666666667"/>
         <joint name="leg1_q1" class="coxa"/>
         <geom name="leg1_coxa_visual" class="visual" mesh="coxa" material="link"/>
         <body name="leg1_femur" pos="0.09 0 0">
-          <inertial pos="0.075 0 0" mass="0.25" diaginertia="5.20833333333e-05 0.0004875 0.000502083333333"/>
+          <inertial pos="0.075 0 0" mass="0.25" diaginertia="5.20833333333333e-05 0.0004875 0.000502083333333333"/>
           <joint name="leg1_q2" class="femur"/>
           <geom name="leg1_femur_visual" class="visual" mesh="femur" material="link"/>
           <body name="leg1_tibia" pos="0.15 0 0">
-            <inertial pos="0 0 -0.08" mass="0.2" diaginertia="0.000453333333333 0.000441666666667 4.16666666667e-05"/>
+            <inertial pos="0 0 -0.08" mass="0.2" diaginertia="0.000453333333333333 0.000441666666666667 4.16666666666667e-05"/>
             <joint name="leg1_q3" class="tibia"/>
             <geom name="leg1_tibia_visual" class="visual" mesh="tibia" material="link"/>
             <body name="leg1_shank" pos="0 0 -0.16">
-              <inertial pos="0 0 -0.065" mass="0.1" diaginertia="0.000145633333333 0.000143533333333 7.5e-06"/>
+              <inertial pos="0 0 -0.065" mass="0.1" diaginertia="0.000145633333333333 0.000143533333333333 7.5e-06"/>
               <joint name="leg1_q4" class="ankle"/>
               <geom name="leg1_shank_visual" class="visual" mesh="shank" material="link"/>
               <body name="leg1_cup" pos="0 0 -0.15">
-                <inertial pos="0 0 0.00822580645161" mass="0.05" diaginertia="1.11197916667e-05 1.11197916667e-05 1.890625e-05"/>
+                <inertial pos="0 0 0.0082258064516129" mass="0.05" diaginertia="1.11197916666667e-05 1.11197916666667e-05 1.890625e-05"/>
                 <geom name="leg1_cup_visual" class="visual" mesh="cup" material="cup"/>
                 <geom name="leg1_cup_collision" class="cup" mesh="cup"/>
                 <site name="leg1_foot" size="0.04025"/>
@@ -87,24 +86,24 @@
           </body>
         </body>
       </body>
-      <body name="leg2_coxa" pos="0.09 0.155884572681 0" quat="0.866025403784 0 0 0.5">
-        <inertial pos="0.045 0 0" mass="0.2" diaginertia="4.16666666667e-05 0.00015 0.000161666666667"/>
+      <body name="leg2_coxa" pos="0.09 0.155884572681199 0" quat="0.866025403784439 0 0 0.5">
+        <inertial pos="0.045 0 0" mass="0.2" diaginertia="4.16666666666667e-05 0.00015 0.000161666666666667"/>
         <joint name="leg2_q1" class="coxa"/>
         <geom name="leg2_coxa_visual" class="visual" mesh="coxa" material="link"/>
         <body name="leg2_femur" pos="0.09 0 0">
-          <inertial pos="0.075 0 0" mass="0.25" diaginertia="5.20833333333e-05 0.0004875 0.000502083333333"/>
+          <inertial pos="0.075 0 0" mass="0.25" diaginertia="5.20833333333333e-05 0.0004875 0.000502083333333333"/>
           <joint name="leg2_q2" class="femur"/>
           <geom name="leg2_femur_visual" class="visual" mesh="femur" material="link"/>
           <body name="leg2_tibia" pos="0.15 0 0">
-            <inertial pos="0 0 -0.08" mass="0.2" diaginertia="0.000453333333333 0.000441666666667 4.16666666667e-05"/>
+            <inertial pos="0 0 -0.08" mass="0.2" diaginertia="0.000453333333333333 0.000441666666666667 4.16666666666667e-05"/>
             <joint name="leg2_q3" class="tibia"/>
             <geom name="leg2_tibia_visual" class="visual" mesh="tibia" material="link"/>
             <body name="leg2_shank" pos="0 0 -0.16">
-              <inertial pos="0 0 -0.065" mass="0.1" diaginertia="0.000145633333333 0.000143533333333 7.5e-06"/>
+              <inertial pos="0 0 -0.065" mass="0.1" diaginertia="0.000145633333333333 0.000143533333333333 7.5e-06"/>
               <joint name="leg2_q4" class="ankle"/>
               <geom name="leg2_shank_visual" class="visual" mesh="shank" material="link"/>
               <body name="leg2_cup" pos="0 0 -0.15">
-                <inertial pos="0 0 0.00822580645161" mass="0.05" diaginertia="1.11197916667e-05 1.11197916667e-05 1.890625e-05"/>
+                <inertial pos="0 0 0.0082258064516129" mass="0.05" diaginertia="1.11197916666667e-05 1.11197916666667e-05 1.890625e-05"/>
                 <geom name="leg2_cup_visual" class="visual" mesh="cup" material="cup"/>
                 <geom name="leg2_cup_collision" class="cup" mesh="cup"/>
                 <site name="leg2_foot" size="0.04025"/>
@@ -113,24 +112,24 @@
           </body>
         </body>
       </body>
-      <body name="leg3_coxa" pos="-0.09 0.155884572681 0" quat="0.5 0 0 0.866025403784">
-        <inertial pos="0.045 0 0" mass="0.2" diaginertia="4.16666666667e-05 0.00015 0.000161666666667"/>
+      <body name="leg3_coxa" pos="-0.09 0.155884572681199 0" quat="0.5 0 0 0.866025403784439">
+        <inertial pos="0.045 0 0" mass="0.2" diaginertia="4.16666666666667e-05 0.00015 0.000161666666666667"/>
         <joint name="leg3_q1" class="coxa"/>
         <geom name="leg3_coxa_visual" class="visual" mesh="coxa" material="link"/>
         <body name="leg3_femur" pos="0.09 0 0">
-          <inertial pos="0.075 0 0" mass="0.25" diaginertia="5.20833333333e-05 0.0004875 0.000502083333333"/>
+          <inertial pos="0.075 0 0" mass="0.25" diaginertia="5.20833333333333e-05 0.0004875 0.000502083333333333"/>
           <joint name="leg3_q2" class="femur"/>
           <geom name="leg3_femur_visual" class="visual" mesh="femur" material="link"/>
           <body name="leg3_tibia" pos="0.15 0 0">
-            <inertial pos="0 0 -0.08" mass="0.2" diaginertia="0.000453333333333 0.000441666666667 4.16666666667e-05"/>
+            <inertial pos="0 0 -0.08" mass="0.2" diaginertia="0.000453333333333333 0.000441666666666667 4.16666666666667e-05"/>
             <joint name="leg3_q3" class="tibia"/>
             <geom name="leg3_tibia_visual" class="visual" mesh="tibia" material="link"/>
             <body name="leg3_shank" pos="0 0 -0.16">
-              <inertial pos="0 0 -0.065" mass="0.1" diaginertia="0.000145633333333 0.000143533333333 7.5e-06"/>
+              <inertial pos="0 0 -0.065" mass="0.1" diaginertia="0.000145633333333333 0.000143533333333333 7.5e-06"/>
               <joint name="leg3_q4" class="ankle"/>
               <geom name="leg3_shank_visual" class="visual" mesh="shank" material="link"/>
               <body name="leg3_cup" pos="0 0 -0.15">
-                <inertial pos="0 0 0.00822580645161" mass="0.05" diaginertia="1.11197916667e-05 1.11197916667e-05 1.890625e-05"/>
+                <inertial pos="0 0 0.0082258064516129" mass="0.05" diaginertia="1.11197916666667e-05 1.11197916666667e-05 1.890625e-05"/>
                 <geom name="leg3_cup_visual" class="visual" mesh="cup" material="cup"/>
                 <geom name="leg3_cup_collision" class="cup" mesh="cup"/>
                 <site name="leg3_foot" size="0.04025"/>
@@ -140,23 +139,23 @@
         </body>
       </body>
       <body name="leg4_coxa" pos="-0.18 0 0" quat="0 0 0 1">
-        <inertial pos="0.045 0 0" mass="0.2" diaginertia="4.16666666667e-05 0.00015 0.000161666666667"/>
+        <inertial pos="0.045 0 0" mass="0.2" diaginertia="4.16666666666667e-05 0.00015 0.000161666666666667"/>
         <joint name="leg4_q1" class="coxa"/>
         <geom name="leg4_coxa_visual" class="visual" mesh="coxa" material="link"/>
         <body name="leg4_femur" pos="0.09 0 0">
-          <inertial pos="0.075 0 0" mass="0.25" diaginertia="5.20833333333e-05 0.0004875 0.000502083333333"/>
+          <inertial pos="0.075 0 0" mass="0.25" diaginertia="5.20833333333333e-05 0.0004875 0.000502083333333333"/>
           <joint name="leg4_q2" class="femur"/>
           <geom name="leg4_femur_visual" class="visual" mesh="femur" material="link"/>
           <body name="leg4_tibia" pos="0.15 0 0">
-            <inertial pos="0 0 -0.08" mass="0.2" diaginertia="0.000453333333333 0.000441666666667 4.16666666667e-05"/>
+            <inertial pos="0 0 -0.08" mass="0.2" diaginertia="0.000453333333333333 0.000441666666666667 4.16666666666667e-05"/>
             <joint name="leg4_q3" class="tibia"/>
             <geom name="leg4_tibia_visual" class="visual" mesh="tibia" material="link"/>
             <body name="leg4_shank" pos="0 0 -0.16">
-              <inertial pos="0 0 -0.065" mass="0.1" diaginertia="0.000145633333333 0.000143533333333 7.5e-06"/>
+              <inertial pos="0 0 -0.065" mass="0.1" diaginertia="0.000145633333333333 0.000143533333333333 7.5e-06"/>
               <joint name="leg4_q4" class="ankle"/>
               <geom name="leg4_shank_visual" class="visual" mesh="shank" material="link"/>
               <body name="leg4_cup" pos="0 0 -0.15">
-                <inertial pos="0 0 0.00822580645161" mass="0.05" diaginertia="1.11197916667e-05 1.11197916667e-05 1.890625e-05"/>
+                <inertial pos="0 0 0.0082258064516129" mass="0.05" diaginertia="1.11197916666667e-05 1.11197916666667e-05 1.890625e-05"/>
                 <geom name="leg4_cup_visual" class="visual" mesh="cup" material="cup"/>
                 <geom name="leg4_cup_collision" class="cup" mesh="cup"/>
                 <site name="leg4_foot" size="0.04025"/>
@@ -165,24 +164,24 @@
           </body>
         </body>
       </body>
-      <body name="leg5_coxa" pos="-0.09 -0.155884572681 0" quat="-0.5 0 0 0.866025403784">
-        <inertial pos="0.045 0 0" mass="0.2" diaginertia="4.16666666667e-05 0.00015 0.000161666666667"/>
+      <body name="leg5_coxa" pos="-0.0900000000000001 -0.155884572681199 0" quat="-0.5 0 0 0.866025403784439">
+        <inertial pos="0.045 0 0" mass="0.2" diaginertia="4.16666666666667e-05 0.00015 0.000161666666666667"/>
         <joint name="leg5_q1" class="coxa"/>
         <geom name="leg5_coxa_visual" class="visual" mesh="coxa" material="link"/>
         <body name="leg5_femur" pos="0.09 0 0">
-          <inertial pos="0.075 0 0" mass="0.25" diaginertia="5.20833333333e-05 0.0004875 0.000502083333333"/>
+          <inertial pos="0.075 0 0" mass="0.25" diaginertia="5.20833333333333e-05 0.0004875 0.000502083333333333"/>
           <joint name="leg5_q2" class="femur"/>
           <geom name="leg5_femur_visual" class="visual" mesh="femur" material="link"/>
           <body name="leg5_tibia" pos="0.15 0 0">
-            <inertial pos="0 0 -0.08" mass="0.2" diaginertia="0.000453333333333 0.000441666666667 4.16666666667e-05"/>
+            <inertial pos="0 0 -0.08" mass="0.2" diaginertia="0.000453333333333333 0.000441666666666667 4.16666666666667e-05"/>
             <joint name="leg5_q3" class="tibia"/>
             <geom name="leg5_tibia_visual" class="visual" mesh="tibia" material="link"/>
             <body name="leg5_shank" pos="0 0 -0.16">
-              <inertial pos="0 0 -0.065" mass="0.1" diaginertia="0.000145633333333 0.000143533333333 7.5e-06"/>
+              <inertial pos="0 0 -0.065" mass="0.1" diaginertia="0.000145633333333333 0.000143533333333333 7.5e-06"/>
               <joint name="leg5_q4" class="ankle"/>
               <geom name="leg5_shank_visual" class="visual" mesh="shank" material="link"/>
               <body name="leg5_cup" pos="0 0 -0.15">
-                <inertial pos="0 0 0.00822580645161" mass="0.05" diaginertia="1.11197916667e-05 1.11197916667e-05 1.890625e-05"/>
+                <inertial pos="0 0 0.0082258064516129" mass="0.05" diaginertia="1.11197916666667e-05 1.11197916666667e-05 1.890625e-05"/>
                 <geom name="leg5_cup_visual" class="visual" mesh="cup" material="cup"/>
                 <geom name="leg5_cup_collision" class="cup" mesh="cup"/>
                 <site name="leg5_foot" size="0.04025"/>
@@ -191,24 +190,24 @@
           </body>
         </body>
       </body>
-      <body name="leg6_coxa" pos="0.09 -0.155884572681 0" quat="-0.866025403784 0 0 0.5">
-        <inertial pos="0.045 0 0" mass="0.2" diaginertia="4.16666666667e-05 0.00015 0.000161666666667"/>
+      <body name="leg6_coxa" pos="0.09 -0.155884572681199 0" quat="-0.866025403784439 0 0 0.5">
+        <inertial pos="0.045 0 0" mass="0.2" diaginertia="4.16666666666667e-05 0.00015 0.000161666666666667"/>
         <joint name="leg6_q1" class="coxa"/>
         <geom name="leg6_coxa_visual" class="visual" mesh="coxa" material="link"/>
         <body name="leg6_femur" pos="0.09 0 0">
-          <inertial pos="0.075 0 0" mass="0.25" diaginertia="5.20833333333e-05 0.0004875 0.000502083333333"/>
+          <inertial pos="0.075 0 0" mass="0.25" diaginertia="5.20833333333333e-05 0.0004875 0.000502083333333333"/>
           <joint name="leg6_q2" class="femur"/>
           <geom name="leg6_femur_visual" class="visual" mesh="femur" material="link"/>
           <body name="leg6_tibia" pos="0.15 0 0">
-            <inertial pos="0 0 -0.08" mass="0.2" diaginertia="0.000453333333333 0.000441666666667 4.16666666667e-05"/>
+            <inertial pos="0 0 -0.08" mass="0.2" diaginertia="0.000453333333333333 0.000441666666666667 4.16666666666667e-05"/>
             <joint name="leg6_q3" class="tibia"/>
             <geom name="leg6_tibia_visual" class="visual" mesh="tibia" material="link"/>
             <body name="leg6_shank" pos="0 0 -0.16">
-              <inertial pos="0 0 -0.065" mass="0.1" diaginertia="0.000145633333333 0.000143533333333 7.5e-06"/>
+              <inertial pos="0 0 -0.065" mass="0.1" diaginertia="0.000145633333333333 0.000143533333333333 7.5e-06"/>
               <joint name="leg6_q4" class="ankle"/>
               <geom name="leg6_shank_visual" class="visual" mesh="shank" material="link"/>
               <body name="leg6_cup" pos="0 0 -0.15">
-                <inertial pos="0 0 0.00822580645161" mass="0.05" diaginertia="1.11197916667e-05 1.11197916667e-05 1.890625e-05"/>
+                <inertial pos="0 0 0.0082258064516129" mass="0.05" diaginertia="1.11197916666667e-05 1.11197916666667e-05 1.890625e-05"/>
                 <geom name="leg6_cup_visual" class="visual" mesh="cup" material="cup"/>
                 <geom name="leg6_cup_collision" class="cup" mesh="cup"/>
                 <site name="leg6_foot" size="0.04025"/>

@@ -382,3 +382,33 @@ def test_sensors_report_body_pose_velocity_and_joints(models):
         for k in range(1, 5):
             got = sensor(f"leg{j}_q{k}_pos")[0]
             assert got == pytest.approx(data.qpos[qadr[j - 1, k - 1]], abs=1e-12)
+
+
+_OFFSCREEN_ERROR: list[str] = []  # remembered so a missing backend is probed only once
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_tracking_camera_sees_the_robot(models, scene):
+    model = models[scene]
+    data = _home(model)
+    if _OFFSCREEN_ERROR:
+        pytest.skip(f"no offscreen OpenGL context (MUJOCO_GL=egl or osmesa): {_OFFSCREEN_ERROR[0]}")
+    try:
+        renderer = mujoco.Renderer(model, 48, 64)
+    except Exception as exc:  # no offscreen GL backend on this machine
+        _OFFSCREEN_ERROR.append(str(exc))
+        pytest.skip(f"no offscreen OpenGL context (MUJOCO_GL=egl or osmesa): {exc}")
+    with renderer:
+        renderer.update_scene(data, camera="track")
+        renderer.enable_segmentation_rendering()
+        seg = renderer.render()
+    # Segmentation: (object id, object type) per pixel; count pixels showing robot geoms.
+    robot_geoms = {
+        i for i in range(model.ngeom) if model.geom_bodyid[i] != 0 and model.geom_group[i] == 2
+    }
+    is_geom = seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)
+    robot = np.isin(seg[..., 0], list(robot_geoms)) & is_geom
+    assert robot.mean() > 0.02  # the robot fills a visible part of the frame
+    # ...and sits near the image centre.
+    rows, cols = np.nonzero(robot)
+    assert abs(cols.mean() - 32) < 12 and abs(rows.mean() - 24) < 14

@@ -71,7 +71,7 @@ def _robot(params: WelchParams, links: list[Link]) -> Element:
     )
     vis = root.add("visual")
     vis.add("global", ("offwidth", 1280), ("offheight", 720))
-    vis.add("quality", ("shadowsize", 2048))
+    vis.add("quality", ("shadowsize", 1024))
     vis.add("map", ("znear", 0.01))
 
     default = root.add("default")
@@ -119,7 +119,6 @@ def _robot(params: WelchParams, links: list[Link]) -> Element:
     asset = root.add("asset")
     asset.add("material", ("name", "shell"), ("rgba", "0.15 0.17 0.2 1"), ("specular", 0.3))
     asset.add("material", ("name", "link"), ("rgba", "0.72 0.74 0.78 1"), ("specular", 0.5))
-    asset.add("material", ("name", "servo"), ("rgba", "0.1 0.1 0.1 1"))
     asset.add("material", ("name", "cup"), ("rgba", "0.95 0.45 0.1 1"))
     for stem in ("base", "coxa", "femur", "tibia", "shank", "cup"):
         asset.add("mesh", ("name", stem), ("file", f"{stem}.obj"))

@@ -8,11 +8,11 @@ from xml.sax.saxutils import quoteattr
 
 
 def num(x: float) -> str:
-    """A number with up to 12 significant digits, no trailing zeros, no ``-0``."""
+    """A number with up to 15 significant digits, no trailing zeros, no ``-0``."""
     x = float(x)
     if abs(x) < 1e-14:
         return "0"
-    return f"{x:.12g}"
+    return f"{x:.15g}"
 
 
 def vec(values: Iterable[float]) -> str:
