@@ -412,3 +412,25 @@ def test_tracking_camera_sees_the_robot(models, scene):
     # ...and sits near the image centre.
     rows, cols = np.nonzero(robot)
     assert abs(cols.mean() - 32) < 12 and abs(rows.mean() - 24) < 14
+
+
+def test_plane_pose_maps_through_the_support_site(models):
+    for scene, model in models.items():
+        assert wm.nominal_height(model) == pytest.approx(HOME_HEIGHT, abs=1e-12)
+        home = model.key("home").qpos[:7]
+        np.testing.assert_allclose(wm.base_qpos_from_plane_pose(model, 0, 0, 0), home)
+        pos, rot = wm.support_frame(model)
+        q = wm.base_qpos_from_plane_pose(model, 0.3, -0.2, 0.5)
+        data = _home(model)
+        data.qpos[:7] = q
+        mujoco.mj_kinematics(model, data)
+        base = wm.base_body_id(model)
+        # Position: plane coordinates (0.3, -0.2) and 0.31 along the support normal.
+        np.testing.assert_allclose(rot.T @ (data.xpos[base] - pos), [0.3, -0.2, HOME_HEIGHT])
+        # Orientation: body x turned by theta inside the support plane, body z = normal.
+        body = data.xmat[base].reshape(3, 3)
+        np.testing.assert_allclose(rot.T @ body[:, 0], [np.cos(0.5), np.sin(0.5), 0], atol=1e-12)
+        np.testing.assert_allclose(body[:, 2], rot[:, 2], atol=1e-12)
+        # The feet then lie on the support surface.
+        feet = data.site_xpos[wm.foot_site_ids(model)]
+        np.testing.assert_allclose((feet - pos) @ rot[:, 2], 0.0, atol=1e-9, err_msg=scene)

@@ -81,3 +81,28 @@ def test_builder_cli_writes_every_file(tmp_path, capsys):
     expected = {p.relative_to(wm.MODEL_DIR).as_posix() for p in wm.build_model_files()}
     assert written == expected
     assert "wrote" in capsys.readouterr().out
+
+
+def test_urdf_uses_the_same_meshes_and_masses_as_the_mjcf():
+    import xml.etree.ElementTree as ET
+
+    import mujoco
+    import yourdfpy
+
+    urdf_path = wm.MODEL_DIR / "welch.urdf"
+    urdf = yourdfpy.URDF.load(str(urdf_path), load_meshes=True)
+    assert urdf.validate()
+    assert sorted(urdf.actuated_joint_names) == sorted(
+        f"leg{j}_q{k}" for j in range(1, 7) for k in range(1, 5)
+    )
+    assert len(urdf.scene.geometry) == 31  # every visual mesh resolved and loaded
+    urdf_meshes = {m.get("filename") for m in ET.parse(urdf_path).getroot().iter("mesh")}
+    mjcf = ET.parse(wm.MODEL_DIR / "welch.xml").getroot()
+    meshdir = mjcf.find("compiler").get("meshdir")
+    mjcf_meshes = {f"{meshdir}/{m.get('file')}" for m in mjcf.iter("mesh")}
+    assert urdf_meshes == mjcf_meshes
+    model = wm.load_scene("floor")
+    urdf_mass = sum(link.inertial.mass for link in urdf.robot.links if link.inertial)
+    mjcf_mass = model.body_subtreemass[model.body("base").id]
+    assert urdf_mass == pytest.approx(mjcf_mass, rel=1e-12)
+    assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "leg6_cup") > 0

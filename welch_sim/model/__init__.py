@@ -9,13 +9,16 @@ Public API:
 * index helpers in (leg, joint) order: :func:`joint_qpos_adr`, :func:`joint_dof_adr`,
   :func:`position_actuator_ids` (6, 4); :func:`suction_actuator_ids`,
   :func:`foot_site_ids`, :func:`cup_body_ids` (6,); :func:`base_body_id`,
-  :func:`root_qpos_adr`, :func:`support_frame`, :func:`home_key_id`, :func:`reset_to_home`.
+  :func:`root_qpos_adr`, :func:`support_frame`, :func:`home_key_id`, :func:`reset_to_home`;
+* poses: :func:`nominal_height` ``(model) -> float`` (L3 + L4) and
+  :func:`base_qpos_from_plane_pose` ``(model, x, y, theta, height=None) -> (7,)``.
 """
 
 from welch_sim.model.generate import MODEL_DIR, build_model_files, write_model_files
 from welch_sim.model.scene import (
     HOME_KEY,
     base_body_id,
+    base_qpos_from_plane_pose,
     cup_body_ids,
     foot_site_ids,
     home_key_id,
@@ -23,6 +26,7 @@ from welch_sim.model.scene import (
     joint_ids,
     joint_qpos_adr,
     load_scene,
+    nominal_height,
     position_actuator_ids,
     reset_to_home,
     root_qpos_adr,
@@ -35,6 +39,7 @@ __all__ = [
     "HOME_KEY",
     "MODEL_DIR",
     "base_body_id",
+    "base_qpos_from_plane_pose",
     "build_model_files",
     "cup_body_ids",
     "foot_site_ids",
@@ -43,6 +48,7 @@ __all__ = [
     "joint_ids",
     "joint_qpos_adr",
     "load_scene",
+    "nominal_height",
     "position_actuator_ids",
     "reset_to_home",
     "root_qpos_adr",

@@ -129,6 +129,33 @@ def support_frame(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     return pos, rot.reshape(3, 3)
 
 
+def nominal_height(model: mujoco.MjModel) -> float:
+    """Hip-plane height above the support with all joints 0, L3 + L4 [m], from the model."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = model.qpos0
+    data.qpos[joint_qpos_adr(model)] = 0.0
+    mujoco.mj_kinematics(model, data)
+    base = base_body_id(model)
+    normal = data.xmat[base].reshape(3, 3)[:, 2]
+    feet = data.site_xpos[foot_site_ids(model)]
+    return float(np.mean((data.xpos[base] - feet) @ normal))
+
+
+def base_qpos_from_plane_pose(
+    model: mujoco.MjModel, x: float, y: float, theta: float, height: float | None = None
+) -> np.ndarray:
+    """Free-joint qpos (position, quaternion w x y z), shape (7,), of the base at plane pose
+    (x [m], y [m], theta [rad]) in the scene's support frame, ``height`` [m] above it
+    (default :func:`nominal_height`)."""
+    pos, rot = support_frame(model)
+    h = nominal_height(model) if height is None else height
+    c, s = np.cos(theta), np.sin(theta)
+    body_rot = rot @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, body_rot.ravel())
+    return np.concatenate([pos + rot @ np.array([x, y, h]), quat])
+
+
 def home_key_id(model: mujoco.MjModel) -> int:
     """Id of the keyframe ``home``."""
     return int(_ids(model, mujoco.mjtObj.mjOBJ_KEY, [HOME_KEY])[0])
