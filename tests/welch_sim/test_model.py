@@ -434,3 +434,11 @@ def test_plane_pose_maps_through_the_support_site(models):
         # The feet then lie on the support surface.
         feet = data.site_xpos[wm.foot_site_ids(model)]
         np.testing.assert_allclose((feet - pos) @ rot[:, 2], 0.0, atol=1e-9, err_msg=scene)
+
+
+def test_each_scene_starts_in_its_home_pose(models):
+    """Opening a scene in the viewer (qpos0) shows the robot in the home pose."""
+    for model in models.values():
+        np.testing.assert_allclose(model.qpos0, model.key("home").qpos, atol=1e-12)
+        np.testing.assert_allclose(model.key("home").ctrl[wm.suction_actuator_ids(model)], 1.0)
+        np.testing.assert_allclose(model.key("home").ctrl[wm.position_actuator_ids(model)], 0.0)

@@ -97,11 +97,12 @@ def test_urdf_uses_the_same_meshes_and_masses_as_the_mjcf():
     )
     assert len(urdf.scene.geometry) == 31  # every visual mesh resolved and loaded
     urdf_meshes = {m.get("filename") for m in ET.parse(urdf_path).getroot().iter("mesh")}
-    mjcf = ET.parse(wm.MODEL_DIR / "welch.xml").getroot()
+    mjcf = ET.parse(wm.MODEL_DIR / "welch_common.xml").getroot()  # included by welch.xml
     meshdir = mjcf.find("compiler").get("meshdir")
     mjcf_meshes = {f"{meshdir}/{m.get('file')}" for m in mjcf.iter("mesh")}
-    assert urdf_meshes == mjcf_meshes
     model = wm.load_scene("floor")
+    assert model.nmesh == len(mjcf_meshes)
+    assert urdf_meshes == mjcf_meshes
     urdf_mass = sum(link.inertial.mass for link in urdf.robot.links if link.inertial)
     mjcf_mass = model.body_subtreemass[model.body("base").id]
     assert urdf_mass == pytest.approx(mjcf_mass, rel=1e-12)

@@ -179,3 +179,19 @@ def yaw_quat(yaw: float) -> tuple[float, float, float, float]:
 def total_mass(links: list[Link]) -> float:
     """Sum of the link masses [kg]."""
     return float(np.sum([lk.inertial.mass for lk in links]))
+
+
+def com_height(params: WelchParams) -> float:
+    """Height of the robot's centre of mass above the support surface at home [m]."""
+    g = params.geometry
+    h = g.l3 + g.l4
+    moment = 0.0
+    mass = 0.0
+    # Link frames at home: coxa/femur/base in the hip plane, tibia below joint 3 (z = 0),
+    # shank below joint 4 (z = -L3), cup at z = -(L3 + L4).
+    offsets = {"base": 0.0, "coxa": 0.0, "femur": 0.0, "tibia": 0.0, "shank": -g.l3, "cup": -h}
+    for link in build_tree(params):
+        z = h + offsets[link.role] + link.inertial.com[2]
+        moment += link.inertial.mass * z
+        mass += link.inertial.mass
+    return moment / mass

@@ -13,10 +13,16 @@ import math
 
 from controllers.geometry import N_LEGS
 from controllers.params import WelchParams
-from welch_sim.model.layout import Link, build_tree, yaw_quat
+from welch_sim.model.layout import Link, build_tree, com_height, yaw_quat
 from welch_sim.model.xmltext import Element, document, num, vec
 
 ROBOT_FILE = "welch.xml"
+#: Everything of the robot but its bodies: compiler, option, visual, defaults, assets,
+#: actuators, sensors. Included by ``welch.xml`` and ``scene_wall.xml``.
+COMMON_FILE = "welch_common.xml"
+#: The kinematic tree (body ``base`` and its legs) without a placement; the including
+#: file wraps it in a ``<frame>`` that sets the initial pose (``qpos0``).
+BODY_FILE = "welch_body.xml"
 SCENE_FILES = {"floor": "scene_floor.xml", "wall": "scene_wall.xml"}
 MESH_DIR = "assets"
 JOINT_CLASSES = ("coxa", "femur", "tibia", "ankle")  # k = 1..4
@@ -33,11 +39,12 @@ MULLION = 0.05  # [m] width of a mullion
 #: y up, z out of the wall (towards -y of the world): a rotation by +pi/2 about x.
 WALL_QUAT = (math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0)
 
-#: Tracking camera, offset from the robot's centre of mass in the world frame (fixed at
-#: compile time from the floor pose): behind (-y) and above, looking along +y, 25 deg down.
-#: On the wall the same world offset looks at the robot from the room side.
-TRACK_CAMERA_POS = (0.0, -1.5, 0.7)  # [m]
-TRACK_CAMERA_PITCH = math.radians(25.0)  # [rad] below the horizon
+#: Tracking cameras ``track`` (mode trackcom in the world body: they follow the centre of
+#: mass of the whole model, i.e. the robot, at a fixed offset in the world and a fixed
+#: orientation, looking along +y). Offsets from the centre of mass at home [m] and pitch
+#: below the horizon [rad]: on the floor behind and above, on the wall from the room side.
+TRACK_CAMERA_FLOOR = ((0.0, -1.5, 0.7), math.radians(25.0))
+TRACK_CAMERA_WALL = ((0.0, -1.5, 0.35), math.radians(13.0))
 
 FOOT_SITE_RADIUS_FACTOR = 1.15  # touch-sensor sphere radius / cup radius
 
@@ -51,15 +58,14 @@ def _quat(q: tuple[float, float, float, float]) -> str:
     return vec(q)
 
 
-def _robot(params: WelchParams, links: list[Link]) -> Element:
-    g, a, c, ct, sim = (
-        params.geometry,
+def _robot_common(params: WelchParams, links: list[Link]) -> Element:
+    a, c, ct, sim = (
         params.actuator,
         params.cup,
         params.contact,
         params.sim,
     )
-    root = Element("mujoco", [("model", "welch")])
+    root = Element("mujocoinclude")
     root.add("compiler", ("angle", "radian"), ("meshdir", MESH_DIR), ("autolimits", True))
     root.add(
         "option",
@@ -123,14 +129,17 @@ def _robot(params: WelchParams, links: list[Link]) -> Element:
     for stem in ("base", "coxa", "femur", "tibia", "shank", "cup"):
         asset.add("mesh", ("name", stem), ("file", f"{stem}.obj"))
 
-    world = root.add("worldbody")
+    _actuators_and_sensors(root, links)
+    return root
+
+
+def _robot_body(params: WelchParams, links: list[Link]) -> Element:
+    c, g = params.cup, params.geometry
+    root = Element("mujocoinclude")
     bodies: dict[str, Element] = {}
-    height = home_body_height(params)
     for link in links:
         if link.parent is None:
-            body = world.add(
-                "body", ("name", link.name), ("pos", (0.0, 0.0, height)), ("childclass", "welch")
-            )
+            body = root.add("body", ("name", link.name), ("childclass", "welch"))
             body.add("freejoint", ("name", "root"))
         else:
             body = bodies[link.parent].add(
@@ -153,15 +162,6 @@ def _robot(params: WelchParams, links: list[Link]) -> Element:
             ("material", material),
         )
         if link.role == "base":
-            pitch = TRACK_CAMERA_PITCH
-            body.add(
-                "camera",
-                ("name", "track"),
-                ("mode", "trackcom"),
-                ("pos", TRACK_CAMERA_POS),
-                ("xyaxes", (1.0, 0.0, 0.0, 0.0, math.sin(pitch), math.cos(pitch))),
-                ("fovy", 50),
-            )
             body.add("site", ("name", "imu"), ("size", 0.01))
             body.add(
                 "geom",
@@ -183,6 +183,10 @@ def _robot(params: WelchParams, links: list[Link]) -> Element:
                 ("size", c.radius * FOOT_SITE_RADIUS_FACTOR),
             )
 
+    return root
+
+
+def _actuators_and_sensors(root: Element, links: list[Link]) -> None:
     act = root.add("actuator")
     for link in links:
         if link.joint is not None:
@@ -212,6 +216,42 @@ def _robot(params: WelchParams, links: list[Link]) -> Element:
             sensor.add("jointpos", ("name", f"{link.joint.name}_pos"), ("joint", link.joint.name))
     for j in range(1, N_LEGS + 1):
         sensor.add("touch", ("name", f"leg{j}_touch"), ("site", f"leg{j}_foot"))
+
+
+def _track_camera(
+    world: Element, com: tuple[float, float, float], camera: tuple[tuple, float]
+) -> None:
+    offset, pitch = camera
+    world.add(
+        "camera",
+        ("name", "track"),
+        ("mode", "trackcom"),
+        ("pos", tuple(a + b for a, b in zip(com, offset, strict=True))),
+        ("xyaxes", (1.0, 0.0, 0.0, 0.0, math.sin(pitch), math.cos(pitch))),
+        ("fovy", 50),
+        comment="Follows the robot's centre of mass at a fixed offset in the world.",
+    )
+
+
+def _placed_robot(
+    world: Element, pos: tuple[float, float, float], quat: tuple[float, ...] | None
+) -> None:
+    frame = world.add(
+        "frame",
+        ("pos", pos),
+        ("quat", quat),
+        comment="Initial pose of the robot (qpos0 = the home keyframe).",
+    )
+    frame.add("include", ("file", BODY_FILE))
+
+
+def _robot(params: WelchParams) -> Element:
+    h = home_body_height(params)
+    root = Element("mujoco", [("model", "welch")])
+    root.add("include", ("file", COMMON_FILE))
+    world = root.add("worldbody")
+    _track_camera(world, (0.0, 0.0, com_height(params)), TRACK_CAMERA_FLOOR)
+    _placed_robot(world, (0.0, 0.0, h), None)
     return root
 
 
@@ -221,8 +261,9 @@ def _scene_common(
     extent: float,
     azimuth: float,
     elevation: float,
+    include: str,
 ) -> Element:
-    root.add("include", ("file", ROBOT_FILE))
+    root.add("include", ("file", include))
     root.add("statistic", ("center", center), ("extent", extent))
     vis = root.add("visual")
     vis.add(
@@ -276,7 +317,7 @@ def _home_key(
 def _floor_scene(params: WelchParams) -> Element:
     h = home_body_height(params)
     root = Element("mujoco", [("model", "welch on the floor")])
-    _scene_common(root, (0.0, 0.0, 0.15), 1.0, 90.0, -25.0)
+    _scene_common(root, (0.0, 0.0, 0.15), 1.0, 90.0, -25.0, ROBOT_FILE)
     world = root.add("worldbody")
     world.add("light", ("pos", "0 0 3"), ("dir", "0 0 -1"), ("directional", True))
     world.add(
@@ -306,7 +347,7 @@ def wall_home_base_pos(params: WelchParams) -> tuple[float, float, float]:
 def _wall_scene(params: WelchParams) -> Element:
     root = Element("mujoco", [("model", "welch on a glass wall")])
     base = wall_home_base_pos(params)
-    asset = _scene_common(root, (base[0], base[1] / 2, base[2]), 1.2, 90.0, -10.0)
+    asset = _scene_common(root, (base[0], base[1] / 2, base[2]), 1.2, 90.0, -10.0, COMMON_FILE)
     asset.add(
         "material",
         ("name", "glass"),
@@ -316,6 +357,8 @@ def _wall_scene(params: WelchParams) -> Element:
     )
     asset.add("material", ("name", "frame"), ("rgba", "0.6 0.62 0.65 1"), ("specular", 0.4))
     world = root.add("worldbody")
+    _track_camera(world, (0.0, -com_height(params), WALL_ORIGIN_HEIGHT), TRACK_CAMERA_WALL)
+    _placed_robot(world, base, WALL_QUAT)
     world.add("light", ("pos", "0 -4 6"), ("dir", "0 0.6 -0.8"), ("directional", True))
     world.add(
         "geom",
@@ -388,7 +431,9 @@ def mjcf_texts(params: WelchParams) -> dict[str, str]:
     """The MJCF files by name (relative to ``models/welch``)."""
     links = build_tree(params)
     return {
-        ROBOT_FILE: document(_robot(params, links), HEADER),
+        ROBOT_FILE: document(_robot(params), HEADER),
+        COMMON_FILE: document(_robot_common(params, links), HEADER),
+        BODY_FILE: document(_robot_body(params, links), HEADER),
         SCENE_FILES["floor"]: document(_floor_scene(params), HEADER),
         SCENE_FILES["wall"]: document(_wall_scene(params), HEADER),
     }

@@ -7,27 +7,11 @@ import math
 from controllers.geometry import RobotGeometry
 from controllers.params import WelchParams
 from welch_sim.model import mjcf
-from welch_sim.model.layout import build_tree, total_mass
+from welch_sim.model.layout import build_tree, com_height, total_mass
 from welch_sim.model.meshes import CUP_SECTIONS
 from welch_sim.model.urdf import URDF_VELOCITY_LIMIT
 
 GRAVITY = 9.81  # [m/s^2]
-
-
-def com_height(params: WelchParams) -> float:
-    """Height of the robot's centre of mass above the support surface at home [m]."""
-    h = mjcf.home_body_height(params)
-    g = params.geometry
-    moment = 0.0
-    mass = 0.0
-    # Link frames at home: coxa/femur/base in the hip plane, tibia below joint 3 (z = 0),
-    # shank below joint 4 (z = -L3), cup at z = -(L3 + L4).
-    offsets = {"base": 0.0, "coxa": 0.0, "femur": 0.0, "tibia": 0.0, "shank": -g.l3, "cup": -h}
-    for link in build_tree(params):
-        z = h + offsets[link.role] + link.inertial.com[2]
-        moment += link.inertial.mass * z
-        mass += link.inertial.mass
-    return moment / mass
 
 
 def wall_hold_numbers(params: WelchParams) -> dict[str, float]:
@@ -96,16 +80,23 @@ def readme_text(params: WelchParams) -> str:
         "| file | what |",
         "|---|---|",
         "| `welch.xml` | the robot (MJCF): free body `base`, 24 hinge joints, 24 position "
-        "servos, 6 adhesion actuators, sensors, tracking camera `track` |",
-        "| `scene_floor.xml` | the robot on a floor (`home` keyframe, `support` site = world) |",
-        "| `scene_wall.xml` | the robot on a vertical glass wall, gravity along the wall |",
+        "servos, 6 adhesion actuators, sensors, tracking camera `track`; it includes the "
+        "two files below |",
+        "| `welch_common.xml` | compiler, options, defaults, assets, actuators, sensors |",
+        "| `welch_body.xml` | the kinematic tree, placed by the `<frame>` that includes it |",
+        "| `scene_floor.xml` | includes `welch.xml`: the robot on a floor (`support` site = "
+        "world) |",
+        "| `scene_wall.xml` | includes `welch_common.xml` and `welch_body.xml`: the robot on "
+        "a vertical glass wall, gravity along the wall |",
         "| `welch.urdf` | same kinematics, inertias and meshes for ROS / rviz / yourdfpy |",
         "| `assets/*.obj` | meshes generated with trimesh, each in its body's frame |",
         "| `welch.png` | offscreen rendering of `scene_floor.xml` at home "
         "(`python -m welch_sim.model.picture`) |",
         "",
         "Open a scene in MuJoCo's viewer: `python -m mujoco.viewer --mjcf "
-        "models/welch/scene_wall.xml`, then load the `home` keyframe.",
+        "models/welch/scene_wall.xml`: each scene places the robot in its home pose (its "
+        "`qpos0` equals the `home` keyframe, which also switches the suction on: load it "
+        "from the viewer's Key slider to start with the cups gripping).",
         "",
         "## Frames and names",
         "",
