@@ -1,0 +1,728 @@
+"""Constrained predictive tracking of the stride (Sec. 3.2, Eq. 12-15): OSQP inside SQP.
+
+Problem solved at every control step k. Decision variable: the increments
+``x = Delta upsilon~ = [Delta upsilon_k; ...; Delta upsilon_{k+N_c-1}]`` (3 N_c values).
+
+    min  J = xi~^T Q~ xi~ + x^T R~ x                      (Eq. 14, Q~ = I (x) Q, R~ = I (x) R)
+    s.t. xi~ = G~ xi_k + h~ upsilon_{k-1} + H~ x           (Eq. 13, :mod:`controllers.condensed`)
+         upsilon_min <= I~ x + 1~ upsilon_{k-1} <= upsilon_max
+         delta_min   <= x                      <= delta_max
+         lower <= g(u_n) <= upper,  u_n = u_r + upsilon_{k-1} + sum_{i<=n} Delta upsilon_i
+                                                            (Eq. 15, g = the 12 limb functions)
+
+As a QP in x: ``J = 1/2 x^T P x + q^T x + const`` with ``P = 2 (H~^T Q~ H~ + R~)`` and
+``q = 2 H~^T Q~ (G~ xi_k + h~ upsilon_{k-1})``. The applied stride is
+``u = u_r + upsilon_{k-1} + Delta upsilon*_k``.
+
+Decisions where the paper is silent (defaults of :class:`MpcConfig`):
+
+* Limb constraints on every move of the control horizon (n = 1..N_c), not only on the
+  first one (``limb_all_moves=True``). The second move is held for the rest of the
+  prediction horizon, so constraining it keeps the prediction physically meaningful;
+  it costs nothing extra (one vectorised evaluation of the 12 functions for all moves).
+* Bounds on the stride correction ``upsilon = u - u_r``: +-(0.20 m, pi/2 rad, pi/6 rad).
+  0.20 m is the size of the reference stride itself (S_l never has to go negative), a
+  direction correction beyond 90 degrees would walk away from the reference, and pi/6
+  per stride is more turn than the yaw limits of joint 1 allow at any stride length
+  (so the limb constraints, not this bound, decide the turning rate).
+* Bounds on the increment per control step (t_s = 0.01 s): +-(0.02 m, 0.10 rad, 0.05 rad).
+  A cap on how far the commanded stride may jump between two ticks: at Gamma_B = 1/2 a
+  0.02 m change of S_l moves the body target by 1 cm. R = 500 I keeps ordinary
+  increments far below the cap; it binds only in the first ticks of a large error.
+* SQP: linearise the limb functions at x^0 = the previous solution shifted by one move
+  (zero after :meth:`StrideMpc.reset` or a fallback), solve the QP, re-linearise at the
+  new iterate, and so on. Stop when the step ``||x^{j+1} - x^j||_inf <= sqp_tol`` from
+  an iterate x^j that satisfies the nonlinear limb constraints (then x^{j+1} is returned
+  if it passes the nonlinear check too, else x^j), or after ``sqp_max_iter`` QPs. P and
+  q depend on the step only, so between SQP iterations only l, u and the limb rows of
+  A change. The convergence is linear with a small rate (the QP Hessian ignores the
+  curvature of the limb functions): typically the second QP's step is ~1/30 of the
+  first, so two QPs per step are the rule.
+* Every OSQP solution is refined by one equality-constrained solve on the active set
+  OSQP reports (the idea of OSQP's own "polishing", which stays off because it prints
+  to stdout when no constraint is active). The refined point is used only if it is the
+  exact QP optimum: every row within 1e-9 and multipliers of the right sign. The QP of
+  a later SQP iteration is first tried by the same solve on the previous QP's active
+  set (exact whenever that set is still optimal, by the same check); OSQP is called
+  when the check fails.
+* After the loop the applied stride is checked against the nonlinear limb constraints
+  within ``feas_tol`` (1e-6). If it fails, the increment is shrunk along the segment
+  from the last safe stride (the latest SQP linearisation point whose applied stride is
+  feasible, else the fallback stride below) towards it, and the largest feasible
+  fraction found by a vectorised bisection (resolution 16^-4) is applied; status stays
+  ``"solved"`` (``line_search_alpha < 1`` says so) unless that fraction is 0
+  (``"fallback_line_search"``).
+
+Fallback policy (never raises, never returns NaN). Triggered by: non-finite inputs
+(``"fallback_nonfinite"``), an OSQP status other than solved / solved_inaccurate
+(``"fallback_infeasible"`` for primal or dual infeasibility, ``"fallback_max_iter"``,
+``"fallback_time_limit"``, ``"fallback_non_convex"``, ``"fallback_osqp_<status>"``), a
+non-finite QP solution or linearisation (``"fallback_nonfinite"``), or any exception
+inside the step (``"fallback_exception"``). The stride returned is the first of
+
+1. ``u_r + upsilon_{k-1}`` (Delta upsilon = 0) if it satisfies the nonlinear limb
+   constraints;
+2. if ``u_r`` is feasible: the feasible point closest to ``u_r + upsilon_{k-1}`` found by
+   bisection on the segment from ``u_r`` (upsilon shrunk towards 0);
+3. otherwise the same bisection on the segment from the zero stride (all feet at their
+   nominal positions, which the constructor checks to be feasible) towards ``u_r``.
+
+The fallback honours the limb constraints (safety) but not the bounds on upsilon and
+Delta upsilon. Non-finite ``u_r`` / ``upsilon_{k-1}`` are treated as absent: the
+reported upsilon (delta) is then 0 where it cannot be computed. With the limb
+constraints disabled the fallback is ``u_r + upsilon_{k-1}`` (else ``u_r``, else 0).
+
+``MpcResult.active`` flags the limb constraints within ``active_tol`` of a bound at the
+returned stride.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from controllers.condensed import CondensedPrediction, condense, discretise
+from controllers.exceptions import SolverError
+from controllers.geometry import RobotGeometry
+from controllers.limb import LimbBounds, limb_constraints
+from controllers.stride import error_model
+
+_NU = 3  # inputs (S_l, Psi, S_z)
+_NG = 12  # limb constraints per move
+_SOLVED = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
+_FAIL_STATUS = {
+    int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE): "fallback_infeasible",
+    int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE): "fallback_infeasible",
+    int(osqp.SolverStatus.OSQP_DUAL_INFEASIBLE): "fallback_infeasible",
+    int(osqp.SolverStatus.OSQP_DUAL_INFEASIBLE_INACCURATE): "fallback_infeasible",
+    int(osqp.SolverStatus.OSQP_MAX_ITER_REACHED): "fallback_max_iter",
+    int(osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED): "fallback_time_limit",
+    int(osqp.SolverStatus.OSQP_NON_CVX): "fallback_non_convex",
+}
+_REFINE_TOL = 1e-9  # [m | rad] row tolerance for accepting the active-set refinement
+_BISECTION_POINTS = 16  # points per bisection round
+_BISECTION_ROUNDS = 4  # resolution 16^-4 of the segment
+
+
+def _fail(field: str, value, rule: str) -> SolverError:
+    return SolverError(f"controllers/mpc.py MpcConfig.{field} = {value!r}: {rule}")
+
+
+@dataclasses.dataclass(frozen=True)
+class MpcConfig:
+    """Configuration of :class:`StrideMpc` (defaults: the paper's Sec. 5 values)."""
+
+    ts: float = 0.01  # [s] sampling time t_s
+    n_p: int = 30  # [-] prediction horizon N_p
+    n_c: int = 2  # [-] control horizon N_c
+    q_weight: tuple[float, float, float] = (10.0, 10.0, 10.0)  # diag Q [1/m^2, 1/m^2, 1/rad^2]
+    r_weight: tuple[float, float, float] = (500.0, 500.0, 500.0)  # diag R [1/m^2, 1/rad^2 ..]
+    upsilon_min: tuple[float, float, float] = (-0.20, -math.pi / 2, -math.pi / 6)  # [m,rad,rad]
+    upsilon_max: tuple[float, float, float] = (0.20, math.pi / 2, math.pi / 6)  # [m, rad, rad]
+    delta_min: tuple[float, float, float] = (-0.02, -0.10, -0.05)  # [m, rad, rad] per step
+    delta_max: tuple[float, float, float] = (0.02, 0.10, 0.05)  # [m, rad, rad] per step
+    limb_constraints: bool = True  # enforce Eq. 10-11
+    limb_all_moves: bool = True  # on every move of the control horizon (else first only)
+    stretch_margin: float = 0.0  # [m] keep L_s <= S_hor,max - margin
+    yaw_margin: float = 0.0  # [rad] keep q1 a margin inside its range
+    feas_tol: float = 1e-6  # [m | rad] final check of the nonlinear limb constraints
+    active_tol: float = 1e-5  # [m | rad] distance to a bound reported as active
+    sqp_max_iter: int = 5  # [-] QPs per step at most
+    sqp_tol: float = 1e-4  # [m | rad] stop when ||x^{j+1} - x^j||_inf <= sqp_tol
+    refine_active_set: bool = True  # exact KKT solve on OSQP's active set
+    osqp_eps_abs: float = 1e-5  # [-] OSQP absolute tolerance
+    osqp_eps_rel: float = 1e-5  # [-] OSQP relative tolerance
+    osqp_max_iter: int = 1000  # [-] ADMM iterations per QP
+    osqp_check_termination: int = 5  # [-] ADMM iterations between termination checks
+    osqp_scaling: int = 10  # [-] Ruiz equilibration iterations
+
+    def __post_init__(self):
+        def is_int(v):
+            return isinstance(v, int | np.integer) and not isinstance(v, bool)
+
+        for name in ("n_p", "n_c", "sqp_max_iter", "osqp_max_iter", "osqp_check_termination"):
+            v = getattr(self, name)
+            if not is_int(v) or v < 1:
+                raise _fail(name, v, "allowed: integer >= 1")
+        if self.n_c > self.n_p:
+            raise _fail("n_c", self.n_c, f"allowed: 1 <= n_c <= n_p = {self.n_p}")
+        if not is_int(self.osqp_scaling) or self.osqp_scaling < 0:
+            raise _fail("osqp_scaling", self.osqp_scaling, "allowed: integer >= 0")
+        positive = ("ts", "sqp_tol", "feas_tol", "active_tol", "osqp_eps_abs")
+        for name in positive:
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise _fail(name, v, "allowed: finite float > 0")
+        for name in ("osqp_eps_rel", "stretch_margin", "yaw_margin"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise _fail(name, v, "allowed: finite float >= 0")
+        for name, rule in (("q_weight", "> 0"), ("r_weight", ">= 0")):
+            v = np.asarray(getattr(self, name), dtype=float)
+            ok = v.shape == (3,) and np.all(np.isfinite(v))
+            ok = ok and (np.all(v > 0) if rule == "> 0" else np.all(v >= 0))
+            if not ok:
+                raise _fail(name, getattr(self, name), f"allowed: 3 finite values {rule}")
+        for lo_name, hi_name in (("upsilon_min", "upsilon_max"), ("delta_min", "delta_max")):
+            lo = np.asarray(getattr(self, lo_name), dtype=float)
+            hi = np.asarray(getattr(self, hi_name), dtype=float)
+            if lo.shape != (3,) or np.any(np.isnan(lo)) or np.any(lo > 0):
+                raise _fail(lo_name, getattr(self, lo_name), "allowed: 3 values in [-inf, 0]")
+            if hi.shape != (3,) or np.any(np.isnan(hi)) or np.any(hi < 0):
+                raise _fail(hi_name, getattr(self, hi_name), "allowed: 3 values in [0, inf]")
+
+
+@dataclasses.dataclass(frozen=True)
+class MpcResult:
+    """Stride of one control step and its diagnostics."""
+
+    u: np.ndarray  # (3,) applied stride u_r + upsilon* [m, rad, rad]
+    upsilon: np.ndarray  # (3,) stride correction upsilon*_k
+    delta: np.ndarray  # (3,) increment Delta upsilon*_k
+    status: str  # "solved" or "fallback_<reason>"
+    fallback: bool  # the stride comes from the fallback policy
+    sqp_iters: int  # QPs solved in this step
+    solve_ms: float  # [ms] wall time of the step
+    active: np.ndarray  # (12,) bool, limb constraints active at u ([L_s,1..6, q1,1..6])
+    converged: bool = False  # SQP stopped on the step tolerance
+    qp_iters: int = 0  # ADMM iterations summed over the SQP iterations
+    line_search_alpha: float = 1.0  # fraction of the last SQP increment applied
+    delta_horizon: np.ndarray | None = None  # (N_c, 3) all increments of the solution
+
+
+def _vec3(v) -> np.ndarray:
+    """``v`` as a float (3,) array, NaN where it cannot be read."""
+    try:
+        a = np.asarray(v, dtype=float).reshape(3)
+        return a.copy()
+    except (TypeError, ValueError):
+        return np.full(3, np.nan)
+
+
+class _LimbKernel:
+    """Lean evaluation of :func:`controllers.limb.limb_constraints` for the hot path.
+
+    Same functions (Eq. 6-11 at the semi-period, default tripod roles) with the
+    geometric constants hoisted out of the call and the Jacobian assembled from shared
+    intermediate terms, about twice as fast on the few strides of one SQP iteration.
+    :meth:`matches` compares it with :func:`limb_constraints` itself; the controller
+    uses it only when they agree, otherwise it calls :mod:`controllers.limb` directly.
+    """
+
+    def __init__(self, geom: RobotGeometry):
+        self.geom = geom
+        lam = np.asarray(geom.tripod_sign, dtype=float)
+        p0 = geom.nominal_foot_in_body
+        hip = geom.hip_in_body
+        self._hl = 0.5 * lam  # lambda / 2
+        self._p0x, self._p0y = p0[:, 0].copy(), p0[:, 1].copy()
+        self._hx, self._hy = hip[:, 0].copy(), hip[:, 1].copy()
+        self._alpha = np.asarray(geom.alpha, dtype=float)
+
+    def _terms(self, u):
+        u = np.asarray(u, dtype=float).reshape(-1, 3)
+        sl, psi, sz = u[:, 0:1], u[:, 1:2], u[:, 2:3]
+        s = self._hl * sz
+        cs, sn = np.cos(s), np.sin(s)
+        beta = psi - 0.5 * sz
+        cb, sb = np.cos(beta), np.sin(beta)
+        rx = self._p0x * cs - self._p0y * sn  # Rot(lambda S_z / 2) p0
+        ry = self._p0x * sn + self._p0y * cs
+        hs = self._hl * sl  # lambda S_l / 2
+        tx, ty = hs * cb, hs * sb
+        dx, dy = rx + tx - self._hx, ry + ty - self._hy  # foot-to-hip (Eq. 9)
+        return cb, sb, rx, ry, tx, ty, dx, dy
+
+    def values(self, u) -> np.ndarray:
+        """g(u) = [L_s,1..6, q1,1..6], shape (N, 12) (or (12,) for one stride)."""
+        *_, dx, dy = self._terms(u)
+        g = self._finish(dx, dy)
+        return g[0] if np.ndim(u) == 1 else g
+
+    def _finish(self, dx, dy):
+        q1 = np.arctan2(dy, dx) - self._alpha
+        return np.concatenate([np.hypot(dx, dy), (q1 + np.pi) % (2.0 * np.pi) - np.pi], axis=1)
+
+    def with_jacobian(self, u):
+        """``(g (N, 12), dg/du (N, 12, 3))``."""
+        cb, sb, rx, ry, tx, ty, dx, dy = self._terms(u)
+        g = self._finish(dx, dy)
+        hl = self._hl
+        ax, ay = hl * cb, hl * sb  # d p_f / d S_l
+        zx, zy = -hl * ry + 0.5 * ty, hl * rx - 0.5 * tx  # d p_f / d S_z
+        ls = g[:, :6]
+        inv, inv2 = 1.0 / ls, 1.0 / (ls * ls)
+        jac = np.empty((g.shape[0], _NG, 3))
+        jac[:, :6, 0] = (dx * ax + dy * ay) * inv
+        jac[:, :6, 1] = (dy * tx - dx * ty) * inv  # d p_f / d Psi = (-ty, tx)
+        jac[:, :6, 2] = (dx * zx + dy * zy) * inv
+        jac[:, 6:, 0] = (dx * ay - dy * ax) * inv2
+        jac[:, 6:, 1] = (dx * tx + dy * ty) * inv2
+        jac[:, 6:, 2] = (dx * zy - dy * zx) * inv2
+        return g, jac
+
+    def matches(self, n: int = 64, tol: float = 1e-12) -> bool:
+        """Agreement with :func:`limb_constraints` on ``n`` fixed pseudo-random strides."""
+        rng = np.random.default_rng(0)
+        u = rng.uniform([-0.4, -np.pi, -0.8], [0.4, np.pi, 0.8], size=(n, 3))
+        g_ref, j_ref = limb_constraints(u, self.geom)
+        g, jac = self.with_jacobian(u)
+        dq = (g[:, 6:] - g_ref[:, 6:] + np.pi) % (2.0 * np.pi) - np.pi
+        return bool(
+            np.max(np.abs(g[:, :6] - g_ref[:, :6])) <= tol
+            and np.max(np.abs(dq)) <= tol
+            and np.max(np.abs(jac - j_ref)) <= tol * 1e3
+        )
+
+
+class _LimbReference:
+    """:mod:`controllers.limb` behind the interface of :class:`_LimbKernel`."""
+
+    def __init__(self, geom: RobotGeometry):
+        self.geom = geom
+
+    def values(self, u) -> np.ndarray:
+        return limb_constraints(u, self.geom, jacobian=False)
+
+    def with_jacobian(self, u):
+        return limb_constraints(np.asarray(u, dtype=float).reshape(-1, 3), self.geom)
+
+
+class StrideMpc:
+    """The constrained MPC of Eq. 12-15 (see the module docstring for every choice)."""
+
+    def __init__(self, geom: RobotGeometry, config: MpcConfig = MpcConfig()):
+        """Build the constant parts of the QP and set OSQP up once (fixed sparsity).
+
+        Raises:
+            SolverError: the limb bounds exclude the zero stride (margins too large).
+        """
+        self.geom = geom
+        self.config = c = config
+        n_c = c.n_c
+        self._n = n = _NU * n_c
+        self._n_moves = n_c if c.limb_all_moves else 1
+        self.limb_bounds = LimbBounds.from_geometry(
+            geom, stretch_max=geom.s_hor_max - c.stretch_margin, yaw_margin=c.yaw_margin
+        )
+        kernel = _LimbKernel(geom)
+        self._limb = kernel if kernel.matches() else _LimbReference(geom)
+        g0 = limb_constraints(np.zeros(3), geom, jacobian=False)
+        if not np.all((g0 >= self.limb_bounds.lower) & (g0 <= self.limb_bounds.upper)):
+            raise SolverError(
+                "controllers/mpc.py MpcConfig.stretch_margin/yaw_margin: the zero stride "
+                f"violates the limb bounds; allowed stretch_margin < "
+                f"{geom.s_hor_max - geom.nominal_stretch:.4f} m, yaw_margin < "
+                f"{geom.joint_upper[0]:.4f} rad"
+            )
+        self._lo_limb = np.tile(self.limb_bounds.lower, self._n_moves)
+        self._hi_limb = np.tile(self.limb_bounds.upper, self._n_moves)
+        self._q_diag = np.tile(np.asarray(c.q_weight, dtype=float), c.n_p)
+        self._r2 = 2.0 * np.tile(np.asarray(c.r_weight, dtype=float), n_c)
+        self._diag = np.diag_indices(n)
+        self._ups_min = np.tile(np.asarray(c.upsilon_min, dtype=float), n_c)
+        self._ups_max = np.tile(np.asarray(c.upsilon_max, dtype=float), n_c)
+        self._del_min = np.tile(np.asarray(c.delta_min, dtype=float), n_c)
+        self._del_max = np.tile(np.asarray(c.delta_max, dtype=float), n_c)
+        # mask[n, m] = 1 where move n depends on increment m (m <= n): I~ row blocks.
+        self._move_mask = np.tril(np.ones((self._n_moves, n_c)))
+        # Rows: [upsilon bounds (n); delta bounds (n); limb (12 n_moves)].
+        self._r_ups = slice(0, n)
+        self._r_del = slice(n, 2 * n)
+        self._r_limb = slice(2 * n, 2 * n + _NG * self._n_moves)
+        m = 2 * n + _NG * self._n_moves
+        self._m = m
+        self._A = np.zeros((m, n), order="F")
+        self._A[self._r_ups] = np.kron(np.tril(np.ones((n_c, n_c))), np.eye(_NU))
+        self._A[self._r_del] = np.eye(n)
+        self._l = np.full(m, -np.inf)
+        self._u = np.full(m, np.inf)
+        self._l[self._r_ups], self._u[self._r_ups] = self._ups_min, self._ups_max
+        self._l[self._r_del], self._u[self._r_del] = self._del_min, self._del_max
+        # Upper triangle of P in CSC (column-major) order.
+        self._p_cols, self._p_rows = np.tril_indices(n)
+
+        # Representative data for the setup (scaling is computed from it once).
+        u_rep = np.array([0.2, 0.0, 0.0])
+        a_rep, b_rep = error_model(np.zeros(3), u_rep, 0.5, 1.0)
+        p_rep, _, _ = self._cost_terms(
+            condense(*discretise(a_rep, b_rep, c.ts), c.n_p, c.n_c), np.zeros(3), np.zeros(3)
+        )
+        if c.limb_constraints:
+            _, j_rep = self._limb.with_jacobian(np.tile(u_rep, (self._n_moves, 1)))
+            self._A[self._r_limb] = self._limb_rows(j_rep)
+        p_csc = sp.csc_matrix(
+            (
+                p_rep[self._p_rows, self._p_cols],
+                self._p_rows,
+                np.r_[0, np.cumsum(np.arange(1, n + 1))],
+            ),
+            shape=(n, n),
+        )
+        a_csc = sp.csc_matrix(
+            (self._A.ravel(order="F"), np.tile(np.arange(m), n), np.arange(0, m * n + 1, m)),
+            shape=(m, n),
+        )
+        self._p_inv = None  # P^-1 of the current step (Schur-complement KKT solves)
+        self._x_unc = np.zeros(n)  # unconstrained minimiser -P^-1 q of the current step
+        self._dual_tol = 0.0
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            P=p_csc,
+            q=np.zeros(n),
+            A=a_csc,
+            l=self._l.copy(),
+            u=self._u.copy(),
+            verbose=False,
+            polishing=False,
+            warm_starting=True,
+            eps_abs=c.osqp_eps_abs,
+            eps_rel=c.osqp_eps_rel,
+            max_iter=c.osqp_max_iter,
+            check_termination=c.osqp_check_termination,
+            scaling=c.osqp_scaling,
+            adaptive_rho_interval=25,
+        )
+        self.reset()
+
+    # ---- public ----------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the SQP warm start (the previous solution)."""
+        self._x_warm = np.zeros(self._n)
+        self._solver.warm_start(x=np.zeros(self._n), y=np.zeros(self._m))
+
+    def prediction(self, z_ref, u_ref, gamma, gamma_dot) -> CondensedPrediction:
+        """Eq. 4, 12, 13: the condensed prediction at the reference (z_ref, u_ref)."""
+        a, b = error_model(z_ref, u_ref, gamma, gamma_dot)
+        return condense(*discretise(a, b, self.config.ts), self.config.n_p, self.config.n_c)
+
+    def qp_cost(self, xi, z_ref, u_ref, gamma, gamma_dot, upsilon_prev):
+        """Eq. 14 as ``J(x) = 1/2 x^T P x + q^T x + const`` in the increments x.
+
+        Returns:
+            ``(P (3N_c, 3N_c), q (3N_c,), const)``.
+        """
+        pred = self.prediction(z_ref, u_ref, gamma, gamma_dot)
+        return self._cost_terms(pred, _vec3(xi), _vec3(upsilon_prev))
+
+    def step(self, xi, z_ref, u_ref, gamma, gamma_dot, upsilon_prev) -> MpcResult:
+        """One control step: the stride to apply now and its diagnostics.
+
+        Args:
+            xi: tracking error z - z_ref (3,) [m, m, rad], heading wrapped by the caller.
+            z_ref: reference pose at this instant (3,) (enters A and B via v, Eq. 4).
+            u_ref: reference stride (3,) [m, rad, rad].
+            gamma: Gamma_B at this instant [-].
+            gamma_dot: dGamma_B/dt [1/s].
+            upsilon_prev: upsilon_{k-1} (3,), the correction applied at the previous step.
+
+        Returns:
+            :class:`MpcResult`; never raises, never returns a non-finite stride.
+        """
+        t0 = time.perf_counter()
+        u_ref_v = _vec3(u_ref)
+        ups_prev_v = _vec3(upsilon_prev)
+        try:
+            xi_v = _vec3(xi)
+            z_ref_v = _vec3(z_ref)
+            gamma_f = float(gamma)
+            gamma_dot_f = float(gamma_dot)
+            finite = (
+                np.isfinite(xi_v).all()
+                and np.isfinite(z_ref_v).all()
+                and np.isfinite(u_ref_v).all()
+                and np.isfinite(ups_prev_v).all()
+                and math.isfinite(gamma_f)
+                and math.isfinite(gamma_dot_f)
+            )
+            if not finite:
+                return self._fallback("fallback_nonfinite", u_ref_v, ups_prev_v, t0, 0, 0)
+            return self._solve(xi_v, z_ref_v, u_ref_v, gamma_f, gamma_dot_f, ups_prev_v, t0)
+        except Exception:  # noqa: BLE001 - the control loop must never see an exception
+            return self._fallback("fallback_exception", u_ref_v, ups_prev_v, t0, 0, 0)
+
+    # ---- internals -----------------------------------------------------------------
+    def _cost_terms(self, pred: CondensedPrediction, xi, ups_prev):
+        ht = pred.H_tilde
+        qh = ht * self._q_diag[:, None]
+        p = 2.0 * (ht.T @ qh)
+        p[self._diag] += self._r2
+        e0 = pred.g_tilde @ xi + pred.h_tilde @ ups_prev  # free response of Eq. 13
+        q = 2.0 * (qh.T @ e0)
+        const = float(e0 @ (self._q_diag * e0))
+        return p, q, const
+
+    def _limb_rows(self, jac):
+        """Rows d g(u_n) / d x for the moves n: J_n in the blocks m <= n, shape (12 N, 3 N_c)."""
+        rows = jac[:, :, None, :] * self._move_mask[:, None, :, None]
+        return rows.reshape(_NG * self._n_moves, self._n)
+
+    def _feasible(self, g) -> np.ndarray:
+        tol = self.config.feas_tol
+        lo, hi = self.limb_bounds.lower, self.limb_bounds.upper
+        return np.all((g >= lo - tol) & (g <= hi + tol), axis=-1)
+
+    def _active(self, u) -> np.ndarray:
+        if not self.config.limb_constraints:
+            return np.zeros(_NG, dtype=bool)
+        return self._active_from(self._limb.values(u))
+
+    def _active_from(self, g) -> np.ndarray:
+        if g is None:
+            return np.zeros(_NG, dtype=bool)
+        tol = self.config.active_tol
+        return (g >= self.limb_bounds.upper - tol) | (g <= self.limb_bounds.lower + tol)
+
+    def _solve(self, xi, z_ref, u_ref, gamma, gamma_dot, ups_prev, t0) -> MpcResult:
+        c = self.config
+        pred = self.prediction(z_ref, u_ref, gamma, gamma_dot)
+        p, q, _ = self._cost_terms(pred, xi, ups_prev)
+        if not (np.isfinite(p).all() and np.isfinite(q).all()):
+            return self._fallback("fallback_nonfinite", u_ref, ups_prev, t0, 0, 0)
+        ups_tiled = np.tile(ups_prev, c.n_c)
+        self._l[self._r_ups] = self._ups_min - ups_tiled
+        self._u[self._r_ups] = self._ups_max - ups_tiled
+        base = u_ref + ups_prev
+        limb_on = c.limb_constraints
+        px = p[self._p_rows, self._p_cols]
+        try:
+            self._p_inv = np.linalg.inv(p)
+            self._x_unc = -(self._p_inv @ q)
+        except np.linalg.LinAlgError:
+            self._p_inv = None
+        self._dual_tol = 1e-8 * (1.0 + float(np.max(np.abs(q))))
+
+        x = self._x_warm
+        g_x = None  # limb functions of the applied move of x
+        x_ok = False  # x satisfies the nonlinear limb constraints
+        safe_x = None  # latest iterate with x_ok
+        if limb_on:
+            g = self._linearise(base, x)
+            if not np.isfinite(g).all():
+                return self._fallback("fallback_nonfinite", u_ref, ups_prev, t0, 0, 0)
+            g_x = g[0]
+            x_ok = bool(self._feasible(g_x))
+            safe_x = x if x_ok else None
+        work = None  # active set (lower, upper) of the last QP, when solved exactly
+        qp_iters = 0
+        converged = False
+        it = 0
+        while True:
+            # The QP of SQP iteration it + 1, linearised at x: first a KKT solve on the
+            # previous QP's active set (exact if that set is still optimal), else OSQP.
+            x_new = self._kkt(*work) if work is not None else None
+            if x_new is None:
+                if it == 0:  # the first QP of a step always goes to OSQP, with P and q
+                    self._solver.update(
+                        q=q, l=self._l, u=self._u, Px=px, Ax=self._A.ravel(order="F")
+                    )
+                else:
+                    self._solver.update(l=self._l, u=self._u, Ax=self._A.ravel(order="F"))
+                res = self._solver.solve(raise_error=False)
+                qp_iters += int(res.info.iter)
+                status = int(res.info.status_val)
+                if status not in _SOLVED:
+                    name = _FAIL_STATUS.get(status, f"fallback_osqp_{res.info.status}")
+                    return self._fallback(name, u_ref, ups_prev, t0, it + 1, qp_iters)
+                x_new = np.array(res.x, dtype=float)
+                if not np.isfinite(x_new).all():
+                    return self._fallback(
+                        "fallback_nonfinite", u_ref, ups_prev, t0, it + 1, qp_iters
+                    )
+                work = None
+                if c.refine_active_set:
+                    work = self._active_set(x_new, np.asarray(res.y, dtype=float))
+                    x_exact = self._kkt(*work)
+                    if x_exact is None:
+                        work = None
+                    else:
+                        x_new = x_exact
+            it += 1
+            if not limb_on:  # a plain QP: one iteration is exact
+                x, converged = x_new, True
+                break
+            if x_ok and float(np.max(np.abs(x_new - x))) <= c.sqp_tol:
+                # Converged. Return the newest iterate if it passes the nonlinear check,
+                # else x (which does).
+                converged = True
+                g_new = self._limb.values(base + x_new[:_NU])
+                if np.isfinite(g_new).all() and self._feasible(g_new):
+                    x, g_x = x_new, g_new
+                break
+            x = x_new
+            g = self._linearise(base, x)
+            if not np.isfinite(g).all():
+                return self._fallback("fallback_nonfinite", u_ref, ups_prev, t0, it, qp_iters)
+            g_x = g[0]
+            x_ok = bool(self._feasible(g_x))
+            if x_ok:
+                safe_x = x
+            if it >= c.sqp_max_iter:
+                break
+
+        u = base + x[:_NU]
+        alpha = 1.0
+        status = "solved"
+        fallback = False
+        if limb_on and not self._feasible(g_x):
+            anchor = base + safe_x[:_NU] if safe_x is not None else None
+            if anchor is None:
+                anchor = self._safe_stride(u_ref, ups_prev)
+            u, alpha = self._largest_feasible(anchor, u)
+            if alpha == 0.0:
+                status, fallback = "fallback_line_search", True
+            x = x.copy()
+            x[:_NU] = u - base
+            g_x = self._limb.values(u)
+        if fallback:
+            self.reset()
+        else:
+            self._x_warm = np.clip(np.r_[x[_NU:], np.zeros(_NU)], self._del_min, self._del_max)
+        return MpcResult(
+            u=u,
+            upsilon=ups_prev + x[:_NU],
+            delta=x[:_NU].copy(),
+            status=status,
+            fallback=fallback,
+            sqp_iters=it,
+            solve_ms=(time.perf_counter() - t0) * 1e3,
+            active=self._active_from(g_x),
+            converged=converged,
+            qp_iters=qp_iters,
+            line_search_alpha=alpha,
+            delta_horizon=x.reshape(c.n_c, _NU).copy(),
+        )
+
+    def _linearise(self, base, x):
+        """Limb functions at the moves of ``x``; writes their linearisation into A, l, u.
+
+        Returns ``g`` of shape (n_moves, 12).
+        """
+        moves = base + np.cumsum(x.reshape(self.config.n_c, _NU), axis=0)[: self._n_moves]
+        g, jac = self._limb.with_jacobian(moves)
+        rows = self._limb_rows(jac)
+        self._A[self._r_limb] = rows
+        offset = rows @ x - g.ravel()
+        self._l[self._r_limb] = self._lo_limb + offset
+        self._u[self._r_limb] = self._hi_limb + offset
+        if not np.isfinite(jac).all():
+            g = np.full_like(g, np.nan)
+        return g
+
+    def _active_set(self, x, y):
+        """OSQP's active set at (x, y): rows on their lower / upper bound."""
+        r = self._A @ x
+        return (r - self._l) < -y, (self._u - r) < y
+
+    def _kkt(self, low, up):
+        """Exact minimiser of the current QP with the rows ``low``/``up`` as equalities.
+
+        Schur complement on the step's ``P^-1``: ``x = x_u - P^-1 A_a^T nu`` with
+        ``(A_a P^-1 A_a^T) nu = A_a x_u - b_a``, ``x_u = -P^-1 q``. Returned only if it is
+        the QP optimum: every row within 1e-9 of its bounds and multipliers of the right
+        sign (``nu >= 0`` on upper, ``<= 0`` on lower bounds); else ``None``.
+        """
+        if self._p_inv is None:
+            return None
+        act = low | up
+        if not act.any():
+            xs = self._x_unc
+            return xs if self._verify(xs) else None
+        a, lo, hi = self._A, self._l, self._u
+        aa = a[act]
+        ap = aa @ self._p_inv
+        schur = ap @ aa.T
+        rhs = aa @ self._x_unc - np.where(low[act], lo[act], hi[act])
+        for exact in (True, False):
+            try:
+                # Dependent active rows (e.g. an upsilon row that equals the sum of two
+                # delta rows) make the Schur complement singular: least squares then.
+                nu = np.linalg.solve(schur, rhs) if exact else np.linalg.lstsq(schur, rhs)[0]
+            except np.linalg.LinAlgError:
+                continue
+            if np.any(nu[up[act]] < -self._dual_tol) or np.any(nu[low[act]] > self._dual_tol):
+                continue
+            xs = self._x_unc - ap.T @ nu
+            if self._verify(xs):
+                return xs
+        return None
+
+    def _verify(self, xs) -> bool:
+        """``xs`` satisfies every row of the current QP within 1e-9."""
+        r = self._A @ xs
+        return bool(
+            np.isfinite(r).all()
+            and np.all(r >= self._l - _REFINE_TOL)
+            and np.all(r <= self._u + _REFINE_TOL)
+        )
+
+    def _largest_feasible(self, u_from, u_to):
+        """Largest alpha in [0, 1] found with ``u_from + alpha (u_to - u_from)`` feasible.
+
+        ``u_from`` must be feasible. Vectorised bisection: each round evaluates the limb
+        functions at 16 points of the current bracket at once.
+        """
+        d = u_to - u_from
+        lo, hi = 0.0, 1.0
+        for _ in range(_BISECTION_ROUNDS):
+            alphas = np.linspace(lo, hi, _BISECTION_POINTS + 1)[1:]
+            g = self._limb.values(u_from + alphas[:, None] * d)
+            ok = self._feasible(g)
+            if ok[-1]:
+                lo = hi
+                break
+            idx = np.flatnonzero(ok)
+            if idx.size:
+                lo, hi = float(alphas[idx[-1]]), float(alphas[idx[-1] + 1])
+            else:
+                hi = float(alphas[0])
+        return u_from + lo * d, lo
+
+    def _safe_stride(self, u_ref, ups_prev) -> np.ndarray:
+        """The fallback stride of the module docstring (always finite and feasible)."""
+        ref_ok = np.isfinite(u_ref).all()
+        hold = u_ref + ups_prev
+        hold_ok = np.isfinite(hold).all()
+        if not self.config.limb_constraints:
+            return hold if hold_ok else (u_ref.copy() if ref_ok else np.zeros(_NU))
+        if hold_ok and self._feasible(self._limb.values(hold)):
+            return hold
+        if ref_ok and self._feasible(self._limb.values(u_ref)):
+            return self._largest_feasible(u_ref, hold)[0] if hold_ok else u_ref.copy()
+        if ref_ok:
+            return self._largest_feasible(np.zeros(_NU), u_ref)[0]
+        return np.zeros(_NU)
+
+    def _fallback(self, status, u_ref, ups_prev, t0, sqp_iters, qp_iters) -> MpcResult:
+        try:
+            u = self._safe_stride(u_ref, ups_prev)
+            active = self._active(u)
+        except Exception:  # noqa: BLE001 - the zero stride is feasible by construction
+            u = np.zeros(_NU)
+            active = np.zeros(_NG, dtype=bool)
+        if not np.isfinite(u).all():
+            u = np.zeros(_NU)
+        upsilon = u - u_ref if np.isfinite(u_ref).all() else np.zeros(_NU)
+        delta = upsilon - ups_prev if np.isfinite(ups_prev).all() else np.zeros(_NU)
+        self.reset()
+        horizon = np.zeros((self.config.n_c, _NU))
+        horizon[0] = delta
+        return MpcResult(
+            u=u,
+            upsilon=upsilon,
+            delta=delta,
+            status=status,
+            fallback=True,
+            sqp_iters=sqp_iters,
+            solve_ms=(time.perf_counter() - t0) * 1e3,
+            active=active,
+            converged=False,
+            qp_iters=qp_iters,
+            line_search_alpha=0.0,
+            delta_horizon=horizon,
+        )

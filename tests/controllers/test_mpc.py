@@ -1,0 +1,366 @@
+"""The constrained MPC (Eq. 12-15): optimality, constraints, fallbacks, solver reuse."""
+
+import dataclasses
+
+import numpy as np
+import osqp
+import pytest
+from scipy.optimize import minimize
+
+from controllers.exceptions import SolverError
+from controllers.geometry import RobotGeometry
+from controllers.limb import limb_constraints
+from controllers.mpc import MpcConfig, MpcResult, StrideMpc, _LimbKernel
+from controllers.stride import error_model, nominal_model, wrap_angle
+
+GEOM = RobotGeometry.from_params()
+FEAS_TOL = 1e-6
+WIDE_DELTA = dict(delta_min=(-0.1, -0.5, -0.2), delta_max=(0.1, 0.5, 0.2))
+
+
+@pytest.fixture(scope="module")
+def geom():
+    return GEOM
+
+
+def limb_values(u):
+    return limb_constraints(np.asarray(u, dtype=float), GEOM, jacobian=False)
+
+
+def assert_feasible(mpc, u):
+    g = limb_values(u)
+    assert np.all(np.isfinite(u))
+    assert np.all(g <= mpc.limb_bounds.upper + FEAS_TOL), g - mpc.limb_bounds.upper
+    assert np.all(g >= mpc.limb_bounds.lower - FEAS_TOL), g - mpc.limb_bounds.lower
+
+
+def rollout_prediction(cfg, xi, z_ref, u_ref, gamma, gamma_dot, ups_prev):
+    """Stacked prediction of Eq. 12 as ``xi0 + M x``, built by step-by-step rollouts."""
+    A, B = error_model(z_ref, u_ref, gamma, gamma_dot)
+    G, H = np.eye(3) + cfg.ts * A, cfg.ts * B
+
+    def run(x0, ups, delta):
+        out, x, u = [], np.array(x0, dtype=float), np.array(ups, dtype=float)
+        for k in range(cfg.n_p):
+            if k < cfg.n_c:
+                u = u + delta[3 * k : 3 * k + 3]
+            x = G @ x + H @ u
+            out.append(x)
+        return np.concatenate(out)
+
+    n = 3 * cfg.n_c
+    xi0 = run(xi, ups_prev, np.zeros(n))
+    M = np.stack([run(np.zeros(3), np.zeros(3), np.eye(n)[j]) for j in range(n)], axis=1)
+    return xi0, M
+
+
+def independent_cost(cfg, args):
+    """J(x) of Eq. 14 from the rollout, with its gradient."""
+    xi0, M = rollout_prediction(cfg, *args)
+    w = np.tile(cfg.q_weight, cfg.n_p)
+    r = np.tile(cfg.r_weight, cfg.n_c)
+
+    def cost(x):
+        e = xi0 + M @ x
+        return e @ (w * e) + x @ (r * x), 2 * M.T @ (w * e) + 2 * r * x
+
+    return cost, xi0, M, w, r
+
+
+# ---- acceptance 2: unconstrained optimum -------------------------------------------------
+@pytest.mark.parametrize("limb_on", [True, False])
+def test_unconstrained_solution_equals_closed_form(limb_on):
+    cfg = MpcConfig(limb_constraints=limb_on)
+    mpc = StrideMpc(GEOM, cfg)
+    args = (
+        np.array([0.012, -0.02, 0.01]),
+        np.array([0.4, 0.1, 0.3]),
+        np.array([0.12, 0.2, 0.05]),
+        0.3,
+        0.9,
+        np.array([0.004, -0.01, 0.002]),
+    )
+    _, xi0, M, w, r = independent_cost(cfg, args)
+    # min ||W^1/2 (xi0 + M x)||^2 + ||R^1/2 x||^2 as one linear least-squares problem.
+    lhs = np.vstack([np.sqrt(w)[:, None] * M, np.diag(np.sqrt(r))])
+    rhs = np.concatenate([-np.sqrt(w) * xi0, np.zeros(M.shape[1])])
+    x_star = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
+    # The test is only meaningful if no bound is near: check that independently.
+    assert np.all(np.abs(x_star) < 0.5 * np.tile(cfg.delta_max, cfg.n_c))
+    moves = args[2] + args[5] + np.cumsum(x_star.reshape(cfg.n_c, 3), axis=0)
+    assert np.all(limb_values(moves) < mpc.limb_bounds.upper - 0.01)
+
+    res = mpc.step(*args)
+    assert res.status == "solved" and not res.fallback
+    assert np.max(np.abs(res.delta_horizon.ravel() - x_star)) <= 1e-6
+    assert np.allclose(res.u, args[2] + args[5] + x_star[:3], atol=1e-6)
+    assert not res.active.any()
+
+
+def test_qp_cost_matches_independent_cost():
+    cfg = MpcConfig()
+    mpc = StrideMpc(GEOM, cfg)
+    args = (np.array([0.3, -0.1, 0.2]), np.array([1.0, 2.0, -0.4]), np.array([0.2, -0.3, 0.2]),
+            0.6, 1.2, np.array([0.01, 0.02, -0.03]))  # fmt: skip
+    cost, *_ = independent_cost(cfg, args)
+    p, q, const = mpc.qp_cost(*args)
+    for x in np.random.default_rng(0).normal(size=(5, 6)) * 0.05:
+        j, grad = cost(x)
+        assert 0.5 * x @ p @ x + q @ x + const == pytest.approx(j, rel=1e-12, abs=1e-12)
+        assert np.allclose(p @ x + q, grad, rtol=1e-10, atol=1e-10)
+
+
+# ---- acceptance 3: active stretch constraint ----------------------------------------------
+@pytest.mark.parametrize("all_moves", [False, True])
+def test_stretch_violating_optimum_is_projected_on_the_boundary(all_moves):
+    cfg = MpcConfig(limb_all_moves=all_moves, **WIDE_DELTA)
+    n_moves = cfg.n_c if all_moves else 1
+    u_ref = np.array([0.2, 0.6, 0.1])
+    args = (np.array([-0.5, -0.3, 0.0]), np.array([0.0, 0.0, 0.3]), u_ref, 0.2, 1.0, np.zeros(3))
+    mpc = StrideMpc(GEOM, cfg)
+    hi, lo = mpc.limb_bounds.upper, mpc.limb_bounds.lower
+    base = u_ref + args[5]
+
+    def moves_of(delta_horizon):
+        return base + np.cumsum(np.reshape(delta_horizon, (cfg.n_c, 3)), axis=0)[:n_moves]
+
+    free = StrideMpc(GEOM, dataclasses.replace(cfg, limb_constraints=False)).step(*args)
+    g_free = limb_values(moves_of(free.delta_horizon))
+    violated = g_free > hi + 1e-3
+    assert violated.any() and not violated[:, 6:].any()  # stretch rows only
+
+    res = mpc.step(*args)
+    assert res.status == "solved" and not res.fallback
+    assert_feasible(mpc, res.u)
+    g = limb_values(moves_of(res.delta_horizon))
+    assert np.all(g <= hi + FEAS_TOL) and np.all(g >= lo - FEAS_TOL)
+    assert np.min(np.abs(g[violated] - np.broadcast_to(hi, g.shape)[violated])) <= 1e-6
+    if not all_moves:  # the paper's formulation: the applied stride is on the boundary
+        assert np.max(np.abs(limb_values(res.u)[violated[0]] - hi[violated[0]])) <= 1e-6
+        assert np.all(res.active[violated[0]])
+
+    # Same nonlinear problem solved by SLSQP on the independently built cost.
+    cost, *_ = independent_cost(cfg, args)
+    hi_t, lo_t = np.tile(hi, n_moves), np.tile(lo, n_moves)
+    bounds = list(zip(np.tile(cfg.delta_min, 2), np.tile(cfg.delta_max, 2), strict=True))
+    sol = minimize(
+        lambda x: cost(x)[0],
+        np.zeros(6),
+        jac=lambda x: cost(x)[1],
+        method="SLSQP",
+        bounds=bounds,
+        constraints=[
+            {"type": "ineq", "fun": lambda x: hi_t - limb_values(moves_of(x)).ravel()},
+            {"type": "ineq", "fun": lambda x: limb_values(moves_of(x)).ravel() - lo_t},
+        ],
+        options={"ftol": 1e-14, "maxiter": 500},
+    )
+    assert sol.success
+    assert np.max(np.abs(res.u - (base + sol.x[:3]))) <= 1e-5
+
+
+# ---- acceptance 4: forced failures ----------------------------------------------------------
+def test_infeasible_bounds_fall_back_to_feasible_hold():
+    cfg = MpcConfig(upsilon_max=(0.05, 0.5, 0.5))
+    mpc = StrideMpc(GEOM, cfg)
+    ups_prev = np.array([0.15, 0.0, 0.0])  # 0.1 above the bound, Delta limited to 0.02
+    args = (np.zeros(3), np.zeros(3), np.array([0.05, 0.0, 0.0]), 0.5, 1.0, ups_prev)
+    res = mpc.step(*args)
+    assert res.status == "fallback_infeasible" and res.fallback
+    assert_feasible(mpc, res.u)
+    assert np.allclose(res.u, args[2] + ups_prev)  # Delta upsilon = 0 was feasible
+    assert np.allclose(res.delta, 0.0)
+
+
+def test_infeasible_bounds_with_infeasible_hold_shrink_towards_reference():
+    cfg = MpcConfig(upsilon_max=(0.01, 0.5, 0.5))
+    mpc = StrideMpc(GEOM, cfg)
+    u_ref = np.array([0.2, 0.0, 0.0])
+    ups_prev = np.array([0.1, 0.0, 0.0])  # hold = 0.3 m: beyond the stretch limit
+    assert np.any(limb_values(u_ref + ups_prev) > mpc.limb_bounds.upper)
+    res = mpc.step(np.zeros(3), np.zeros(3), u_ref, 0.5, 1.0, ups_prev)
+    assert res.status == "fallback_infeasible"
+    assert_feasible(mpc, res.u)
+    # On the segment u_ref -> hold, near the boundary (bisection resolution 16^-4).
+    s = (res.u[0] - u_ref[0]) / ups_prev[0]
+    assert 0.0 < s < 1.0 and np.allclose(res.u[1:], 0.0)
+    assert np.max(limb_values(res.u) - mpc.limb_bounds.upper) > -1e-3
+
+
+def test_max_iter_one_falls_back():
+    mpc = StrideMpc(GEOM, MpcConfig(osqp_max_iter=1))
+    args = (np.array([-0.2, 0.1, 0.05]), np.zeros(3), np.array([0.2, 0.3, 0.1]), 0.2, 1.0,
+            np.zeros(3))  # fmt: skip
+    res = mpc.step(*args)
+    assert res.status == "fallback_max_iter" and res.fallback
+    assert_feasible(mpc, res.u)
+    assert np.allclose(res.u, args[2])
+
+
+@pytest.mark.parametrize("where", ["xi", "z_ref", "gamma", "upsilon_prev", "u_ref"])
+def test_nan_input_returns_finite_feasible_stride(where):
+    mpc = StrideMpc(GEOM)
+    args = dict(xi=np.array([0.1, 0.0, 0.0]), z_ref=np.zeros(3), u_ref=np.array([0.2, 0.3, 0.1]),
+                gamma=0.5, gamma_dot=1.0, upsilon_prev=np.array([0.01, 0.0, 0.0]))  # fmt: skip
+    if where == "gamma":
+        args[where] = np.nan
+    else:
+        args[where] = args[where].copy()
+        args[where][1] = np.nan
+    res = mpc.step(**args)
+    assert res.status == "fallback_nonfinite" and res.fallback
+    assert_feasible(mpc, res.u)
+    assert np.all(np.isfinite(res.upsilon)) and np.all(np.isfinite(res.delta))
+    if where in ("xi", "z_ref", "gamma"):
+        assert np.allclose(res.u, args["u_ref"] + args["upsilon_prev"])
+
+
+def test_exception_inside_is_reported_not_raised(monkeypatch):
+    mpc = StrideMpc(GEOM)
+
+    def boom(*a, **k):
+        raise RuntimeError("solver exploded")
+
+    monkeypatch.setattr(mpc._solver, "solve", boom)
+    res = mpc.step(np.zeros(3), np.zeros(3), np.array([0.2, 0.0, 0.0]), 0.5, 1.0, np.zeros(3))
+    assert res.status == "fallback_exception" and res.fallback
+    assert_feasible(mpc, res.u)
+
+
+def test_infeasible_reference_shrinks_whole_stride():
+    """Fallback step 3: u_ref itself violates the limbs; u is shrunk towards 0."""
+    mpc = StrideMpc(GEOM)
+    u_ref = np.array([0.5, 0.0, 0.0])
+    res = mpc.step(np.array([np.nan, 0, 0]), np.zeros(3), u_ref, 0.5, 1.0, np.zeros(3))
+    assert res.status == "fallback_nonfinite"
+    assert_feasible(mpc, res.u)
+    assert 0.0 < res.u[0] < 0.5 and np.max(limb_values(res.u) - mpc.limb_bounds.upper) > -1e-3
+
+
+# ---- acceptance 5: one OSQP setup --------------------------------------------------------
+def test_osqp_set_up_once_over_100_steps(monkeypatch):
+    calls = []
+    original = osqp.OSQP.setup
+
+    def counting(self, *a, **k):
+        calls.append(1)
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(osqp.OSQP, "setup", counting)
+    mpc = StrideMpc(GEOM)
+    results = closed_loop(mpc, 100)
+    assert len(calls) == 1
+    assert all(r.status == "solved" for r in results)
+    assert sum(r.active.any() for r in results) > 0  # constraints were exercised
+
+
+# ---- closed-loop properties ---------------------------------------------------------------
+def closed_loop(mpc, n_steps, z0=(0.0, -0.6, 0.3), period=1.0):
+    """Straight reference along x at 0.2 m per period, body integrated with Eq. 3."""
+    u_ref = np.array([0.2, 0.0, 0.0])
+    z = np.array(z0, dtype=float)
+    ups = np.zeros(3)
+    per = int(round(period / mpc.config.ts))
+    out = []
+    for k in range(n_steps):
+        i, s = divmod(k, per)
+        if s == 0:
+            ups = np.zeros(3)
+        gamma, gamma_dot = s / per, 1.0 / period
+        z_ref = np.array([0.2 * (i + gamma), 0.0, 0.0])
+        xi = z - z_ref
+        xi[2] = wrap_angle(xi[2])
+        res = mpc.step(xi, z_ref, u_ref, gamma, gamma_dot, ups)
+        assert np.allclose(res.upsilon, ups + res.delta) and np.allclose(res.u, u_ref + res.upsilon)
+        ups = res.upsilon
+        z = z + mpc.config.ts * nominal_model(z, res.u, gamma, gamma_dot)
+        out.append(res)
+    return out
+
+
+def test_closed_loop_strides_always_feasible_and_finite():
+    mpc = StrideMpc(GEOM)
+    results = closed_loop(mpc, 300)
+    for r in results:
+        assert isinstance(r, MpcResult)
+        assert_feasible(mpc, r.u)
+        assert r.sqp_iters >= 1 and r.solve_ms > 0
+        assert r.active.shape == (12,) and r.active.dtype == bool
+        lo = np.asarray(mpc.config.delta_min) - 1e-9
+        assert np.all(r.delta >= lo) and np.all(r.delta <= np.asarray(mpc.config.delta_max) + 1e-9)
+    assert sum(r.active[:6].any() for r in results) > 10
+
+
+def test_limb_constraints_off_lets_stride_exceed_the_stretch_limit():
+    mpc = StrideMpc(GEOM, MpcConfig(limb_constraints=False))
+    results = closed_loop(mpc, 150)
+    assert all(r.status == "solved" and not r.active.any() for r in results)
+    hi = StrideMpc(GEOM).limb_bounds.upper
+    assert max(np.max(limb_values(r.u)[:6] - hi[:6]) for r in results) > 1e-3
+
+
+def test_reset_forgets_warm_start():
+    mpc = StrideMpc(GEOM)
+    closed_loop(mpc, 20)
+    mpc.reset()
+    fresh = StrideMpc(GEOM)
+    args = (np.array([-0.1, 0.05, 0.0]), np.zeros(3), np.array([0.2, 0.1, 0.0]), 0.3, 1.0,
+            np.zeros(3))  # fmt: skip
+    assert np.allclose(mpc.step(*args).u, fresh.step(*args).u, atol=1e-7)
+
+
+# ---- pieces -------------------------------------------------------------------------------
+def test_limb_kernel_equals_limb_module():
+    kernel = _LimbKernel(GEOM)
+    u = np.random.default_rng(11).uniform([-0.35, -3.0, -0.9], [0.35, 3.0, 0.9], size=(200, 3))
+    g_ref, j_ref = limb_constraints(u, GEOM)
+    g, jac = kernel.with_jacobian(u)
+    assert np.allclose(g[:, :6], g_ref[:, :6], atol=1e-13)
+    assert np.allclose(wrap_angle(g[:, 6:] - g_ref[:, 6:]), 0.0, atol=1e-13)
+    assert np.allclose(jac, j_ref, atol=1e-11)
+    assert np.allclose(kernel.values(u[0]), g[0], atol=0)
+
+
+def test_controller_uses_limb_module_when_kernel_disagrees(monkeypatch):
+    monkeypatch.setattr(_LimbKernel, "matches", lambda self, *a, **k: False)
+    mpc = StrideMpc(GEOM)
+    assert not isinstance(mpc._limb, _LimbKernel)
+    for r in closed_loop(mpc, 30):
+        assert r.status == "solved"
+        assert_feasible(mpc, r.u)
+
+
+def test_line_search_reaches_the_boundary():
+    mpc = StrideMpc(GEOM)
+    u_from, u_to = np.array([0.1, 0.2, 0.0]), np.array([0.4, 0.2, 0.0])
+    u, alpha = mpc._largest_feasible(u_from, u_to)
+    assert 0.0 < alpha < 1.0
+    assert_feasible(mpc, u)
+    beyond = u_from + (alpha + 16.0**-4) * (u_to - u_from)
+    assert np.any(limb_values(beyond) > mpc.limb_bounds.upper + FEAS_TOL)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("n_p", 0), ("n_c", 0), ("n_c", 31), ("ts", 0.0), ("ts", -1.0), ("q_weight", (1.0, 0.0, 1.0)),
+     ("r_weight", (-1.0, 1.0, 1.0)), ("upsilon_min", (0.1, 0.0, 0.0)), ("delta_max", (-0.1, 0, 0)),
+     ("sqp_max_iter", 0), ("sqp_tol", 0.0), ("osqp_max_iter", 0), ("stretch_margin", -0.1),
+     ("n_p", 2.5)],
+)  # fmt: skip
+def test_config_validation_names_the_field(field, value):
+    with pytest.raises(SolverError, match=field) as err:
+        MpcConfig(**{field: value})
+    assert "allowed" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_margin_excluding_zero_stride_is_rejected():
+    with pytest.raises(SolverError, match="stretch_margin"):
+        StrideMpc(GEOM, MpcConfig(stretch_margin=0.2))
+
+
+def test_zero_r_weight_is_accepted():
+    mpc = StrideMpc(GEOM, MpcConfig(r_weight=(0.0, 0.0, 0.0)))
+    res = mpc.step(np.array([0.01, 0.0, 0.0]), np.zeros(3), np.array([0.1, 0.0, 0.0]), 0.5, 1.0,
+                   np.zeros(3))  # fmt: skip
+    assert np.all(np.isfinite(res.u))
+    assert_feasible(mpc, res.u)
