@@ -15,12 +15,16 @@ block (m; 1) of G~ = G^m, block (m; n) of H~ = sum_{l=n..m} G^{m-l} H = S_{m-n+1
 n <= m (0 otherwise), with ``S_p = sum_{j=0}^{p-1} G^j``, and h~ = first block column
 of H~. Everything is built with batched numpy operations: the powers of G by
 repeated doubling (log2 N_p batched products), the partial sums by a cumulative sum
-and H~ by one fancy-indexing gather — no Python loop over the N_p x N_c blocks.
+and H~ by one fancy-indexing gather — no Python loop over the N_p x N_c blocks. When
+``N = G - I`` is nilpotent of order 2 (the error model of Eq. 4: A has only its third
+column, with A_33 = 0, so A^2 = 0 exactly), ``G^m = I + m N`` and
+``S_p H = p H + p (p - 1) / 2 N H`` in closed form, which skips the powers.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -38,7 +42,7 @@ def discretise(A, B, ts: float):
     """
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
-    return np.eye(A.shape[-1]) + ts * A, ts * B
+    return _eye(A.shape[-1]) + ts * A, ts * B
 
 
 def matrix_powers(G, n: int) -> np.ndarray:
@@ -107,14 +111,40 @@ def condense(G, H, n_p: int, n_c: int) -> CondensedPrediction:
     G = np.asarray(G, dtype=float)
     H = np.asarray(H, dtype=float)
     nx, nu = H.shape
-    pw = matrix_powers(G, n_p)  # G^0 .. G^Np
-    # cz[p] = S_p H for p = 1..Np (S_p = sum_{j<p} G^j); cz[0] = 0 for the blocks n > m.
-    cz = np.zeros((n_p + 1, nx, nu))
-    np.matmul(np.cumsum(pw[:n_p], axis=0), H, out=cz[1:])
+    steps, idx = _horizon_indices(n_p, n_c)
+    cz = np.zeros((n_p + 1, nx, nu))  # cz[p] = S_p H (p = 1..Np); cz[0] = 0 for n > m
+    N = G - _eye(nx)
+    if not (N @ N).any():  # G^m = I + m N exactly
+        sp = steps[:, None, None]
+        g_pow = _eye(nx) + sp * N
+        cz[1:] = sp * H + (0.5 * sp * (sp - 1.0)) * (N @ H)
+    else:
+        pw = matrix_powers(G, n_p)  # G^0 .. G^Np
+        g_pow = pw[1:]
+        np.matmul(np.cumsum(pw[:n_p], axis=0), H, out=cz[1:])
+    H_tilde = cz[idx].transpose(0, 2, 1, 3).reshape(n_p * nx, n_c * nu)
+    return CondensedPrediction(
+        g_tilde=g_pow.reshape(n_p * nx, nx),
+        h_tilde=cz[1:].reshape(n_p * nx, nu),
+        H_tilde=H_tilde,
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def _eye(n: int) -> np.ndarray:
+    """Read-only identity matrix (cached)."""
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
+
+
+@functools.lru_cache(maxsize=16)
+def _horizon_indices(n_p: int, n_c: int):
+    """``(p = 1..N_p as floats, idx[m-1, n-1] = max(m - n + 1, 0))`` (read-only arrays)."""
     m = np.arange(1, n_p + 1)[:, None]
     n = np.arange(1, n_c + 1)[None, :]
-    idx = np.maximum(m - n + 1, 0)  # (Np, Nc): S_{m-n+1} H, or 0 where n > m
-    H_tilde = cz[idx].transpose(0, 2, 1, 3).reshape(n_p * nx, n_c * nu)
-    g_tilde = pw[1:].reshape(n_p * nx, nx)
-    h_tilde = cz[1:].reshape(n_p * nx, nu)
-    return CondensedPrediction(g_tilde=g_tilde, h_tilde=h_tilde, H_tilde=H_tilde)
+    steps = np.arange(1, n_p + 1, dtype=float)
+    idx = np.maximum(m - n + 1, 0)
+    steps.flags.writeable = False
+    idx.flags.writeable = False
+    return steps, idx

@@ -31,27 +31,33 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
   increments far below the cap; it binds only in the first ticks of a large error.
 * SQP: linearise the limb functions at x^0 = the previous solution shifted by one move
   (zero after :meth:`StrideMpc.reset` or a fallback), solve the QP, re-linearise at the
-  new iterate, and so on. Stop when the step ``||x^{j+1} - x^j||_inf <= sqp_tol`` from
-  an iterate x^j that satisfies the nonlinear limb constraints (then x^{j+1} is returned
-  if it passes the nonlinear check too, else x^j), or after ``sqp_max_iter`` QPs. P and
-  q depend on the step only, so between SQP iterations only l, u and the limb rows of
-  A change. The convergence is linear with a small rate (the QP Hessian ignores the
-  curvature of the limb functions): typically the second QP's step is ~1/30 of the
-  first, so two QPs per step are the rule.
-* Every OSQP solution is refined by one equality-constrained solve on the active set
-  OSQP reports (the idea of OSQP's own "polishing", which stays off because it prints
-  to stdout when no constraint is active). The refined point is used only if it is the
-  exact QP optimum: every row within 1e-9 and multipliers of the right sign. The QP of
-  a later SQP iteration is first tried by the same solve on the previous QP's active
-  set (exact whenever that set is still optimal, by the same check); OSQP is called
-  when the check fails.
+  new iterate, and so on. Converged when the step ``||x^{j+1} - x^j||_inf <= sqp_tol``
+  (1e-4) from an iterate x^j whose constrained moves all satisfy the nonlinear limb
+  constraints, and x^{j+1} passes that check too; x^{j+1} is returned. Otherwise the
+  loop stops after ``sqp_max_iter`` QPs. P and q change once per step; between SQP
+  iterations only l, u and the limb rows of A change. The convergence is linear with a
+  small rate (the QP Hessian leaves out the curvature of the limb functions): the
+  second QP's step is typically ~1/30 of the first, so two QPs per step are the rule
+  and the returned stride is within ~1e-6 of the SQP fixed point (the benchmark
+  compares it with SLSQP).
+* The first QP of every step is solved by OSQP (``osqp_eps_abs = osqp_eps_rel = 1e-4``,
+  warm-started) and then refined exactly: starting from the active set OSQP reports,
+  a few rounds of a primal-dual active-set method on the equality-constrained QP (one
+  Schur-complement solve on P^-1 each) give a point that is used only if it is the
+  exact QP optimum (every row within 1e-9, multipliers of the right sign). This is the
+  idea of OSQP's own "polishing", which stays off because it prints to stdout when no
+  constraint is active. The QP of a later SQP iteration is first tried by the same
+  refinement from the previous QP's active set; OSQP is called when it fails.
 * After the loop the applied stride is checked against the nonlinear limb constraints
-  within ``feas_tol`` (1e-6). If it fails, the increment is shrunk along the segment
-  from the last safe stride (the latest SQP linearisation point whose applied stride is
-  feasible, else the fallback stride below) towards it, and the largest feasible
-  fraction found by a vectorised bisection (resolution 16^-4) is applied; status stays
-  ``"solved"`` (``line_search_alpha < 1`` says so) unless that fraction is 0
-  (``"fallback_line_search"``).
+  within ``feas_tol`` (1e-6). If it fails (only after ``sqp_max_iter`` QPs without
+  convergence), the increment is shrunk along the segment from the last safe stride
+  (the latest SQP iterate whose applied stride is feasible, else the fallback stride
+  below) towards it, and the largest feasible fraction found by a vectorised bisection
+  (resolution 16^-4) is applied; status stays ``"solved"`` (``line_search_alpha < 1``
+  says so) unless that fraction is 0 (``"fallback_line_search"``).
+* The 12 limb functions and their Jacobian are evaluated by :class:`_LimbKernel`, a
+  leaner formulation of :func:`controllers.limb.limb_constraints` that the constructor
+  checks against it (and replaces by it when they disagree).
 
 Fallback policy (never raises, never returns NaN). Triggered by: non-finite inputs
 (``"fallback_nonfinite"``), an OSQP status other than solved / solved_inaccurate
@@ -85,6 +91,7 @@ import time
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from scipy.linalg import lapack
 
 from controllers.condensed import CondensedPrediction, condense, discretise
 from controllers.exceptions import SolverError
@@ -105,6 +112,7 @@ _FAIL_STATUS = {
     int(osqp.SolverStatus.OSQP_NON_CVX): "fallback_non_convex",
 }
 _REFINE_TOL = 1e-9  # [m | rad] row tolerance for accepting the active-set refinement
+_ACTIVE_SET_ROUNDS = 4  # working-set corrections of the KKT refinement
 _BISECTION_POINTS = 16  # points per bisection round
 _BISECTION_ROUNDS = 4  # resolution 16^-4 of the segment
 
@@ -135,11 +143,13 @@ class MpcConfig:
     sqp_max_iter: int = 5  # [-] QPs per step at most
     sqp_tol: float = 1e-4  # [m | rad] stop when ||x^{j+1} - x^j||_inf <= sqp_tol
     refine_active_set: bool = True  # exact KKT solve on OSQP's active set
-    osqp_eps_abs: float = 1e-5  # [-] OSQP absolute tolerance
-    osqp_eps_rel: float = 1e-5  # [-] OSQP relative tolerance
+    osqp_eps_abs: float = 1e-4  # [-] OSQP absolute tolerance (the KKT refinement is exact)
+    osqp_eps_rel: float = 1e-4  # [-] OSQP relative tolerance
     osqp_max_iter: int = 1000  # [-] ADMM iterations per QP
     osqp_check_termination: int = 5  # [-] ADMM iterations between termination checks
     osqp_scaling: int = 10  # [-] Ruiz equilibration iterations
+    osqp_rho: float = 0.1  # [-] initial ADMM step size
+    osqp_adaptive_rho: bool = True  # [-] adapt rho every 25 ADMM iterations
 
     def __post_init__(self):
         def is_int(v):
@@ -153,7 +163,7 @@ class MpcConfig:
             raise _fail("n_c", self.n_c, f"allowed: 1 <= n_c <= n_p = {self.n_p}")
         if not is_int(self.osqp_scaling) or self.osqp_scaling < 0:
             raise _fail("osqp_scaling", self.osqp_scaling, "allowed: integer >= 0")
-        positive = ("ts", "sqp_tol", "feas_tol", "active_tol", "osqp_eps_abs")
+        positive = ("ts", "sqp_tol", "feas_tol", "active_tol", "osqp_eps_abs", "osqp_rho")
         for name in positive:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
@@ -196,10 +206,9 @@ class MpcResult:
 
 
 def _vec3(v) -> np.ndarray:
-    """``v`` as a float (3,) array, NaN where it cannot be read."""
+    """``v`` as a float (3,) array (possibly a view: never written to), NaN if unreadable."""
     try:
-        a = np.asarray(v, dtype=float).reshape(3)
-        return a.copy()
+        return np.asarray(v, dtype=float).reshape(3)
     except (TypeError, ValueError):
         return np.full(3, np.nan)
 
@@ -207,63 +216,52 @@ def _vec3(v) -> np.ndarray:
 class _LimbKernel:
     """Lean evaluation of :func:`controllers.limb.limb_constraints` for the hot path.
 
-    Same functions (Eq. 6-11 at the semi-period, default tripod roles) with the
-    geometric constants hoisted out of the call and the Jacobian assembled from shared
-    intermediate terms, about twice as fast on the few strides of one SQP iteration.
-    :meth:`matches` compares it with :func:`limb_constraints` itself; the controller
-    uses it only when they agree, otherwise it calls :mod:`controllers.limb` directly.
+    Same functions (Eq. 6-11 at the semi-period, default tripod roles), written with
+    horizontal vectors as complex numbers: ``d = p0 e^{i lambda S_z/2} + lambda (S_l/2)
+    e^{i beta} - p_hip`` is the foot-to-hip vector (Eq. 8-9), ``L_s = |d|``,
+    ``q1 = arg d - alpha``, and with ``w = conj(d) dd/du``: ``dL_s/du = Re w / L_s``,
+    ``dq1/du = Im w / L_s^2``. About 1.5x faster than the module on the few strides of
+    one SQP iteration. :meth:`matches` compares it with :func:`limb_constraints`
+    itself; the controller uses it only when they agree, otherwise it calls
+    :mod:`controllers.limb` directly.
     """
 
     def __init__(self, geom: RobotGeometry):
         self.geom = geom
-        lam = np.asarray(geom.tripod_sign, dtype=float)
         p0 = geom.nominal_foot_in_body
         hip = geom.hip_in_body
-        self._hl = 0.5 * lam  # lambda / 2
-        self._p0x, self._p0y = p0[:, 0].copy(), p0[:, 1].copy()
-        self._hx, self._hy = hip[:, 0].copy(), hip[:, 1].copy()
+        self._hl = 0.5 * np.asarray(geom.tripod_sign, dtype=float)  # lambda / 2
+        self._p0 = p0[:, 0] + 1j * p0[:, 1]
+        self._hip = hip[:, 0] + 1j * hip[:, 1]
         self._alpha = np.asarray(geom.alpha, dtype=float)
 
     def _terms(self, u):
         u = np.asarray(u, dtype=float).reshape(-1, 3)
-        sl, psi, sz = u[:, 0:1], u[:, 1:2], u[:, 2:3]
-        s = self._hl * sz
-        cs, sn = np.cos(s), np.sin(s)
-        beta = psi - 0.5 * sz
-        cb, sb = np.cos(beta), np.sin(beta)
-        rx = self._p0x * cs - self._p0y * sn  # Rot(lambda S_z / 2) p0
-        ry = self._p0x * sn + self._p0y * cs
-        hs = self._hl * sl  # lambda S_l / 2
-        tx, ty = hs * cb, hs * sb
-        dx, dy = rx + tx - self._hx, ry + ty - self._hy  # foot-to-hip (Eq. 9)
-        return cb, sb, rx, ry, tx, ty, dx, dy
+        r = self._p0 * np.exp(1j * (self._hl * u[:, 2:3]))  # Rot(lambda S_z / 2) p0
+        a = self._hl * np.exp(1j * (u[:, 1:2] - 0.5 * u[:, 2:3]))  # d p_f / d S_l
+        t = u[:, 0:1] * a  # lambda (S_l / 2) e^{i beta}
+        return r, a, t, r + t - self._hip
+
+    def _finish(self, d):
+        ls = np.abs(d)
+        q1 = np.arctan2(d.imag, d.real) - self._alpha
+        return np.concatenate([ls, (q1 + np.pi) % (2.0 * np.pi) - np.pi], axis=1), ls
 
     def values(self, u) -> np.ndarray:
         """g(u) = [L_s,1..6, q1,1..6], shape (N, 12) (or (12,) for one stride)."""
-        *_, dx, dy = self._terms(u)
-        g = self._finish(dx, dy)
+        g = self._finish(self._terms(u)[3])[0]
         return g[0] if np.ndim(u) == 1 else g
-
-    def _finish(self, dx, dy):
-        q1 = np.arctan2(dy, dx) - self._alpha
-        return np.concatenate([np.hypot(dx, dy), (q1 + np.pi) % (2.0 * np.pi) - np.pi], axis=1)
 
     def with_jacobian(self, u):
         """``(g (N, 12), dg/du (N, 12, 3))``."""
-        cb, sb, rx, ry, tx, ty, dx, dy = self._terms(u)
-        g = self._finish(dx, dy)
-        hl = self._hl
-        ax, ay = hl * cb, hl * sb  # d p_f / d S_l
-        zx, zy = -hl * ry + 0.5 * ty, hl * rx - 0.5 * tx  # d p_f / d S_z
-        ls = g[:, :6]
-        inv, inv2 = 1.0 / ls, 1.0 / (ls * ls)
-        jac = np.empty((g.shape[0], _NG, 3))
-        jac[:, :6, 0] = (dx * ax + dy * ay) * inv
-        jac[:, :6, 1] = (dy * tx - dx * ty) * inv  # d p_f / d Psi = (-ty, tx)
-        jac[:, :6, 2] = (dx * zx + dy * zy) * inv
-        jac[:, 6:, 0] = (dx * ay - dy * ax) * inv2
-        jac[:, 6:, 1] = (dx * tx + dy * ty) * inv2
-        jac[:, 6:, 2] = (dx * zy - dy * zx) * inv2
+        r, a, t, d = self._terms(u)
+        g, ls = self._finish(d)
+        dd = np.empty(d.shape + (3,), dtype=complex)  # d d / d (S_l, Psi, S_z)
+        dd[..., 0] = a
+        dd[..., 1] = 1j * t
+        dd[..., 2] = 1j * (self._hl * r - 0.5 * t)
+        w = d.conj()[..., None] * dd
+        jac = np.concatenate([w.real / ls[..., None], w.imag / (ls * ls)[..., None]], axis=1)
         return g, jac
 
     def matches(self, n: int = 64, tol: float = 1e-12) -> bool:
@@ -320,11 +318,14 @@ class StrideMpc:
                 f"{geom.s_hor_max - geom.nominal_stretch:.4f} m, yaw_margin < "
                 f"{geom.joint_upper[0]:.4f} rad"
             )
+        self._lo_tol = self.limb_bounds.lower - c.feas_tol
+        self._hi_tol = self.limb_bounds.upper + c.feas_tol
+        self._tile_nu = np.tile(np.arange(_NU), n_c)  # index that tiles a (3,) over N_c
         self._lo_limb = np.tile(self.limb_bounds.lower, self._n_moves)
         self._hi_limb = np.tile(self.limb_bounds.upper, self._n_moves)
         self._q_diag = np.tile(np.asarray(c.q_weight, dtype=float), c.n_p)
-        self._r2 = 2.0 * np.tile(np.asarray(c.r_weight, dtype=float), n_c)
-        self._diag = np.diag_indices(n)
+        self._q_col = self._q_diag[:, None].copy()
+        self._r2_mat = np.diag(2.0 * np.tile(np.asarray(c.r_weight, dtype=float), n_c))
         self._ups_min = np.tile(np.asarray(c.upsilon_min, dtype=float), n_c)
         self._ups_max = np.tile(np.asarray(c.upsilon_max, dtype=float), n_c)
         self._del_min = np.tile(np.asarray(c.delta_min, dtype=float), n_c)
@@ -368,6 +369,7 @@ class StrideMpc:
             (self._A.ravel(order="F"), np.tile(np.arange(m), n), np.arange(0, m * n + 1, m)),
             shape=(m, n),
         )
+        self._eye_n = np.eye(n)
         self._p_inv = None  # P^-1 of the current step (Schur-complement KKT solves)
         self._x_unc = np.zeros(n)  # unconstrained minimiser -P^-1 q of the current step
         self._dual_tol = 0.0
@@ -386,6 +388,8 @@ class StrideMpc:
             max_iter=c.osqp_max_iter,
             check_termination=c.osqp_check_termination,
             scaling=c.osqp_scaling,
+            rho=c.osqp_rho,
+            adaptive_rho=c.osqp_adaptive_rho,
             adaptive_rho_interval=25,
         )
         self.reset()
@@ -395,6 +399,11 @@ class StrideMpc:
         """Forget the SQP warm start (the previous solution)."""
         self._x_warm = np.zeros(self._n)
         self._solver.warm_start(x=np.zeros(self._n), y=np.zeros(self._m))
+
+    @property
+    def warm_start(self) -> np.ndarray:
+        """The SQP linearisation point x^0 the next :meth:`step` starts from (3 N_c,)."""
+        return self._x_warm.copy()
 
     def prediction(self, z_ref, u_ref, gamma, gamma_dot) -> CondensedPrediction:
         """Eq. 4, 12, 13: the condensed prediction at the reference (z_ref, u_ref)."""
@@ -433,12 +442,9 @@ class StrideMpc:
             gamma_f = float(gamma)
             gamma_dot_f = float(gamma_dot)
             finite = (
-                np.isfinite(xi_v).all()
-                and np.isfinite(z_ref_v).all()
-                and np.isfinite(u_ref_v).all()
-                and np.isfinite(ups_prev_v).all()
-                and math.isfinite(gamma_f)
+                math.isfinite(gamma_f)
                 and math.isfinite(gamma_dot_f)
+                and np.isfinite(np.concatenate((xi_v, z_ref_v, u_ref_v, ups_prev_v))).all()
             )
             if not finite:
                 return self._fallback("fallback_nonfinite", u_ref_v, ups_prev_v, t0, 0, 0)
@@ -447,14 +453,13 @@ class StrideMpc:
             return self._fallback("fallback_exception", u_ref_v, ups_prev_v, t0, 0, 0)
 
     # ---- internals -----------------------------------------------------------------
-    def _cost_terms(self, pred: CondensedPrediction, xi, ups_prev):
+    def _cost_terms(self, pred: CondensedPrediction, xi, ups_prev, with_const=True):
         ht = pred.H_tilde
-        qh = ht * self._q_diag[:, None]
-        p = 2.0 * (ht.T @ qh)
-        p[self._diag] += self._r2
+        qh = ht * self._q_col
+        p = 2.0 * (ht.T @ qh) + self._r2_mat
         e0 = pred.g_tilde @ xi + pred.h_tilde @ ups_prev  # free response of Eq. 13
         q = 2.0 * (qh.T @ e0)
-        const = float(e0 @ (self._q_diag * e0))
+        const = float(e0 @ (self._q_diag * e0)) if with_const else 0.0
         return p, q, const
 
     def _limb_rows(self, jac):
@@ -463,9 +468,8 @@ class StrideMpc:
         return rows.reshape(_NG * self._n_moves, self._n)
 
     def _feasible(self, g) -> np.ndarray:
-        tol = self.config.feas_tol
-        lo, hi = self.limb_bounds.lower, self.limb_bounds.upper
-        return np.all((g >= lo - tol) & (g <= hi + tol), axis=-1)
+        """Nonlinear limb constraints satisfied within ``feas_tol`` (per stride of ``g``)."""
+        return ((g >= self._lo_tol) & (g <= self._hi_tol)).all(axis=-1)
 
     def _active(self, u) -> np.ndarray:
         if not self.config.limb_constraints:
@@ -481,33 +485,34 @@ class StrideMpc:
     def _solve(self, xi, z_ref, u_ref, gamma, gamma_dot, ups_prev, t0) -> MpcResult:
         c = self.config
         pred = self.prediction(z_ref, u_ref, gamma, gamma_dot)
-        p, q, _ = self._cost_terms(pred, xi, ups_prev)
-        if not (np.isfinite(p).all() and np.isfinite(q).all()):
+        p, q, _ = self._cost_terms(pred, xi, ups_prev, with_const=False)
+        if not math.isfinite(float(p.sum() + q.sum())):  # NaN or inf anywhere in P, q
             return self._fallback("fallback_nonfinite", u_ref, ups_prev, t0, 0, 0)
-        ups_tiled = np.tile(ups_prev, c.n_c)
+        ups_tiled = ups_prev[self._tile_nu]
         self._l[self._r_ups] = self._ups_min - ups_tiled
         self._u[self._r_ups] = self._ups_max - ups_tiled
         base = u_ref + ups_prev
         limb_on = c.limb_constraints
         px = p[self._p_rows, self._p_cols]
-        try:
-            self._p_inv = np.linalg.inv(p)
-            self._x_unc = -(self._p_inv @ q)
-        except np.linalg.LinAlgError:
-            self._p_inv = None
-        self._dual_tol = 1e-8 * (1.0 + float(np.max(np.abs(q))))
+        # P^-1 by Cholesky (P = 2 (H~^T Q~ H~ + R~) is positive definite when R > 0).
+        _, p_inv, info = lapack.dposv(p, self._eye_n)
+        self._p_inv = p_inv if info == 0 else None
+        if info == 0:
+            self._x_unc = -(p_inv @ q)
+        self._dual_tol = 1e-8 * (1.0 + float(abs(q).max()))
 
         x = self._x_warm
         g_x = None  # limb functions of the applied move of x
-        x_ok = False  # x satisfies the nonlinear limb constraints
-        safe_x = None  # latest iterate with x_ok
+        x_ok = False  # every constrained move of x satisfies the nonlinear limb constraints
+        safe_x = None  # latest iterate whose applied move does
         if limb_on:
             g = self._linearise(base, x)
-            if not np.isfinite(g).all():
+            if g is None:
                 return self._fallback("fallback_nonfinite", u_ref, ups_prev, t0, 0, 0)
             g_x = g[0]
-            x_ok = bool(self._feasible(g_x))
-            safe_x = x if x_ok else None
+            ok = self._feasible(g)
+            x_ok = bool(ok.all())
+            safe_x = x if ok[0] else None
         work = None  # active set (lower, upper) of the last QP, when solved exactly
         qp_iters = 0
         converged = False
@@ -515,7 +520,7 @@ class StrideMpc:
         while True:
             # The QP of SQP iteration it + 1, linearised at x: first a KKT solve on the
             # previous QP's active set (exact if that set is still optimal), else OSQP.
-            x_new = self._kkt(*work) if work is not None else None
+            x_new, work = self._kkt(*work) if work is not None else (None, None)
             if x_new is None:
                 if it == 0:  # the first QP of a step always goes to OSQP, with P and q
                     self._solver.update(
@@ -534,33 +539,30 @@ class StrideMpc:
                     return self._fallback(
                         "fallback_nonfinite", u_ref, ups_prev, t0, it + 1, qp_iters
                     )
-                work = None
                 if c.refine_active_set:
-                    work = self._active_set(x_new, np.asarray(res.y, dtype=float))
-                    x_exact = self._kkt(*work)
-                    if x_exact is None:
-                        work = None
-                    else:
+                    guess = self._active_set(x_new, np.asarray(res.y, dtype=float))
+                    x_exact, work = self._kkt(*guess)
+                    if x_exact is not None:
                         x_new = x_exact
             it += 1
             if not limb_on:  # a plain QP: one iteration is exact
                 x, converged = x_new, True
                 break
-            if x_ok and float(np.max(np.abs(x_new - x))) <= c.sqp_tol:
-                # Converged. Return the newest iterate if it passes the nonlinear check,
-                # else x (which does).
-                converged = True
-                g_new = self._limb.values(base + x_new[:_NU])
-                if np.isfinite(g_new).all() and self._feasible(g_new):
-                    x, g_x = x_new, g_new
-                break
+            if x_ok and float(abs(x_new - x).max()) <= c.sqp_tol:
+                # Converged if the newest iterate passes the nonlinear check on every
+                # constrained move; otherwise the linearisation is not accurate yet.
+                g_new = self._limb.values(self._moves(base, x_new))
+                if self._feasible(g_new).all():
+                    x, g_x, converged = x_new, g_new[0], True
+                    break
             x = x_new
             g = self._linearise(base, x)
-            if not np.isfinite(g).all():
+            if g is None:
                 return self._fallback("fallback_nonfinite", u_ref, ups_prev, t0, it, qp_iters)
             g_x = g[0]
-            x_ok = bool(self._feasible(g_x))
-            if x_ok:
+            ok = self._feasible(g)
+            x_ok = bool(ok.all())
+            if ok[0]:
                 safe_x = x
             if it >= c.sqp_max_iter:
                 break
@@ -569,7 +571,7 @@ class StrideMpc:
         alpha = 1.0
         status = "solved"
         fallback = False
-        if limb_on and not self._feasible(g_x):
+        if limb_on and not converged and not self._feasible(g_x):
             anchor = base + safe_x[:_NU] if safe_x is not None else None
             if anchor is None:
                 anchor = self._safe_stride(u_ref, ups_prev)
@@ -582,7 +584,9 @@ class StrideMpc:
         if fallback:
             self.reset()
         else:
-            self._x_warm = np.clip(np.r_[x[_NU:], np.zeros(_NU)], self._del_min, self._del_max)
+            warm = np.zeros(self._n)
+            warm[:-_NU] = x[_NU:]
+            self._x_warm = np.minimum(np.maximum(warm, self._del_min), self._del_max)
         return MpcResult(
             u=u,
             upsilon=ups_prev + x[:_NU],
@@ -598,20 +602,23 @@ class StrideMpc:
             delta_horizon=x.reshape(c.n_c, _NU).copy(),
         )
 
+    def _moves(self, base, x):
+        """The constrained moves ``u_n = u_r + upsilon_{k-1} + sum_{i<=n} Delta upsilon_i``."""
+        return base + x.reshape(self.config.n_c, _NU).cumsum(axis=0)[: self._n_moves]
+
     def _linearise(self, base, x):
         """Limb functions at the moves of ``x``; writes their linearisation into A, l, u.
 
-        Returns ``g`` of shape (n_moves, 12).
+        Returns ``g`` of shape (n_moves, 12), or ``None`` if it is not finite.
         """
-        moves = base + np.cumsum(x.reshape(self.config.n_c, _NU), axis=0)[: self._n_moves]
-        g, jac = self._limb.with_jacobian(moves)
+        g, jac = self._limb.with_jacobian(self._moves(base, x))
         rows = self._limb_rows(jac)
+        offset = rows @ x - g.ravel()  # NaN/inf anywhere in g or the Jacobian shows here
+        if not np.isfinite(offset).all():
+            return None
         self._A[self._r_limb] = rows
-        offset = rows @ x - g.ravel()
         self._l[self._r_limb] = self._lo_limb + offset
         self._u[self._r_limb] = self._hi_limb + offset
-        if not np.isfinite(jac).all():
-            g = np.full_like(g, np.nan)
         return g
 
     def _active_set(self, x, y):
@@ -620,46 +627,61 @@ class StrideMpc:
         return (r - self._l) < -y, (self._u - r) < y
 
     def _kkt(self, low, up):
-        """Exact minimiser of the current QP with the rows ``low``/``up`` as equalities.
+        """Exact minimiser of the current QP, starting from the active set ``low``/``up``.
 
-        Schur complement on the step's ``P^-1``: ``x = x_u - P^-1 A_a^T nu`` with
-        ``(A_a P^-1 A_a^T) nu = A_a x_u - b_a``, ``x_u = -P^-1 q``. Returned only if it is
-        the QP optimum: every row within 1e-9 of its bounds and multipliers of the right
-        sign (``nu >= 0`` on upper, ``<= 0`` on lower bounds); else ``None``.
+        Each round solves the equality-constrained QP on the working set by the Schur
+        complement on the step's ``P^-1`` (``x = x_u - P^-1 A_w^T nu``,
+        ``(A_w P^-1 A_w^T) nu = A_w x_u - b_w``, ``x_u = -P^-1 q``), then drops the row
+        with the worst wrong-sign multiplier or adds the most violated row (a few rounds
+        of a primal-dual active-set method). The result is returned only when it is the
+        QP optimum — multipliers of the right sign (``nu >= 0`` on upper, ``<= 0`` on
+        lower bounds) and every row within 1e-9 of its bounds.
+
+        Returns:
+            ``(x, (low, up))`` with the final active set, or ``(None, None)``.
         """
         if self._p_inv is None:
-            return None
-        act = low | up
-        if not act.any():
-            xs = self._x_unc
-            return xs if self._verify(xs) else None
-        a, lo, hi = self._A, self._l, self._u
-        aa = a[act]
-        ap = aa @ self._p_inv
-        schur = ap @ aa.T
-        rhs = aa @ self._x_unc - np.where(low[act], lo[act], hi[act])
-        for exact in (True, False):
-            try:
-                # Dependent active rows (e.g. an upsilon row that equals the sum of two
-                # delta rows) make the Schur complement singular: least squares then.
-                nu = np.linalg.solve(schur, rhs) if exact else np.linalg.lstsq(schur, rhs)[0]
-            except np.linalg.LinAlgError:
-                continue
-            if np.any(nu[up[act]] < -self._dual_tol) or np.any(nu[low[act]] > self._dual_tol):
-                continue
-            xs = self._x_unc - ap.T @ nu
-            if self._verify(xs):
-                return xs
-        return None
+            return None, None
+        low, up = low.copy(), up.copy()
+        for _ in range(_ACTIVE_SET_ROUNDS):
+            idx = (low | up).nonzero()[0]
+            if idx.size == 0:
+                xs = self._x_unc
+            else:
+                aa = self._A[idx]
+                is_low = low[idx]
+                ap = aa @ self._p_inv
+                schur = ap @ aa.T
+                rhs = aa @ self._x_unc - np.where(is_low, self._l[idx], self._u[idx])
+                _, _, nu, info = lapack.dgesv(schur, rhs)
+                if info != 0:
+                    # Dependent rows (e.g. an upsilon row equal to the sum of two delta
+                    # rows): the least-squares multipliers.
+                    nu = np.linalg.lstsq(schur, rhs)[0]
+                wrong = np.where(is_low, nu, -nu)  # > 0 where the sign is wrong
+                j = int(wrong.argmax())
+                if wrong[j] > self._dual_tol:
+                    low[idx[j]] = up[idx[j]] = False
+                    continue
+                xs = self._x_unc - ap.T @ nu
+            r = self._A @ xs
+            below, above = self._l - r, r - self._u
+            viol = np.maximum(below, above)
+            j = int(viol.argmax())
+            if not viol[j] > _REFINE_TOL:  # also False for NaN: checked below
+                if np.isfinite(xs).all():
+                    return xs, (low, up)
+                return None, None
+            if below[j] > above[j]:
+                low[j] = True
+            else:
+                up[j] = True
+        return None, None
 
     def _verify(self, xs) -> bool:
-        """``xs`` satisfies every row of the current QP within 1e-9."""
+        """``xs`` satisfies every row of the current QP within 1e-9 (False if non-finite)."""
         r = self._A @ xs
-        return bool(
-            np.isfinite(r).all()
-            and np.all(r >= self._l - _REFINE_TOL)
-            and np.all(r <= self._u + _REFINE_TOL)
-        )
+        return bool((np.maximum(self._l - r, r - self._u) <= _REFINE_TOL).all())
 
     def _largest_feasible(self, u_from, u_to):
         """Largest alpha in [0, 1] found with ``u_from + alpha (u_to - u_from)`` feasible.

@@ -111,12 +111,20 @@ def test_qp_cost_matches_independent_cost():
 
 
 # ---- acceptance 3: active stretch constraint ----------------------------------------------
+STRETCH_CASES = {
+    "one_leg": (np.array([0.2, 0.6, 0.1]), np.array([-0.5, -0.3, 0.0])),
+    # Straight ahead: legs 1 and 4 reach the stretch limit together (nearly parallel rows).
+    "two_legs": (np.array([0.2, 0.0, 0.0]), np.array([-0.5, 0.0, 0.0])),
+}
+
+
+@pytest.mark.parametrize("case", sorted(STRETCH_CASES))
 @pytest.mark.parametrize("all_moves", [False, True])
-def test_stretch_violating_optimum_is_projected_on_the_boundary(all_moves):
+def test_stretch_violating_optimum_is_projected_on_the_boundary(all_moves, case):
     cfg = MpcConfig(limb_all_moves=all_moves, **WIDE_DELTA)
     n_moves = cfg.n_c if all_moves else 1
-    u_ref = np.array([0.2, 0.6, 0.1])
-    args = (np.array([-0.5, -0.3, 0.0]), np.array([0.0, 0.0, 0.3]), u_ref, 0.2, 1.0, np.zeros(3))
+    u_ref, xi = STRETCH_CASES[case]
+    args = (xi, np.array([0.0, 0.0, 0.3]), u_ref, 0.2, 1.0, np.zeros(3))
     mpc = StrideMpc(GEOM, cfg)
     hi, lo = mpc.limb_bounds.upper, mpc.limb_bounds.lower
     base = u_ref + args[5]
@@ -143,8 +151,9 @@ def test_stretch_violating_optimum_is_projected_on_the_boundary(all_moves):
     cost, *_ = independent_cost(cfg, args)
     hi_t, lo_t = np.tile(hi, n_moves), np.tile(lo, n_moves)
     bounds = list(zip(np.tile(cfg.delta_min, 2), np.tile(cfg.delta_max, 2), strict=True))
+    j0 = cost(np.zeros(6))[0]  # subtracted: SLSQP's ftol is absolute
     sol = minimize(
-        lambda x: cost(x)[0],
+        lambda x: cost(x)[0] - j0,
         np.zeros(6),
         jac=lambda x: cost(x)[1],
         method="SLSQP",
@@ -153,7 +162,7 @@ def test_stretch_violating_optimum_is_projected_on_the_boundary(all_moves):
             {"type": "ineq", "fun": lambda x: hi_t - limb_values(moves_of(x)).ravel()},
             {"type": "ineq", "fun": lambda x: limb_values(moves_of(x)).ravel() - lo_t},
         ],
-        options={"ftol": 1e-14, "maxiter": 500},
+        options={"ftol": 1e-12, "maxiter": 500},
     )
     assert sol.success
     assert np.max(np.abs(res.u - (base + sol.x[:3]))) <= 1e-5
