@@ -1,0 +1,337 @@
+"""Tripod gait generator: stride -> foot targets, joint targets (IK) and cup commands.
+
+Walking rule (Sec. 3.1, duty cycle 0.5). A stride period ``[t0, t0 + T)`` starts in the
+body frame Sigma_{i-1} at ``start_pose`` (support-plane coordinates x, y, theta). The
+body follows Eq. 1-2 with Gamma_B of :func:`controllers.stride.gamma_b`. In the first
+half tripod A (legs 1, 3, 5; :data:`controllers.geometry.TRIPOD_A`) swings from its
+lift-off foothold to its end foothold while tripod B stands; in the second half B swings
+and A stands where it landed. The end foothold of a leg is its nominal foot p0 placed at
+the end body pose ``compose(start_pose, pose_in_period(u, 1))`` and is recomputed from the
+current stride u at every call, so a swing foot follows stride updates; a stance foot is
+latched in the plane at touch-down and never moves because u changed. At the start and
+end of every period all feet are at p0 relative to the (planned) body, so at the
+semi-period the configuration is exactly the one of Eq. 8 (swing tripod at its end
+foothold, stance tripod at its start foothold); with the body moving, the constraints of
+Eq. 10-11 evaluated there are what :mod:`controllers.limb` and the MPC use.
+
+Swing foot (``swing_profile = "cycloid"``): with the swing phase ``s`` in [0, 1],
+``Gamma_F(s) = s - sin(2 pi s) / (2 pi)`` horizontally and a lift
+``lift_height (1 - cos(2 pi s)) / 2`` vertically; both have zero rate at lift-off and
+touch-down. Where the horizontal interpolation is carried out (``swing_frame``):
+
+* ``"body"`` (default): in the moving planned body frame, between the lift-off foothold
+  seen from the body at lift-off and the end foothold seen from the body at touch-down.
+  In the body frame the foot then moves on the straight segment between two
+  configurations the limb constraints cover (p0 and the semi-period foothold), starting
+  and stopping with zero velocity *relative to the body*. The horizontal stretch and
+  the yaw of a segment are extreme at its ends, and lifting the foot by less than L3
+  shortens the joint-2-to-ankle distance, so a stride that satisfies Eq. 10-11 keeps
+  joints 1 and 3 in range during the swing as well. In the plane the foot leaves and
+  lands with the body's velocity at the foot (it is released ``suction_lead`` before).
+* ``"world"``: in the support plane, ``lift-off + Gamma_F(s) (end - lift-off)``, so the
+  foot leaves and lands with zero velocity in the plane. Because the body keeps moving
+  (Gamma_B is linear), the foot relative to the body then overshoots the semi-period
+  foothold just before touch-down (and the lift-off foothold just after lift-off) by up
+  to ``max_s (Gamma_F(s) - s/2 - 1/2) S_l ~ 0.0545 S_l`` while it is hardly lifted: a stride
+  at the stretch or yaw bound of Eq. 10-11 then drives joint 3 (or 1) beyond its range,
+  by an amount no lift height removes (the lift is second order in time, the overshoot
+  first order). Provided for comparison; see ``tests/controllers/test_gait.py``.
+
+Lift height: in ``"body"`` frame the only joint limit the lift can reach is the lower
+limit of joint 3 (a raised ankle close to joint 2 folds the knee). At the default
+0.03 m every joint stays in range for all strides feasible under Eq. 10-11 with
+``S_l <= 0.3 m`` and ``|S_z| <= 0.8 rad`` (checked by the tests over whole periods).
+
+Suction (per cup, in [0, 1]): 1 in stance, 0 from ``suction_lead`` before a lift-off
+until touch-down, 1 again at touch-down. Tripod A lifts off at every period start (the
+next one predicted at ``t0 + T``), tripod B at ``t0 + T/2``. With duty cycle 0.5 one
+tripod lands exactly when the other lifts off, so for ``suction_lead`` seconds before
+each tripod switch no cup holds; keep the lead short.
+
+Period boundaries: :meth:`TripodGait.start_period` re-expresses the footholds so that
+each foot keeps its position relative to the frame the IK used. When the IK ran on the
+planned body (``body_pose=None``, the physics plant), that frame jumps from the old
+plan's end pose to the new start pose, and the footholds are moved with it:
+``foot_new = compose(new_start, relative_pose(old_plan_end, foot_old))``, so joint
+targets are continuous. When the caller passed its own body pose (the kinematic plant's
+integrated pose, the same pose that starts the next period), the footholds stay where
+they are in the plane, which is what keeps the body-frame targets continuous there.
+
+Phase codes: :data:`STANCE` = 0, :data:`SWING` = 1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from controllers.exceptions import WelchError
+from controllers.geometry import N_LEGS, TRIPOD_A, TRIPOD_B, RobotGeometry
+from controllers.ik import IkResult, leg_ik
+from controllers.stride import gamma_b
+
+STANCE = 0
+SWING = 1
+
+SWING_PROFILES = ("cycloid",)
+SWING_FRAMES = ("body", "world")
+
+
+class GaitError(WelchError):
+    """The gait was configured or driven in a way it cannot honour."""
+
+
+def swing_profile(s):
+    """Cycloid swing profile: horizontal Gamma_F(s) and vertical lift fraction.
+
+    Args:
+        s: swing phase in [0, 1] (clipped), any shape.
+
+    Returns:
+        ``(gamma_f, lift)``: ``s - sin(2 pi s)/(2 pi)`` and ``(1 - cos(2 pi s))/2``, both
+        in [0, 1] with zero derivative at s = 0 and s = 1.
+    """
+    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
+    w = 2.0 * np.pi * s
+    return s - np.sin(w) / (2.0 * np.pi), 0.5 * (1.0 - np.cos(w))
+
+
+@dataclasses.dataclass(frozen=True)
+class GaitConfig:
+    """Tripod gait settings (see the module docstring for each choice)."""
+
+    lift_height: float = 0.03  # [m] peak swing-foot height above the support
+    suction_lead: float = 0.02  # [s] cups released this long before lift-off
+    swing_profile: str = "cycloid"  # Gamma_F and lift shape: "cycloid"
+    swing_frame: str = "body"  # [-] horizontal swing interpolation: "body" | "world"
+
+    def __post_init__(self):
+        src = "controllers/gait.py: GaitConfig"
+        if not (math.isfinite(self.lift_height) and self.lift_height >= 0.0):
+            raise GaitError(f"{src}.lift_height = {self.lift_height!r}, allowed [0, inf) m")
+        if not (math.isfinite(self.suction_lead) and self.suction_lead >= 0.0):
+            raise GaitError(f"{src}.suction_lead = {self.suction_lead!r}, allowed [0, T/2) s")
+        if self.swing_profile not in SWING_PROFILES:
+            raise GaitError(
+                f"{src}.swing_profile = {self.swing_profile!r}, allowed {SWING_PROFILES}"
+            )
+        if self.swing_frame not in SWING_FRAMES:
+            raise GaitError(f"{src}.swing_frame = {self.swing_frame!r}, allowed {SWING_FRAMES}")
+
+
+@dataclasses.dataclass(frozen=True)
+class GaitCommand:
+    """What the gait asks of the robot at one instant."""
+
+    q: np.ndarray  # (6, 4) [rad] joint targets from IK (not clamped)
+    suction: np.ndarray  # (6,) cup commands in [0, 1]
+    phase: np.ndarray  # (6,) int: STANCE = 0, SWING = 1
+    feet_world: np.ndarray  # (6, 3) [m] foot targets in the support plane (z above it)
+    body_pose: np.ndarray  # (3,) [m, m, rad] body pose the IK used
+    ik: IkResult
+
+
+def _place(pose, pts):
+    """Points ``pts[..., 2]`` given in the frame at ``pose`` -> plane coordinates."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    out = np.empty_like(pts)
+    out[..., 0] = c * pts[..., 0] - s * pts[..., 1] + pose[0]
+    out[..., 1] = s * pts[..., 0] + c * pts[..., 1] + pose[1]
+    return out
+
+
+def _express(pose, pts):
+    """Plane points ``pts[..., 2]`` -> coordinates in the frame at ``pose``."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    dx = pts[..., 0] - pose[0]
+    dy = pts[..., 1] - pose[1]
+    out = np.empty_like(pts)
+    out[..., 0] = c * dx + s * dy
+    out[..., 1] = -s * dx + c * dy
+    return out
+
+
+def _pose_at(start, u, gamma):
+    """Eq. 1-2 for a scalar gamma: ``compose(start, pose_in_period(u, gamma))``."""
+    s_l, psi, s_z = u
+    x = gamma * s_l * math.cos(psi)
+    y = gamma * s_l * math.sin(psi)
+    c, s = math.cos(start[2]), math.sin(start[2])
+    return np.array([x * c - y * s + start[0], x * s + y * c + start[1], gamma * s_z + start[2]])
+
+
+class TripodGait:
+    """Tripod gait with latched stance footholds; call :meth:`start_period`, then :meth:`step`.
+
+    Args:
+        geom: robot geometry.
+        config: gait settings.
+    """
+
+    def __init__(self, geom: RobotGeometry, config: GaitConfig | None = None):
+        self.geom = geom
+        self.config = config if config is not None else GaitConfig()
+        self._p0 = np.ascontiguousarray(geom.nominal_foot_in_body[:, :2])
+        self._tripods = (np.array(TRIPOD_A), np.array(TRIPOD_B))
+        self._in_a = np.zeros(N_LEGS, dtype=bool)
+        self._in_a[list(TRIPOD_A)] = True
+        self._footholds = None  # (6, 2) latched footholds in the plane [m]
+        self._t0 = 0.0
+        self._period = 1.0
+        self._start = np.zeros(3)
+        self._landed = [False, False]  # tripod A at T/2, tripod B at T (this period)
+        self._u_last = np.zeros(3)
+        self._planned_ik = True  # whether the last step ran the IK on the planned body
+
+    # ---- period bookkeeping ------------------------------------------------------
+    @property
+    def started(self) -> bool:
+        """Whether :meth:`start_period` has been called."""
+        return self._footholds is not None
+
+    @property
+    def footholds(self) -> np.ndarray:
+        """Latched footholds in the plane (stance feet, and swing feet's lift-off) [m]."""
+        if self._footholds is None:
+            raise GaitError("controllers/gait.py: footholds requested before start_period")
+        return self._footholds.copy()
+
+    def footholds_in_start_frame(self) -> np.ndarray:
+        """Latched footholds expressed in Sigma_{i-1} (the current period's start frame) [m].
+
+        After tripod A's touch-down its rows hold where it landed; a limb constraint for
+        the second half of the period needs these rather than p0 at the end pose once
+        the stride has changed since the touch-down.
+        """
+        return _express(self._start, self.footholds)
+
+    def start_period(self, t0, period, start_pose) -> None:
+        """Begin stride period ``[t0, t0 + period)`` from the body pose ``start_pose``.
+
+        The first call puts every foot at p0 under ``start_pose``. Later calls land any
+        foot still in the air at its end foothold (with the last stride seen) and
+        re-express the footholds for the new start pose (module docstring).
+
+        Raises:
+            GaitError: ``period`` not positive or not longer than twice ``suction_lead``.
+        """
+        t0 = float(t0)
+        period = float(period)
+        lead = self.config.suction_lead
+        if not (math.isfinite(period) and period > 2.0 * lead and period > 0.0):
+            raise GaitError(
+                f"controllers/gait.py: period = {period!r} s, allowed > max(0, 2 * suction_lead"
+                f" = {2.0 * lead!r}) s"
+            )
+        start = np.asarray(start_pose, dtype=float).reshape(3).copy()
+        if not np.all(np.isfinite(start)) or not math.isfinite(t0):
+            raise GaitError("controllers/gait.py: start_period got a non-finite t0 or start pose")
+        if self._footholds is None:
+            self._footholds = _place(start, self._p0.copy())
+        else:
+            end = self._end_footholds(self._u_last)
+            for k in (0, 1):
+                if not self._landed[k]:
+                    idx = self._tripods[k]
+                    self._footholds[idx] = end[idx]
+            if self._planned_ik:
+                old_end = _pose_at(self._start, self._u_last, 1.0)
+                self._footholds = _place(start, _express(old_end, self._footholds))
+        self._t0 = t0
+        self._period = period
+        self._start = start
+        self._landed = [False, False]
+
+    # ---- plan ----------------------------------------------------------------------
+    def planned_body_pose(self, t, u) -> np.ndarray:
+        """Eq. 1-2: planned body pose at time ``t`` for stride ``u`` from the start pose."""
+        g, _ = gamma_b(float(t) - self._t0, self._period)
+        return _pose_at(self._start, np.asarray(u, dtype=float), float(g))
+
+    def _end_footholds(self, u) -> np.ndarray:
+        """p0 at the end body pose of the current period for stride ``u``, (6, 2)."""
+        return _place(_pose_at(self._start, u, 1.0), self._p0)
+
+    # ---- one instant -------------------------------------------------------------
+    def step(self, t, u, body_pose=None) -> GaitCommand:
+        """Joint targets, cup commands and phases at time ``t`` for the current stride.
+
+        Args:
+            t: time [s]; normally in ``[t0, t0 + T)`` of the current period (later times
+                hold the end configuration until the next :meth:`start_period`).
+            u: current stride (S_l, Psi, S_z) [m, rad, rad].
+            body_pose: body pose (x, y, theta) the IK expresses the feet in; ``None``
+                uses :meth:`planned_body_pose`.
+
+        Returns:
+            :class:`GaitCommand`.
+
+        Raises:
+            GaitError: called before :meth:`start_period`.
+        """
+        if self._footholds is None:
+            raise GaitError("controllers/gait.py: step called before start_period")
+        u = np.asarray(u, dtype=float).reshape(3)
+        cfg = self.config
+        T = self._period
+        tau = float(t) - self._t0
+        half = 0.5 * T
+        # Touch-downs: latch the landing tripod at its end foothold (current u).
+        if tau >= half and not self._landed[0]:
+            self._footholds[self._tripods[0]] = self._end_footholds(u)[self._tripods[0]]
+            self._landed[0] = True
+        if tau >= T and not self._landed[1]:
+            self._footholds[self._tripods[1]] = self._end_footholds(u)[self._tripods[1]]
+            self._landed[1] = True
+        self._u_last = u
+
+        g, _ = gamma_b(tau, T)
+        body_plan = _pose_at(self._start, u, float(g))
+        feet = np.zeros((N_LEGS, 3))
+        feet[:, :2] = self._footholds
+        phase = np.full(N_LEGS, STANCE, dtype=np.int8)
+        k = 0 if tau < half else (1 if tau < T else -1)
+        if k >= 0:
+            idx = self._tripods[k]
+            s = min(max((tau - k * half) / half, 0.0), 1.0)
+            gf, lift = swing_profile(s)
+            end = _place(_pose_at(self._start, u, 1.0), self._p0[idx])
+            lo = self._footholds[idx]
+            if cfg.swing_frame == "body":
+                lo_rel = _express(_pose_at(self._start, u, 0.5 * k), lo)
+                td_rel = _express(_pose_at(self._start, u, 0.5 * (k + 1)), end)
+                feet[idx, :2] = _place(body_plan, lo_rel + gf * (td_rel - lo_rel))
+            else:
+                feet[idx, :2] = lo + gf * (end - lo)
+            feet[idx, 2] = cfg.lift_height * lift
+            phase[idx] = SWING
+
+        suction = self._suction(tau)
+        if body_pose is None:
+            body = body_plan
+            self._planned_ik = True
+        else:
+            body = np.asarray(body_pose, dtype=float).reshape(3).copy()
+            self._planned_ik = False
+        foot_body = np.empty((N_LEGS, 3))
+        foot_body[:, :2] = _express(body, feet[:, :2])
+        foot_body[:, 2] = feet[:, 2] - self.geom.height
+        ik = leg_ik(foot_body, self.geom)
+        return GaitCommand(
+            q=ik.q, suction=suction, phase=phase, feet_world=feet, body_pose=body, ik=ik
+        )
+
+    def _suction(self, tau) -> np.ndarray:
+        """Cup commands at ``tau`` after the period start (module docstring)."""
+        T = self._period
+        lead = self.config.suction_lead
+        half = 0.5 * T
+        if tau < half:  # A swings; B stands until it is released before T/2
+            on_a, on_b = 0.0, float(tau < half - lead)
+        elif tau < T:  # B swings; A landed at T/2 and is released before the next t0 + T
+            on_a, on_b = float(tau < T - lead), 0.0
+        else:  # period over: B landed, A waiting for the next lift-off
+            on_a, on_b = 0.0, 1.0
+        return np.where(self._in_a, on_a, on_b)
