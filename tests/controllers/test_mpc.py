@@ -373,3 +373,18 @@ def test_zero_r_weight_is_accepted():
                    np.zeros(3))  # fmt: skip
     assert np.all(np.isfinite(res.u))
     assert_feasible(mpc, res.u)
+
+
+def test_failure_inside_the_fallback_does_not_escape(monkeypatch):
+    mpc = StrideMpc(GEOM)
+
+    def boom(*a, **k):
+        raise RuntimeError("broken")
+
+    monkeypatch.setattr(mpc._solver, "solve", boom)
+    monkeypatch.setattr(mpc._solver, "warm_start", boom)
+    monkeypatch.setattr(mpc._limb, "values", boom)
+    res = mpc.step(np.zeros(3), np.zeros(3), np.array([0.2, 0.0, 0.0]), 0.5, 1.0, np.zeros(3))
+    assert res.fallback and res.status.startswith("fallback_")
+    assert np.allclose(res.u, 0.0)  # the zero stride: every foot at its nominal position
+    assert_feasible(mpc, res.u)
