@@ -19,15 +19,20 @@ Swing foot (``swing_profile = "cycloid"``): with the swing phase ``s`` in [0, 1]
 ``lift_height (1 - cos(2 pi s)) / 2`` vertically; both have zero rate at lift-off and
 touch-down. Where the horizontal interpolation is carried out (``swing_frame``):
 
-* ``"body"`` (default): in the moving planned body frame, between the lift-off foothold
-  seen from the body at lift-off and the end foothold seen from the body at touch-down.
-  In the body frame the foot then moves on the straight segment between two
-  configurations the limb constraints cover (p0 and the semi-period foothold), starting
-  and stopping with zero velocity *relative to the body*. The horizontal stretch and
-  the yaw of a segment are extreme at its ends, and lifting the foot by less than L3
-  shortens the joint-2-to-ankle distance, so a stride that satisfies Eq. 10-11 keeps
-  joints 1 and 3 in range during the swing as well. In the plane the foot leaves and
-  lands with the body's velocity at the foot (it is released ``suction_lead`` before).
+* ``"body"`` (default): in the moving body frame, between the lift-off foothold seen
+  from the body at lift-off and the end foothold seen from the planned body at
+  touch-down (T/2 for A, T for B). In the body frame the foot then moves on the straight
+  segment between two configurations the limb constraints cover (p0 and the
+  semi-period foothold), starting and stopping with zero velocity *relative to the
+  body*. The horizontal stretch and the yaw of a segment are extreme at its ends, and
+  lifting the foot by less than L3 shortens the joint-2-to-ankle distance, so a stride
+  that satisfies Eq. 10-11 keeps joints 1 and 3 in range during the swing as well. In
+  the plane the foot leaves and lands with the body's velocity at the foot (it is
+  released ``suction_lead`` before). The body that carries the swing is the one the IK
+  uses: the planned body (``body_pose=None``), where the foot lands exactly on its end
+  foothold, or the caller's pose (the kinematic plant's integrated pose), where it
+  lands at the same body-frame position under that pose and is latched there, so a
+  body that drifts off the plan never drags a swing leg out of its range.
 * ``"world"``: in the support plane, ``lift-off + Gamma_F(s) (end - lift-off)``, so the
   foot leaves and lands with zero velocity in the plane. Because the body keeps moving
   (Gamma_B is linear), the foot relative to the body then overshoots the semi-period
@@ -41,6 +46,16 @@ Lift height: in ``"body"`` frame the only joint limit the lift can reach is the 
 limit of joint 3 (a raised ankle close to joint 2 folds the knee). At the default
 0.03 m every joint stays in range for all strides feasible under Eq. 10-11 with
 ``S_l <= 0.3 m`` and ``|S_z| <= 0.8 rad`` (checked by the tests over whole periods).
+
+What the limb constraints of the current stride do not cover: (1) tripod A in the
+second half stands on the foothold it landed on with the stride at T/2; once u changes
+after that, A's body-frame target is the covered one displaced by the move of A's end
+foothold since touch-down (up to ``|dS_l| + S_l |dPsi| + |p0| |dS_z|``), and a stride
+at the stretch bound then takes joint 3 out of range
+(:meth:`TripodGait.footholds_in_start_frame` gives the latched footholds for a
+constraint that accounts for it); (2) with an explicit body pose that drifts off the
+plan (the kinematic plant integrates Eq. 3 while u changes), stance feet see that
+drift. Both are reported by the IK flags, never hidden.
 
 Suction (per cup, in [0, 1]): 1 in stance, 0 from ``suction_lead`` before a lift-off
 until touch-down, 1 again at touch-down. Tripod A lifts off at every period start (the
@@ -182,6 +197,8 @@ class TripodGait:
         self._period = 1.0
         self._start = np.zeros(3)
         self._landed = [False, False]  # tripod A at T/2, tripod B at T (this period)
+        self._lifted = [False, False]  # tripod A at t0, tripod B at T/2 (this period)
+        self._lo_rel = np.zeros((N_LEGS, 2))  # [m] lift-off footholds in the body frame
         self._u_last = np.zeros(3)
         self._planned_ik = True  # whether the last step ran the IK on the planned body
 
@@ -235,7 +252,10 @@ class TripodGait:
             for k in (0, 1):
                 if not self._landed[k]:
                     idx = self._tripods[k]
-                    self._footholds[idx] = end[idx]
+                    if self._planned_ik or self.config.swing_frame == "world":
+                        self._footholds[idx] = end[idx]
+                    else:
+                        self._footholds[idx] = _place(start, self._td_rel(k, self._u_last))
             if self._planned_ik:
                 old_end = _pose_at(self._start, self._u_last, 1.0)
                 self._footholds = _place(start, _express(old_end, self._footholds))
@@ -243,6 +263,7 @@ class TripodGait:
         self._period = period
         self._start = start
         self._landed = [False, False]
+        self._lifted = [False, False]
 
     # ---- plan ----------------------------------------------------------------------
     def planned_body_pose(self, t, u) -> np.ndarray:
@@ -278,43 +299,45 @@ class TripodGait:
         T = self._period
         tau = float(t) - self._t0
         half = 0.5 * T
-        # Touch-downs: latch the landing tripod at its end foothold (current u).
-        if tau >= half and not self._landed[0]:
-            self._footholds[self._tripods[0]] = self._end_footholds(u)[self._tripods[0]]
-            self._landed[0] = True
-        if tau >= T and not self._landed[1]:
-            self._footholds[self._tripods[1]] = self._end_footholds(u)[self._tripods[1]]
-            self._landed[1] = True
-        self._u_last = u
-
         g, _ = gamma_b(tau, T)
         body_plan = _pose_at(self._start, u, float(g))
+        explicit = body_pose is not None
+        body = np.asarray(body_pose, dtype=float).reshape(3).copy() if explicit else body_plan
+        self._planned_ik = not explicit
+        self._u_last = u
+        body_swing = cfg.swing_frame == "body"
+        # Touch-downs: latch the landing tripod where its target is at s = 1.
+        for k, t_td in ((0, half), (1, T)):
+            if tau >= t_td and not self._landed[k]:
+                idx = self._tripods[k]
+                if body_swing and explicit:
+                    self._footholds[idx] = _place(body, self._td_rel(k, u))
+                else:
+                    self._footholds[idx] = self._end_footholds(u)[idx]
+                self._landed[k] = True
+
         feet = np.zeros((N_LEGS, 3))
         feet[:, :2] = self._footholds
         phase = np.full(N_LEGS, STANCE, dtype=np.int8)
         k = 0 if tau < half else (1 if tau < T else -1)
         if k >= 0:
             idx = self._tripods[k]
+            if not self._lifted[k]:
+                # Lift-off: the foothold as seen from the body the swing is carried on.
+                self._lo_rel[idx] = _express(body, self._footholds[idx])
+                self._lifted[k] = True
             s = min(max((tau - k * half) / half, 0.0), 1.0)
             gf, lift = swing_profile(s)
-            end = _place(_pose_at(self._start, u, 1.0), self._p0[idx])
-            lo = self._footholds[idx]
-            if cfg.swing_frame == "body":
-                lo_rel = _express(_pose_at(self._start, u, 0.5 * k), lo)
-                td_rel = _express(_pose_at(self._start, u, 0.5 * (k + 1)), end)
-                feet[idx, :2] = _place(body_plan, lo_rel + gf * (td_rel - lo_rel))
+            if body_swing:
+                lo_rel = self._lo_rel[idx]
+                feet[idx, :2] = _place(body, lo_rel + gf * (self._td_rel(k, u) - lo_rel))
             else:
-                feet[idx, :2] = lo + gf * (end - lo)
+                lo = self._footholds[idx]
+                feet[idx, :2] = lo + gf * (self._end_footholds(u)[idx] - lo)
             feet[idx, 2] = cfg.lift_height * lift
             phase[idx] = SWING
 
         suction = self._suction(tau)
-        if body_pose is None:
-            body = body_plan
-            self._planned_ik = True
-        else:
-            body = np.asarray(body_pose, dtype=float).reshape(3).copy()
-            self._planned_ik = False
         foot_body = np.empty((N_LEGS, 3))
         foot_body[:, :2] = _express(body, feet[:, :2])
         foot_body[:, 2] = feet[:, 2] - self.geom.height
@@ -322,6 +345,13 @@ class TripodGait:
         return GaitCommand(
             q=ik.q, suction=suction, phase=phase, feet_world=feet, body_pose=body, ik=ik
         )
+
+    def _td_rel(self, k, u) -> np.ndarray:
+        """Touch-down targets of tripod k in the body frame: its end footholds seen from
+        the planned body at touch-down (T/2 for A, T for B), (3, 2)."""
+        idx = self._tripods[k]
+        end = _place(_pose_at(self._start, u, 1.0), self._p0[idx])
+        return _express(_pose_at(self._start, u, 0.5 * (k + 1)), end)
 
     def _suction(self, tau) -> np.ndarray:
         """Cup commands at ``tau`` after the period start (module docstring)."""

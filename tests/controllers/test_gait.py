@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from controllers.gait import STANCE, SWING, GaitConfig, GaitError, TripodGait, swing_profile
 from controllers.geometry import TRIPOD_A, TRIPOD_B, RobotGeometry
+from controllers.ik import leg_ik
 from controllers.limb import LimbBounds, stretch_yaw
 
 GEOM = RobotGeometry.from_params()
@@ -434,3 +435,50 @@ def test_configuration_errors():
         gait.step(0.0, (0.1, 0.0, 0.0))
     with pytest.raises(GaitError, match="period"):
         gait.start_period(0.0, 0.5, (0.0, 0.0, 0.0))
+
+
+@settings(max_examples=20, deadline=None)
+@given(strides, st.floats(0.6, 2.0), st.integers(0, 2**32 - 1))
+def test_swing_rides_on_the_callers_body_pose(u, period, seed):
+    """With an explicit body pose off the plan, swing legs keep the covered segment.
+
+    The pose is the plan plus a smooth drift (as the kinematic plant's integrated pose);
+    the swing feet's body-frame targets are the segment from the lift-off foothold (seen
+    from the pose at lift-off) to the touch-down target (end foothold seen from the
+    planned body at touch-down), so swing joints stay in range; stance feet stay fixed.
+    """
+    assume(feasible(u))
+    rng = np.random.default_rng(seed)
+    amp = rng.uniform(-1, 1, 3) * np.array([0.03, 0.03, 0.06])
+    start = np.zeros(3)
+    gait = TripodGait(GEOM)
+    gait.start_period(0.0, period, start)
+    n = int(math.ceil(period / TICK))
+    cmds = []
+    lo, hi = np.asarray(GEOM.joint_lower), np.asarray(GEOM.joint_upper)
+    lift_off = {}
+    for k in range(n):
+        t = k * TICK
+        pose = np.array(plan_pose(start, u, t / period)) + amp * math.sin(math.pi * t / period)
+        c = gait.step(t, u, body_pose=pose)
+        cmds.append(c)
+        sw = c.phase == SWING
+        trip = 0 if t < period / 2 else 1
+        legs = (A, B)[trip]
+        assert np.array_equal(np.flatnonzero(sw), legs)
+        rel = express(pose, c.feet_world[legs, :2])
+        if trip not in lift_off:
+            prev = cmds[-2].feet_world[legs, :2] if len(cmds) > 1 else c.feet_world[legs, :2]
+            lift_off[trip] = express(pose, prev)
+        td_pose = plan_pose(start, u, 0.5 * (trip + 1))
+        td = express(td_pose, place(plan_pose(start, u, 1.0), P0[legs, :2]))
+        s = (t - trip * period / 2) / (period / 2)
+        gf = s - math.sin(2 * math.pi * s) / (2 * math.pi)
+        assert np.allclose(rel, lift_off[trip] + gf * (td - lift_off[trip]), atol=1e-9)
+        # The segment's far end is covered by the constraints; its near end is where the
+        # stance foot was under the drifting pose: if that was in range, so is the swing.
+        start_feet = np.tile(P0, (1, 1))
+        start_feet[legs, :2] = lift_off[trip]
+        if np.all(leg_ik(start_feet, GEOM).in_range[legs]):
+            assert np.all((c.q[legs] >= lo) & (c.q[legs] <= hi))
+    check_stance_fixed(cmds)
