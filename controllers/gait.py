@@ -2,7 +2,13 @@
 
 Walking rule (Sec. 3.1, duty cycle 0.5). A stride period ``[t0, t0 + T)`` starts in the
 body frame Sigma_{i-1} at ``start_pose`` (support-plane coordinates x, y, theta). The
-body follows Eq. 1-2 with Gamma_B of :func:`controllers.stride.gamma_b`. In the first
+planned body follows the nominal model Eq. 3 with Gamma_B of
+:func:`controllers.stride.gamma_b`, integrated exactly along the strides applied so far
+(a constant stride moves it on a straight line), so a stride change alters the body's
+velocity, never its position; for a stride constant over the period this is Eq. 1-2.
+The kinematic plant integrates the same Eq. 3, so in kinematic mode plan and body agree.
+Predicted poses (touch-down, end of period) continue the plan with the current stride.
+In the first
 half tripod A (legs 1, 3, 5; :data:`controllers.geometry.TRIPOD_A`) swings from its
 lift-off foothold to its end foothold while tripod B stands; in the second half B swings
 and A stands where it landed. The end foothold of a leg is its nominal foot p0 placed at
@@ -47,15 +53,14 @@ limit of joint 3 (a raised ankle close to joint 2 folds the knee). At the defaul
 0.03 m every joint stays in range for all strides feasible under Eq. 10-11 with
 ``S_l <= 0.3 m`` and ``|S_z| <= 0.8 rad`` (checked by the tests over whole periods).
 
-What the limb constraints of the current stride do not cover: (1) tripod A in the
-second half stands on the foothold it landed on with the stride at T/2; once u changes
-after that, A's body-frame target is the covered one displaced by the move of A's end
-foothold since touch-down (up to ``|dS_l| + S_l |dPsi| + |p0| |dS_z|``), and a stride
-at the stretch bound then takes joint 3 out of range
-(:meth:`TripodGait.footholds_in_start_frame` gives the latched footholds for a
-constraint that accounts for it); (2) with an explicit body pose that drifts off the
-plan (the kinematic plant integrates Eq. 3 while u changes), stance feet see that
-drift. Both are reported by the IK flags, never hidden.
+What the paper's limb constraints (Eq. 8-11 at the semi-period) do not cover once the
+stride changes during a period: tripod A in the second half stands on the foothold it
+landed on with the stride at T/2, and tripod B in the first half on footholds latched
+before; neither is where Eq. 8 puts it after a change. :meth:`TripodGait.limb_state`
+exports the planned body and the latched footholds, and
+:class:`controllers.limb.PeriodLimbKernel` evaluates the same stretch and yaw functions
+on the configurations still ahead (the MPC takes it per step). Out-of-range targets
+are reported by the IK flags, never hidden.
 
 Suction (per cup, in [0, 1]): 1 in stance, 0 from ``suction_lead`` before a lift-off
 until touch-down, 1 again at touch-down. Tripod A lifts off at every period start (the
@@ -85,6 +90,7 @@ import numpy as np
 from controllers.exceptions import WelchError
 from controllers.geometry import N_LEGS, TRIPOD_A, TRIPOD_B, RobotGeometry
 from controllers.ik import IkResult, leg_ik
+from controllers.limb import PeriodState
 from controllers.stride import gamma_b
 
 STANCE = 0
@@ -200,6 +206,9 @@ class TripodGait:
         self._lifted = [False, False]  # tripod A at t0, tripod B at T/2 (this period)
         self._lo_rel = np.zeros((N_LEGS, 2))  # [m] lift-off footholds in the body frame
         self._u_last = np.zeros(3)
+        self._plan_pose = np.zeros(3)  # planned body pose (plane) at Gamma_B = _plan_gamma
+        self._plan_gamma = 0.0
+        self._fresh = True
         self._planned_ik = True  # whether the last step ran the IK on the planned body
 
     # ---- period bookkeeping ------------------------------------------------------
@@ -248,32 +257,87 @@ class TripodGait:
         if self._footholds is None:
             self._footholds = _place(start, self._p0.copy())
         else:
-            end = self._end_footholds(self._u_last)
-            for k in (0, 1):
-                if not self._landed[k]:
-                    idx = self._tripods[k]
-                    if self._planned_ik or self.config.swing_frame == "world":
-                        self._footholds[idx] = end[idx]
-                    else:
+            # Land whatever is still in the air (the period ended between two calls).
+            if self._planned_ik or self.config.swing_frame == "world":
+                self._switch_tripods(self._period)
+            else:
+                for k in (0, 1):
+                    if not self._landed[k]:
+                        idx = self._tripods[k]
                         self._footholds[idx] = _place(start, self._td_rel(k, self._u_last))
             if self._planned_ik:
-                old_end = _pose_at(self._start, self._u_last, 1.0)
+                old_end = self._predict(self._u_last, 1.0)
                 self._footholds = _place(start, _express(old_end, self._footholds))
         self._t0 = t0
         self._period = period
         self._start = start
         self._landed = [False, False]
         self._lifted = [False, False]
+        self._plan_pose = start.copy()
+        self._plan_gamma = 0.0
+        self._fresh = True  # no step yet in this period: its first stride counts from t0
 
     # ---- plan ----------------------------------------------------------------------
+    def _predict(self, u, gamma) -> np.ndarray:
+        """Planned body pose at ``gamma`` if the stride stays ``u`` from the last update.
+
+        Eq. 3 with a constant stride moves the body on a straight line (its direction
+        ``Theta - Gamma_B S_z + Psi`` is constant), so the prediction is exact:
+        ``b + (gamma - gamma_b) [S_l cos(phi), S_l sin(phi), S_z]``.
+        """
+        s_l, psi, s_z = float(u[0]), float(u[1]), float(u[2])
+        b = self._plan_pose
+        dg = float(gamma) - self._plan_gamma
+        phi = b[2] - self._plan_gamma * s_z + psi
+        return np.array(
+            [b[0] + dg * s_l * math.cos(phi), b[1] + dg * s_l * math.sin(phi), b[2] + dg * s_z]
+        )
+
+    def _advance_plan(self, gamma) -> None:
+        """Move the plan to ``gamma`` with the stride in force since the last call.
+
+        Time normally only increases; a call for an earlier instant moves the plan back
+        along the last stride (exact when the stride did not change in between).
+        """
+        if gamma != self._plan_gamma:
+            self._plan_pose = self._predict(self._u_last, gamma)
+            self._plan_gamma = float(gamma)
+
     def planned_body_pose(self, t, u) -> np.ndarray:
-        """Eq. 1-2: planned body pose at time ``t`` for stride ``u`` from the start pose."""
+        """Planned body pose at time ``t``: Eq. 3 integrated exactly along the strides of
+        the calls so far, continued with stride ``u`` from the last call; for a stride
+        constant over the period this is Eq. 1-2."""
         g, _ = gamma_b(float(t) - self._t0, self._period)
-        return _pose_at(self._start, np.asarray(u, dtype=float), float(g))
+        return self._predict(np.asarray(u, dtype=float).reshape(3), float(g))
+
+    def limb_state(self, t) -> PeriodState:
+        """Where the gait stands at ``t`` for :class:`controllers.limb.PeriodLimbKernel`.
+
+        The planned body pose and the latched footholds in the period's start frame.
+        """
+        if self._footholds is None:
+            raise GaitError("controllers/gait.py: limb_state requested before start_period")
+        tau = float(t) - self._t0
+        g, _ = gamma_b(tau, self._period)
+        body = self.planned_body_pose(t, self._u_last)
+        local = _express(self._start, body[None, :2])[0]
+        footholds = self._footholds.copy()
+        landed = bool(self._landed[0])
+        if tau >= 0.5 * self._period and not landed:  # A lands at T/2 (_switch_tripods)
+            idx_a = self._tripods[0]
+            footholds[idx_a] = _place(self._predict(self._u_last, 1.0), self._p0[idx_a])
+            landed = True
+        return PeriodState(
+            gamma=float(g),
+            body=np.array([local[0], local[1], body[2] - self._start[2]]),
+            footholds=_express(self._start, footholds),
+            first_half=tau < 0.5 * self._period,
+            a_landed=landed,
+        )
 
     def _end_footholds(self, u) -> np.ndarray:
         """p0 at the end body pose of the current period for stride ``u``, (6, 2)."""
-        return _place(_pose_at(self._start, u, 1.0), self._p0)
+        return _place(self._predict(u, 1.0), self._p0)
 
     # ---- one instant -------------------------------------------------------------
     def step(self, t, u, body_pose=None) -> GaitCommand:
@@ -300,21 +364,28 @@ class TripodGait:
         tau = float(t) - self._t0
         half = 0.5 * T
         g, _ = gamma_b(tau, T)
-        body_plan = _pose_at(self._start, u, float(g))
+        if self._fresh:
+            self._u_last = u
+            self._fresh = False
         explicit = body_pose is not None
+        if not explicit or cfg.swing_frame == "world":
+            self._switch_tripods(tau)
+        self._advance_plan(float(g))
+        self._u_last = u
+        body_plan = self._plan_pose.copy()
         body = np.asarray(body_pose, dtype=float).reshape(3).copy() if explicit else body_plan
         self._planned_ik = not explicit
-        self._u_last = u
+        if explicit and cfg.swing_frame == "body":
+            # The swing rides on the caller's body: switch where that body is now.
+            for k, t_sw in ((0, half), (1, T)):
+                if tau >= t_sw and not self._landed[k]:
+                    self._footholds[self._tripods[k]] = _place(body, self._td_rel(k, u))
+                    self._landed[k] = True
+            if tau >= half and not self._lifted[1]:
+                idx_b = self._tripods[1]
+                self._lo_rel[idx_b] = _express(body, self._footholds[idx_b])
+                self._lifted[1] = True
         body_swing = cfg.swing_frame == "body"
-        # Touch-downs: latch the landing tripod where its target is at s = 1.
-        for k, t_td in ((0, half), (1, T)):
-            if tau >= t_td and not self._landed[k]:
-                idx = self._tripods[k]
-                if body_swing and explicit:
-                    self._footholds[idx] = _place(body, self._td_rel(k, u))
-                else:
-                    self._footholds[idx] = self._end_footholds(u)[idx]
-                self._landed[k] = True
 
         feet = np.zeros((N_LEGS, 3))
         feet[:, :2] = self._footholds
@@ -323,8 +394,9 @@ class TripodGait:
         if k >= 0:
             idx = self._tripods[k]
             if not self._lifted[k]:
-                # Lift-off: the foothold as seen from the body the swing is carried on.
-                self._lo_rel[idx] = _express(body, self._footholds[idx])
+                # Lift-off of tripod A at t0: the foothold seen from the body then.
+                ref = body if explicit else self._start
+                self._lo_rel[idx] = _express(ref, self._footholds[idx])
                 self._lifted[k] = True
             s = min(max((tau - k * half) / half, 0.0), 1.0)
             gf, lift = swing_profile(s)
@@ -346,12 +418,34 @@ class TripodGait:
             q=ik.q, suction=suction, phase=phase, feet_world=feet, body_pose=body, ik=ik
         )
 
+    def _switch_tripods(self, tau) -> None:
+        """Tripod switches at exactly T/2 and T, however the calls fall around them.
+
+        The plan between the last call and now moved with the last stride, so the
+        switch uses the plan at the switching instant with that stride: tripod A lands
+        on p0 at the end pose predicted then (where its swing was heading), tripod B
+        lifts off from the body at T/2 (seen from the plan then), tripod B lands at T.
+        These are the configurations :class:`controllers.limb.PeriodLimbKernel` checked.
+        """
+        half = 0.5 * self._period
+        idx_a, idx_b = self._tripods
+        if tau >= half and not self._landed[0]:
+            end = self._predict(self._u_last, 1.0)
+            self._footholds[idx_a] = _place(end, self._p0[idx_a])
+            self._landed[0] = True
+            self._lo_rel[idx_b] = _express(self._predict(self._u_last, 0.5), self._footholds[idx_b])
+            self._lifted[1] = True
+        if tau >= self._period and not self._landed[1]:
+            end = self._predict(self._u_last, 1.0)
+            self._footholds[idx_b] = _place(end, self._p0[idx_b])
+            self._landed[1] = True
+
     def _td_rel(self, k, u) -> np.ndarray:
         """Touch-down targets of tripod k in the body frame: its end footholds seen from
         the planned body at touch-down (T/2 for A, T for B), (3, 2)."""
         idx = self._tripods[k]
-        end = _place(_pose_at(self._start, u, 1.0), self._p0[idx])
-        return _express(_pose_at(self._start, u, 0.5 * (k + 1)), end)
+        end = _place(self._predict(u, 1.0), self._p0[idx])
+        return _express(self._predict(u, 0.5 * (k + 1)), end)
 
     def _suction(self, tau) -> np.ndarray:
         """Cup commands at ``tau`` after the period start (module docstring)."""

@@ -419,7 +419,7 @@ class StrideMpc:
         pred = self.prediction(z_ref, u_ref, gamma, gamma_dot)
         return self._cost_terms(pred, _vec3(xi), _vec3(upsilon_prev))
 
-    def step(self, xi, z_ref, u_ref, gamma, gamma_dot, upsilon_prev) -> MpcResult:
+    def step(self, xi, z_ref, u_ref, gamma, gamma_dot, upsilon_prev, limb=None) -> MpcResult:
         """One control step: the stride to apply now and its diagnostics.
 
         Args:
@@ -429,10 +429,24 @@ class StrideMpc:
             gamma: Gamma_B at this instant [-].
             gamma_dot: dGamma_B/dt [1/s].
             upsilon_prev: upsilon_{k-1} (3,), the correction applied at the previous step.
+            limb: the limb functions for this step (an object with ``values(u)`` and
+                ``with_jacobian(u)``, e.g. :class:`controllers.limb.PeriodLimbKernel`
+                for where the gait really stands in the period); ``None`` = Eq. 8-11
+                at the semi-period as in the paper.
 
         Returns:
             :class:`MpcResult`; never raises, never returns a non-finite stride.
         """
+        if limb is None:
+            return self._step(xi, z_ref, u_ref, gamma, gamma_dot, upsilon_prev)
+        default = self._limb
+        self._limb = limb
+        try:
+            return self._step(xi, z_ref, u_ref, gamma, gamma_dot, upsilon_prev)
+        finally:
+            self._limb = default
+
+    def _step(self, xi, z_ref, u_ref, gamma, gamma_dot, upsilon_prev) -> MpcResult:
         t0 = time.perf_counter()
         u_ref_v = _vec3(u_ref)
         ups_prev_v = _vec3(upsilon_prev)

@@ -107,6 +107,7 @@ def write_timeseries(result, path: Path) -> None:
 def write_periods(result, path: Path) -> None:
     """One row per stride period: timing, key points, the reference strides used."""
     seg = result.segmentation
+    pt = result.period_times
     n_used = int(result.period.max()) + 1 if result.n else 0
     with open(path, "w", newline="") as fh:
         fh.write("period,t_start,T_sp,x_key,y_key,theta_key,S_l_ref,Psi_ref,S_z_ref\n")
@@ -115,7 +116,7 @@ def write_periods(result, path: Path) -> None:
             ur = result.u_ref[rows[0]] if len(rows) else np.full(3, np.nan)
             p = seg.poses[i + 1]
             fh.write(
-                f"{i},{seg.times[i]:.6f},{seg.periods[i]:.6f},{p[0]:.6f},{p[1]:.6f},{p[2]:.6f},"
+                f"{i},{pt[i]:.6f},{pt[i + 1] - pt[i]:.6f},{p[0]:.6f},{p[1]:.6f},{p[2]:.6f},"
                 f"{ur[0]:.6f},{ur[1]:.6f},{ur[2]:.6f}\n"
             )
 

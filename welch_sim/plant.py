@@ -59,8 +59,10 @@ def horizontal_stretch(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
 class KinematicPlant:
     """The paper's MATLAB-level simulation: the body follows Eq. 3 exactly.
 
-    The joint angles are the gait's IK for the integrated body pose, not clamped, so
-    a limb constraint that is not met shows as a joint outside its range.
+    The joint angles are the gait's IK, not clamped, so a limb constraint that is not
+    met shows as a joint outside its range. The gait plans its body with the same
+    Eq. 3 along the applied strides; the plant integrates Eq. 3 on its own (RK4) and
+    records how far the two ever part (``plan_deviation``, expected ~1e-12 m).
     """
 
     mode = "kinematic"
@@ -70,6 +72,7 @@ class KinematicPlant:
         self.ts = ts
         self.substeps = substeps
         self.z = np.zeros(3)
+        self.plan_deviation = 0.0  # [m | rad] largest |gait plan - integrated pose|
 
     def reset(self, pose) -> None:
         self.z = np.asarray(pose, dtype=float).copy()
@@ -79,7 +82,9 @@ class KinematicPlant:
 
     def advance(self, t, u, gait, gamma_fn) -> TickRecord:
         """Integrate Eq. 3 over one control period (RK4 on ``substeps`` sub-steps)."""
-        cmd = gait.step(t, u, body_pose=self.z)
+        cmd = gait.step(t, u)
+        dev = float(np.max(np.abs(cmd.body_pose - self.z)))
+        self.plan_deviation = max(self.plan_deviation, dev)
         q = cmd.q
         exc = limit_excess(q, self.geom)
         viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))

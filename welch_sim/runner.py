@@ -23,7 +23,7 @@ import numpy as np
 from controllers.feasible import FeasibleRegion
 from controllers.gait import GaitConfig, TripodGait
 from controllers.geometry import RobotGeometry
-from controllers.limb import LimbBounds
+from controllers.limb import LimbBounds, PeriodLimbKernel
 from controllers.mpc import MpcConfig, StrideMpc
 from controllers.params import load_params
 from controllers.planning import segment
@@ -57,6 +57,7 @@ class RunResult:
     stretch: np.ndarray  # (n,) [m]
     detached: np.ndarray  # (n,)
     segmentation: object
+    period_times: np.ndarray  # (n_periods + 1,) [s] period boundaries on the tick grid
     region: object
     stride_length: float
     wall_time_s: float
@@ -131,6 +132,13 @@ def run_loop(
         )
     region, stride_len = reference_stride_length(s, geom)
     seg = segment(reference, stride_len, dt=ts)
+    # Stride periods start and end on control ticks: the MPC and the plant act at ticks,
+    # so a period boundary between two ticks is moved to the nearest one (<= ts / 2).
+    n_periods = len(seg.periods)
+    tick_times = t0 + np.round((np.asarray(seg.times, dtype=float) - t0) / ts) * ts
+    tick_times = np.maximum.accumulate(tick_times)
+    for j in range(1, len(tick_times)):  # every period at least one tick long
+        tick_times[j] = max(tick_times[j], tick_times[j - 1] + ts)
     mpc = controller if controller is not None else make_controller(s, geom)
     gait = make_gait(s, geom)
     if plant_factory is None:
@@ -166,10 +174,12 @@ def run_loop(
                 diverged = fell = True
                 events.append((t, "simulation diverged (non-finite pose)"))
                 break
-            i = int(seg.period_index(t + 1e-9))
+            i = int(np.searchsorted(tick_times, t + 0.5 * ts, side="right") - 1)
+            i = min(max(i, 0), n_periods - 1)
             if i != period_i:
                 period_i = i
-                tp_start, tp_len = float(seg.times[i]), float(seg.periods[i])
+                tp_start = float(tick_times[i])
+                tp_len = float(tick_times[i + 1] - tick_times[i])
                 if s.controller.reference_stride == "common":
                     u_r = np.asarray(seg.common_stride(i), dtype=float)
                 else:
@@ -182,7 +192,10 @@ def run_loop(
             xi = z - z_ref
             xi[2] = wrap_angle(xi[2])
             w0 = time.perf_counter()
-            res = mpc.step(xi, z_ref, u_r, float(g), float(gd), upsilon)
+            limb = None
+            if s.controller.limb_model == "period_state":
+                limb = PeriodLimbKernel(geom, gait.limb_state(t))
+            res = mpc.step(xi, z_ref, u_r, float(g), float(gd), upsilon, limb=limb)
             w1 = time.perf_counter()
             upsilon = np.asarray(res.upsilon, dtype=float)
             u = np.asarray(res.u, dtype=float)
@@ -216,6 +229,7 @@ def run_loop(
     return RunResult(
         scenario=s,
         segmentation=seg,
+        period_times=tick_times,
         region=region,
         stride_length=stride_len,
         wall_time_s=wall,

@@ -46,8 +46,11 @@ class ControllerConfig:
     r_weight: tuple[float, float, float] = (500.0, 500.0, 500.0)  # diag R
     limb_constraints: bool = True
     reference_stride: str = "replanned"  # "common" (Eq. 19) | "replanned" (Eq. 20)
-    stretch_margin: float = 0.0  # [m] L_s <= S_hor,max - margin in the MPC
-    yaw_margin: float = 0.0  # [rad] q1 kept this far inside its range in the MPC
+    # "period_state": Eq. 8-11 on the configurations still ahead in the period (the
+    # footholds really latched); "semi_period": Eq. 8-11 as printed (feet at p0 at t0)
+    limb_model: str = "period_state"
+    stretch_margin: float = 0.002  # [m] L_s <= S_hor,max - margin in the MPC
+    yaw_margin: float = 0.005  # [rad] q1 kept this far inside its range in the MPC
     reference_stride_m: float | None = None  # [m] None = Eq. 16 mean of the feasible region
 
 
@@ -99,6 +102,7 @@ _CHOICES = {
     "run.mode": ("kinematic", "physics"),
     "run.scene": ("floor", "wall"),
     "controller.reference_stride": ("common", "replanned"),
+    "controller.limb_model": ("period_state", "semi_period"),
 }
 # key -> (kind, lower, lower_inclusive)  kinds: pos (> 0), nonneg (>= 0), int>=1
 _POSITIVE = {

@@ -13,6 +13,7 @@ from controllers.gait import STANCE, SWING, GaitConfig, GaitError, TripodGait, s
 from controllers.geometry import TRIPOD_A, TRIPOD_B, RobotGeometry
 from controllers.ik import leg_ik
 from controllers.limb import LimbBounds, stretch_yaw
+from controllers.stride import nominal_model
 
 GEOM = RobotGeometry.from_params()
 BOUNDS = LimbBounds.from_geometry(GEOM)
@@ -90,6 +91,42 @@ def test_start_semi_period_and_end_configurations(u, start, period):
     assert np.allclose(ce.body_pose, end_pose, atol=1e-12)
 
 
+def eq3_integrate(pose, u, g_from, g_to, period, n=8):
+    """Eq. 3 integrated by RK4 (``controllers.stride.nominal_model``) with a constant u."""
+    z = np.array(pose, dtype=float)
+    if g_to <= g_from:
+        return z
+    h = (g_to - g_from) * period / n
+    gd = 1.0 / period
+    g = g_from
+    for _ in range(n):
+
+        def f(zz, gg):
+            return nominal_model(zz, u, gg, gd)
+
+        k1 = f(z, g)
+        k2 = f(z + 0.5 * h * k1, g + 0.5 * h * gd)
+        k3 = f(z + 0.5 * h * k2, g + 0.5 * h * gd)
+        k4 = f(z + h * k3, g + h * gd)
+        z = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        g += h * gd
+    return z
+
+
+def eq3_plan(start, us, times, period):
+    """Planned body at each call time: Eq. 3 with the stride of the previous call."""
+    out = []
+    z = np.array(start, dtype=float)
+    g_prev = 0.0
+    u_prev = us[0]
+    for uu, tau in zip(us, times, strict=True):
+        g = min(max(tau / period, 0.0), 1.0)
+        z = eq3_integrate(z, u_prev, g_prev, g, period)
+        out.append(z.copy())
+        g_prev, u_prev = g, uu
+    return np.array(out), z, u_prev, g_prev
+
+
 def random_walk(rng, u, n):
     """Stride sequence with per-tick changes within the MPC bounds, every u feasible."""
     out = [np.asarray(u, dtype=float)]
@@ -158,9 +195,10 @@ def test_joint_ranges_over_whole_periods_with_stride_changes(u, period, seed):
     for _ in range(2):
         first = random_walk(rng, u, half)
         u_ticks = np.concatenate([first, np.repeat(first[-1:], n - half, axis=0)])
-        cmds, _, _ = rollout(gait, 0.0, period, start, u_ticks, substeps=5)
+        cmds, us, times = rollout(gait, 0.0, period, start, u_ticks, substeps=5)
         all_cmds += cmds
-        start = np.array(plan_pose(start, u_ticks[-1], 1.0))
+        _, z_last, u_last, g_last = eq3_plan(start, us, times, period)
+        start = eq3_integrate(z_last, u_last, g_last, 1.0, period)
         u = u_ticks[-1]
     q = np.array([c.q for c in all_cmds])
     lo, hi = np.asarray(GEOM.joint_lower), np.asarray(GEOM.joint_upper)
@@ -191,15 +229,20 @@ def test_stride_changes_throughout_the_period(u, period, seed):
     check_stance_fixed(cmds)
     lo, hi = np.asarray(GEOM.joint_lower), np.asarray(GEOM.joint_upper)
     k_land = int(np.argmax(times >= period / 2))
-    u_land = us[k_land]
-    for c, uu, tau in zip(cmds, us, times, strict=True):
+    plans, _, _, _ = eq3_plan(start, us, times, period)
+    # A touches down at exactly T/2, on p0 of the end pose predicted then: the plan of the
+    # last call before T/2 continued with that call's stride (in force until T/2).
+    u_before = us[k_land - 1]
+    g_before = times[k_land - 1] / period
+    end_at_land = eq3_integrate(plans[k_land - 1], u_before, g_before, 1.0, period)
+    for c, _uu, tau, plan in zip(cmds, us, times, plans, strict=True):
         assert np.all(np.isfinite(c.q))
         legs = B + (A if tau < period / 2 else [])
         assert np.all((c.q[legs] >= lo) & (c.q[legs] <= hi))
         if tau >= period / 2:
             # A stands on p0 of the end frame of the stride at touch-down.
-            landed = place(plan_pose(start, u_land, 1.0), P0[A, :2])
-            expect = express(plan_pose(start, uu, tau / period), landed)
+            landed = place(end_at_land, P0[A, :2])
+            expect = express(plan, landed)
             target = express(c.body_pose, c.feet_world[A, :2])
             assert np.allclose(target, expect, atol=1e-9)
             # Where the target is reachable the IK solution puts the foot there.
@@ -325,8 +368,15 @@ def test_stance_feet_do_not_move_when_the_stride_changes():
         st_legs = a.phase == STANCE
         assert np.array_equal(a.feet_world[st_legs], b.feet_world[st_legs])
         sw = ~st_legs
-        # The swing feet follow the new end footholds.
-        assert np.all(np.linalg.norm(a.feet_world[sw] - b.feet_world[sw], axis=1) > 1e-3)
+        if tau < 0.5:
+            # Tripod A's swing follows its new touch-down target (end foothold of u seen
+            # from the body predicted at T/2).
+            assert np.all(np.linalg.norm(a.feet_world[sw] - b.feet_world[sw], axis=1) > 1e-3)
+        else:
+            # Tripod B lands on p0 of the end frame: in the body frame its target does not
+            # depend on u, and the planned body now is made of the strides already applied
+            # (Eq. 3), so a stride change alone does not move it.
+            assert np.allclose(a.feet_world[sw], b.feet_world[sw], atol=1e-12)
 
 
 def swing_speed_bound(u, period, lift):
@@ -393,10 +443,12 @@ def test_per_tick_jumps_are_bounded_by_motion_and_stride_change(u, period, seed)
     start = np.zeros(3)
     cmds, us = [], []
     for p in range(2):
-        c, uu, _ = rollout(gait, p * period, period, start, u_ticks[p * n : (p + 1) * n])
+        c, uu, times = rollout(gait, p * period, period, start, u_ticks[p * n : (p + 1) * n])
         cmds += c
         us += list(uu)
-        start = np.array(plan_pose(start, us[-1], 1.0))
+        # The next period starts where the plan (Eq. 3 along the applied strides) ends.
+        _, z_last, u_last, g_last = eq3_plan(start, uu, times, period)
+        start = eq3_integrate(z_last, u_last, g_last, 1.0, period)
     feet = np.array([c.feet_world for c in cmds])
     us = np.array(us)
     for k in range(1, len(cmds)):
