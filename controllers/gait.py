@@ -62,11 +62,14 @@ exports the planned body and the latched footholds, and
 on the configurations still ahead (the MPC takes it per step). Out-of-range targets
 are reported by the IK flags, never hidden.
 
-Suction (per cup, in [0, 1]): 1 in stance, 0 from ``suction_lead`` before a lift-off
-until touch-down, 1 again at touch-down. Tripod A lifts off at every period start (the
-next one predicted at ``t0 + T``), tripod B at ``t0 + T/2``. With duty cycle 0.5 one
-tripod lands exactly when the other lifts off, so for ``suction_lead`` seconds before
-each tripod switch no cup holds; keep the lead short.
+Suction (per cup, in [0, 1]): 1 in stance, 0 from ``suction_lead`` before a lift-off,
+1 again from ``suction_engage`` before touch-down (the cup is then within a millimetre
+or two of the surface, inside the adhesion reach of the model, so it is pulled onto the
+surface as it lands). Tripod A lifts off at every period start (the next one predicted
+at ``t0 + T``), tripod B at ``t0 + T/2``. With duty cycle 0.5 one tripod lands exactly
+when the other lifts off; ``suction_engage > suction_lead`` (enforced) makes the
+landing tripod hold before the other lets go, so three cups always hold — what keeps
+the robot on a wall.
 
 Period boundaries: :meth:`TripodGait.start_period` re-expresses the footholds so that
 each foot keeps its position relative to the frame the IK used. When the IK ran on the
@@ -124,7 +127,9 @@ class GaitConfig:
     """Tripod gait settings (see the module docstring for each choice)."""
 
     lift_height: float = 0.03  # [m] peak swing-foot height above the support
-    suction_lead: float = 0.02  # [s] cups released this long before lift-off
+    suction_lead: float = 0.01  # [s] cups released this long before lift-off
+    suction_engage: float = 0.03  # [s] cups switched on this long before touch-down
+    press_depth: float = 0.0  # [m] stance feet commanded this far into the surface
     swing_profile: str = "cycloid"  # Gamma_F and lift shape: "cycloid"
     swing_frame: str = "body"  # [-] horizontal swing interpolation: "body" | "world"
 
@@ -134,6 +139,11 @@ class GaitConfig:
             raise GaitError(f"{src}.lift_height = {self.lift_height!r}, allowed [0, inf) m")
         if not (math.isfinite(self.suction_lead) and self.suction_lead >= 0.0):
             raise GaitError(f"{src}.suction_lead = {self.suction_lead!r}, allowed [0, T/2) s")
+        if not (math.isfinite(self.suction_engage) and self.suction_engage > self.suction_lead):
+            raise GaitError(
+                f"{src}.suction_engage = {self.suction_engage!r}, allowed (suction_lead = "
+                f"{self.suction_lead!r}, T/2) s"
+            )
         if self.swing_profile not in SWING_PROFILES:
             raise GaitError(
                 f"{src}.swing_profile = {self.swing_profile!r}, allowed {SWING_PROFILES}"
@@ -245,11 +255,11 @@ class TripodGait:
         """
         t0 = float(t0)
         period = float(period)
-        lead = self.config.suction_lead
+        lead = max(self.config.suction_lead, self.config.suction_engage)
         if not (math.isfinite(period) and period > 2.0 * lead and period > 0.0):
             raise GaitError(
-                f"controllers/gait.py: period = {period!r} s, allowed > max(0, 2 * suction_lead"
-                f" = {2.0 * lead!r}) s"
+                f"controllers/gait.py: period = {period!r} s, allowed > 2 * suction_engage"
+                f" = {2.0 * lead!r} s"
             )
         start = np.asarray(start_pose, dtype=float).reshape(3).copy()
         if not np.all(np.isfinite(start)) or not math.isfinite(t0):
@@ -406,12 +416,13 @@ class TripodGait:
             else:
                 lo = self._footholds[idx]
                 feet[idx, :2] = lo + gf * (self._end_footholds(u)[idx] - lo)
-            feet[idx, 2] = cfg.lift_height * lift
+            feet[idx, 2] = (cfg.lift_height + cfg.press_depth) * lift
             phase[idx] = SWING
 
         suction = self._suction(tau)
         foot_body = np.empty((N_LEGS, 3))
         foot_body[:, :2] = _express(body, feet[:, :2])
+        feet[:, 2] -= cfg.press_depth
         foot_body[:, 2] = feet[:, 2] - self.geom.height
         ik = leg_ik(foot_body, self.geom)
         return GaitCommand(
@@ -451,11 +462,12 @@ class TripodGait:
         """Cup commands at ``tau`` after the period start (module docstring)."""
         T = self._period
         lead = self.config.suction_lead
+        engage = self.config.suction_engage
         half = 0.5 * T
-        if tau < half:  # A swings; B stands until it is released before T/2
-            on_a, on_b = 0.0, float(tau < half - lead)
-        elif tau < T:  # B swings; A landed at T/2 and is released before the next t0 + T
-            on_a, on_b = float(tau < T - lead), 0.0
+        if tau < half:  # A swings (on again just before T/2); B stands until just before T/2
+            on_a, on_b = float(tau >= half - engage), float(tau < half - lead)
+        elif tau < T:  # B swings (on again just before T); A stands until just before T
+            on_a, on_b = float(tau < T - lead), float(tau >= T - engage)
         else:  # period over: B landed, A waiting for the next lift-off
             on_a, on_b = 0.0, 1.0
         return np.where(self._in_a, on_a, on_b)

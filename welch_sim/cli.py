@@ -1,23 +1,37 @@
-"""Command-line interface: ``welch-sim {run,list,info,view,...}``."""
+"""Command-line interface: ``welch-sim {run,list,info,view}``.
+
+Exit codes: 0 success; 2 bad input (one line on stderr naming the file, key and the
+allowed values); 3 a run finished but the robot fell, detached from the wall or
+violated a joint limit (outputs are written); 130 interrupted (partial outputs).
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
-from welch_sim import __version__
-from welch_sim.info import add_info_parser
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from welch_sim import __version__  # noqa: E402
+from welch_sim.app import add_list_parser, add_run_parser, add_view_parser  # noqa: E402
+from welch_sim.exceptions import WelchSimError  # noqa: E402
+from welch_sim.info import add_info_parser  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="welch-sim",
         description="MuJoCo testbed for the WelCH hexapod and its constrained predictive "
-        "tracking controller.",
+        "tracking controller (Drones 2022, 6(9), 246).",
+        epilog="Run 'welch-sim COMMAND --help' for the flags of a command.",
     )
     parser.add_argument("--version", action="version", version=f"welch-sim {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    add_run_parser(subparsers)
+    add_list_parser(subparsers)
     add_info_parser(subparsers)
+    add_view_parser(subparsers)
     return parser
 
 
@@ -27,9 +41,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
-    if hasattr(args, "func"):
-        return args.func(args)
-    return 0
+    try:
+        return int(args.func(args))
+    except WelchSimError as exc:
+        print(f"welch-sim: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("welch-sim: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

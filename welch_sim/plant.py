@@ -51,9 +51,16 @@ def limit_excess(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
 
 
 def horizontal_stretch(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
-    """Horizontal foot-to-hip distance of every leg from joint angles (FK)."""
-    rho, _ = geom.leg_plane_fk(q)
-    return np.abs(rho)
+    """Horizontal stretch L_s of every leg from joint angles [m].
+
+    The distance from the joint-1 axis to the ankle (joint 4) in the leg plane: the
+    foot-to-hip stretch of Eq. 9 with the cup perpendicular to the surface (foot under
+    the ankle), and independent of how the cup-pitch joint happens to sit.
+    """
+    q = np.asarray(q, dtype=float)
+    p2 = q[..., 1]
+    p3 = p2 + q[..., 2]
+    return np.abs(geom.l1 + geom.l2 * np.cos(p2) + geom.l3 * np.sin(p3))
 
 
 class KinematicPlant:
@@ -177,6 +184,7 @@ class PhysicsPlant:
         self._lo = geom.q_lower
         self._hi = geom.q_upper
         self.disturbance_hooks = []  # callables (plant, t) run before every physics step
+        self._attached = np.zeros(6, dtype=bool)  # cup in contact during this stance
 
     # ---- frames ------------------------------------------------------------------
     def plane_to_world(self, pose, height=None):
@@ -284,8 +292,12 @@ class PhysicsPlant:
             if st > max_stretch:
                 max_stretch = st
         self.t_sim = t + self.nsub * h
-        on = cmd.suction > 0.5
+        # A detachment: a stance cup (suction on) that touched the surface during this
+        # stance phase and has lost contact (counted once per event).
+        on = (cmd.suction > 0.5) & (cmd.phase == 0)
         contacts = self.cup_contacts()
+        lost = on & self._attached & ~contacts
+        self._attached = np.where(on, self._attached | contacts, False) & ~lost
         return TickRecord(
             q_measured=d.qpos[self.qadr].copy(),
             q_command=qc,
@@ -297,7 +309,7 @@ class PhysicsPlant:
             clamps=clamps,
             max_stretch=max_stretch,
             unreachable=unreachable,
-            detached=int(np.count_nonzero(on & (cmd.phase == 0) & ~contacts)),
+            detached=int(np.count_nonzero(lost)),
         )
 
     def diverged(self) -> bool:

@@ -333,26 +333,30 @@ def test_swing_profile_shape():
 
 
 def test_phase_and_suction_schedule():
-    period, lead = 1.2, 0.05
-    gait = TripodGait(GEOM, GaitConfig(suction_lead=lead))
+    period, lead, engage = 1.2, 0.05, 0.08
+    gait = TripodGait(GEOM, GaitConfig(suction_lead=lead, suction_engage=engage))
     u = (0.1, 0.2, 0.1)
     for t0 in (10.0, 10.0 + period):
         gait.start_period(t0, period, gait.planned_body_pose(t0, u) if t0 > 10 else (0, 0, 0))
         cases = [
             (0.0, SWING, STANCE, 0.0, 1.0),
             (0.3, SWING, STANCE, 0.0, 1.0),
-            (0.6 - lead - 1e-6, SWING, STANCE, 0.0, 1.0),
-            (0.6 - lead + 1e-6, SWING, STANCE, 0.0, 0.0),
+            (0.6 - engage - 1e-6, SWING, STANCE, 0.0, 1.0),
+            (0.6 - engage + 1e-6, SWING, STANCE, 1.0, 1.0),  # A engages before landing
+            (0.6 - lead - 1e-6, SWING, STANCE, 1.0, 1.0),
+            (0.6 - lead + 1e-6, SWING, STANCE, 1.0, 0.0),  # B lets go after A holds
             (0.6 + 1e-9, STANCE, SWING, 1.0, 0.0),
             (0.9, STANCE, SWING, 1.0, 0.0),
-            (1.2 - lead - 1e-6, STANCE, SWING, 1.0, 0.0),
-            (1.2 - lead + 1e-6, STANCE, SWING, 0.0, 0.0),
+            (1.2 - engage + 1e-6, STANCE, SWING, 1.0, 1.0),
+            (1.2 - lead - 1e-6, STANCE, SWING, 1.0, 1.0),
+            (1.2 - lead + 1e-6, STANCE, SWING, 0.0, 1.0),
         ]
         for tau, ph_a, ph_b, s_a, s_b in cases:
             c = gait.step(t0 + tau, u)
             assert np.all(c.phase[A] == ph_a) and np.all(c.phase[B] == ph_b), tau
             assert np.all(c.suction[A] == s_a) and np.all(c.suction[B] == s_b), tau
-            assert np.all(c.suction[c.phase == SWING] == 0.0)
+            # At every instant at least one whole tripod holds.
+            assert np.all(c.suction[A] == 1.0) or np.all(c.suction[B] == 1.0), tau
     c = gait.step(10.0 + 2 * period, u)  # past the end: B landed, A waits for lift-off
     assert np.all(c.phase == STANCE)
     assert np.all(c.suction[B] == 1.0) and np.all(c.suction[A] == 0.0)
@@ -482,7 +486,9 @@ def test_configuration_errors():
         GaitConfig(lift_height=-0.01)
     with pytest.raises(GaitError, match="swing_frame"):
         GaitConfig(swing_frame="hip")
-    gait = TripodGait(GEOM, GaitConfig(suction_lead=0.3))
+    with pytest.raises(GaitError, match="suction_engage"):
+        GaitConfig(suction_lead=0.05, suction_engage=0.04)
+    gait = TripodGait(GEOM, GaitConfig(suction_lead=0.3, suction_engage=0.31))
     with pytest.raises(GaitError, match="step called before start_period"):
         gait.step(0.0, (0.1, 0.0, 0.0))
     with pytest.raises(GaitError, match="period"):
