@@ -179,6 +179,7 @@ def run_scenario(
                     s.video.height,
                     s.video.fps,
                     path_xy=path_xy,
+                    shadows=s.video.shadows,
                 )
                 video["rec"].capture(0.0)
 

@@ -28,6 +28,12 @@ def time_to_converge(t: np.ndarray, err: np.ndarray, tol: float) -> float | None
     return float(t[above[-1] + 1]) if above[-1] + 1 < len(t) else None
 
 
+def time_to_reach(t: np.ndarray, err: np.ndarray, tol: float) -> float | None:
+    """First time ``err`` drops below ``tol`` (None if it never does)."""
+    below = np.nonzero(err < tol)[0]
+    return float(t[below[0]]) if len(below) else None
+
+
 def summarize(result) -> dict:
     """The summary dictionary of a :class:`welch_sim.runner.RunResult`."""
     s = result.scenario
@@ -59,6 +65,7 @@ def summarize(result) -> dict:
         "rms_heading_error_rad": rms(he[after]),
         "position_error_at_10s_m": _at(t, e, t[0] + 10.0) if len(t) else None,
         "time_to_converge_s": time_to_converge(t - t[0], e, s.run.converge_tol) if len(t) else None,
+        "time_to_reach_s": time_to_reach(t - t[0], e, s.run.converge_tol) if len(t) else None,
         "joint_limit_violations": int(result.violations.sum()),
         "max_joint_limit_excess_rad": float(result.max_excess.max()) if len(t) else 0.0,
         "max_joint_limit_excess_by_joint_rad": _excess_by_joint(result),

@@ -64,6 +64,7 @@ def prepare_output_dir(out: Path, force: bool = False) -> Path:
 def commit_output_dir(tmp: Path, out: Path) -> None:
     """Move the completed temporary directory into place (replacing an old run)."""
     (tmp / MARKER).write_text("welch-sim run outputs\n")
+    tmp.chmod(0o755)  # mkdtemp creates it private
     out = Path(out)
     if out.exists():
         old = out.with_name(f".{out.name}.old-{os.getpid()}")

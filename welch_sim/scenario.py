@@ -72,6 +72,7 @@ class VideoConfig:
     width: int = 640  # [px]
     height: int = 480  # [px]
     fps: int = 30  # [1/s]
+    shadows: bool = False  # shadows halve the CPU rendering speed
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,8 +1,10 @@
 """Offscreen video of a physics run (``MUJOCO_GL=egl`` by default, osmesa as fallback).
 
 The camera follows the robot's body; the reference path is drawn into the scene as a
-thin line just above the support surface. Frames are taken every ``1/fps`` seconds of
-simulated time, so the file plays back at real-time speed.
+thin line just above the support surface. Shadows are off by default (``[video]
+shadows``): on a CPU renderer they cost half the frame rate and add little. Frames
+are taken every ``1/fps`` seconds of simulated time (one at t = 0, so a run of T
+seconds has ``floor(T fps) + 1`` frames) and the file plays back at real-time speed.
 """
 
 from __future__ import annotations
@@ -44,13 +46,16 @@ def _make_renderer(model, width, height):
 class VideoRecorder:
     """Write frames of a :class:`welch_sim.plant.PhysicsPlant` to an MP4 file."""
 
-    def __init__(self, plant, path: Path, width=640, height=480, fps=30, path_xy=None):
+    def __init__(
+        self, plant, path: Path, width=640, height=480, fps=30, path_xy=None, shadows=False
+    ):
         import imageio_ffmpeg
         import mujoco
 
         self.mj = mujoco
         self.plant = plant
         self.fps = int(fps)
+        self.shadows = bool(shadows)
         self.renderer = _make_renderer(plant.model, width, height)
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
@@ -105,6 +110,8 @@ class VideoRecorder:
             d = self.plant.data
             self.cam.lookat[:] = d.xpos[self.plant.base]
             self.renderer.update_scene(d, self.cam)
+            # Shadows halve the frame rate of CPU rendering (llvmpipe); off by default.
+            self.renderer.scene.flags[self.mj.mjtRndFlag.mjRND_SHADOW] = int(self.shadows)
             self._draw_path()
             img = self.renderer.render()
             self.writer.send(np.ascontiguousarray(img))
