@@ -83,9 +83,32 @@ def summarize(result) -> dict:
         "diverged": bool(result.diverged),
         "interrupted": bool(result.interrupted),
         "events": [{"t": float(tt), "what": w} for tt, w in result.events],
+        "disturbances": _disturbance_report(result, e),
         "timing_s": {k: float(v) for k, v in result.timing.items()},
     }
     return summary
+
+
+def _disturbance_report(result, err) -> list:
+    """Each disturbance with the time it acted and the recovery time of the tracking."""
+    from welch_sim.disturbances import recovery_time
+
+    d = result.disturbances
+    if d is None:
+        return []
+    out = []
+    for item in d.describe():
+        kind = item["kind"]
+        acted = [tt for tt, w in result.events if w.startswith(kind)]
+        t_act = float(acted[0]) if acted else None
+        item["t_applied_s"] = t_act
+        if t_act is not None and kind != "pose_noise":
+            item["recovery_time_s"] = recovery_time(
+                result.t, err, t_act, d.recovery_tol, d.recovery_hold
+            )
+            item["recovery_tol_m"] = d.recovery_tol
+        out.append(item)
+    return out
 
 
 def _at(t, x, when):

@@ -29,6 +29,7 @@ from controllers.params import load_params
 from controllers.planning import segment
 from controllers.references import reference_from_config
 from controllers.stride import gamma_b, wrap_angle
+from welch_sim.disturbances import PoseNoise, install_physical, parse_disturbances
 from welch_sim.exceptions import ScenarioError
 from welch_sim.scenario import Scenario
 
@@ -66,6 +67,7 @@ class RunResult:
     interrupted: bool
     n: int  # rows filled
     events: list  # (t, text) disturbances and notes
+    disturbances: object  # welch_sim.disturbances.Disturbances
     timing: dict  # seconds per stage
 
 
@@ -148,13 +150,19 @@ def run_loop(
         np.asarray(s.initial.pose, dtype=float),
         **({"settle": s.physics.settle} if plant.mode == "physics" else {}),
     )
+    dist = parse_disturbances(s.disturbance, s.source)
+    events: list = []
+    noise = None
+    if dist.pose_noise is not None:
+        noise = PoseNoise(*dist.pose_noise, seed=s.run.seed)
+    if plant.mode == "physics":
+        install_physical(plant, dist, events)
 
     if on_start is not None:
         on_start(plant, reference, seg)
     n = int(round(duration / ts))
     rec = _allocate(n)
     timing = {"mpc": 0.0, "plant": 0.0, "record": 0.0}
-    events: list = []
     period_i = -1
     u_r = np.zeros(3)
     upsilon = np.zeros(3)
@@ -169,11 +177,12 @@ def run_loop(
     try:
         for k in range(n):
             t = t0 + k * ts
-            z = plant.pose()
-            if not np.all(np.isfinite(z)):
+            z_true = plant.pose()
+            if not np.all(np.isfinite(z_true)):
                 diverged = fell = True
                 events.append((t, "simulation diverged (non-finite pose)"))
                 break
+            z = noise(z_true) if noise is not None else z_true  # what the controller sees
             i = int(np.searchsorted(tick_times, t + 0.5 * ts, side="right") - 1)
             i = min(max(i, 0), n_periods - 1)
             if i != period_i:
@@ -201,7 +210,7 @@ def run_loop(
             u = np.asarray(res.u, dtype=float)
             tick = plant.advance(t, u, gait, gamma_fn)
             w2 = time.perf_counter()
-            _store(rec, k, t, z, z_ref, u, u_r, i, res, tick)
+            _store(rec, k, t, z_true, z_ref, u, u_r, i, res, tick)
             timing["mpc"] += w1 - w0
             timing["plant"] += w2 - w1
             timing["record"] += time.perf_counter() - w2
@@ -239,6 +248,7 @@ def run_loop(
         n=k,
         events=events,
         timing=timing,
+        disturbances=dist,
         **{key: (val[:k] if isinstance(val, np.ndarray) else val[:k]) for key, val in rec.items()},
     )
 

@@ -273,6 +273,9 @@ def scenario_from_dict(
         **tables,
     )
     _cross_checks(source, s)
+    from welch_sim.disturbances import parse_disturbances
+
+    parse_disturbances(s.disturbance, source)
     return s
 
 
