@@ -1,0 +1,132 @@
+"""The limb functions on the configurations still ahead in a stride period."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from controllers.gait import TripodGait
+from controllers.geometry import TRIPOD_A, TRIPOD_B, RobotGeometry
+from controllers.limb import PeriodLimbKernel, PeriodState, limb_constraints
+
+GEOM = RobotGeometry.from_params()
+A, B = list(TRIPOD_A), list(TRIPOD_B)
+
+
+def rot(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s], [s, c]])
+
+
+def body_ahead(b, g_now, u, g):
+    """Eq. 3 for a constant stride written out: straight line from b at g_now."""
+    s_l, psi, s_z = u
+    phi = psi + b[2] - g_now * s_z
+    d = g - g_now
+    return np.array(
+        [b[0] + d * s_l * math.cos(phi), b[1] + d * s_l * math.sin(phi), b[2] + d * s_z]
+    )
+
+
+def seen_from(pose, foot):
+    """Foot-to-hip stretch and yaw of every leg, foot (6, 2) seen from the body at pose."""
+    rel = (rot(pose[2]).T @ (foot - pose[:2]).T).T - GEOM.hip_in_body[:, :2]
+    ls = np.hypot(rel[:, 0], rel[:, 1])
+    q1 = np.arctan2(rel[:, 1], rel[:, 0]) - GEOM.alpha
+    return ls, (q1 + np.pi) % (2 * np.pi) - np.pi
+
+
+def brute(state, u):
+    """The rows as the class docstring defines them, built from poses and points."""
+    p0 = GEOM.nominal_foot_in_body[:, :2]
+    end = body_ahead(state.body, state.gamma, u, 1.0)
+    end_feet = end[:2] + (rot(end[2]) @ p0.T).T
+    ls, q1 = np.zeros(6), np.zeros(6)
+    if state.first_half or not state.a_landed:
+        at = body_ahead(state.body, state.gamma, u, max(state.gamma, 0.5))
+        la, qa = seen_from(at, end_feet)
+    else:
+        la, qa = seen_from(end, state.footholds)
+    ls[A], q1[A] = la[A], qa[A]
+    if state.first_half:
+        lb, qb = seen_from(body_ahead(state.body, state.gamma, u, 0.5), state.footholds)
+    else:
+        lb, qb = seen_from(np.zeros(3), p0)  # nominal under the end body
+    ls[B], q1[B] = lb[B], qb[B]
+    return np.concatenate([ls, q1])
+
+
+strides = st.tuples(st.floats(0.0, 0.3), st.floats(-math.pi, math.pi), st.floats(-0.6, 0.6))
+
+
+def random_state(seed):
+    rng = np.random.default_rng(seed)
+    g = float(rng.uniform(0, 1))
+    first = g < 0.5
+    return PeriodState(
+        gamma=g,
+        body=rng.normal(0, [0.05, 0.05, 0.1]),
+        footholds=GEOM.nominal_foot_in_body[:, :2] + rng.normal(0, 0.02, (6, 2)),
+        first_half=first,
+        a_landed=(not first) and bool(rng.integers(0, 2)),
+    )
+
+
+@settings(max_examples=60, deadline=None)
+@given(strides)
+def test_period_start_is_the_papers_semi_period_constraint(u):
+    k = PeriodLimbKernel(GEOM, PeriodState.period_start(GEOM))
+    g = k.values(np.array(u))
+    ref = limb_constraints(np.array(u), GEOM, jacobian=False)
+    assert np.allclose(g, ref, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(strides, st.integers(0, 2**31 - 1))
+def test_rows_match_a_construction_from_poses_and_points(u, seed):
+    state = random_state(seed)
+    k = PeriodLimbKernel(GEOM, state)
+    g = k.values(np.array(u))
+    ref = brute(state, u)
+    dq = (g[6:] - ref[6:] + np.pi) % (2 * np.pi) - np.pi
+    assert np.allclose(g[:6], ref[:6], atol=1e-12) and np.allclose(dq, 0.0, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(strides, st.integers(0, 2**31 - 1))
+def test_jacobian_matches_finite_differences(u, seed):
+    k = PeriodLimbKernel(GEOM, random_state(seed))
+    u = np.array(u)
+    _, jac = k.with_jacobian(u)
+    h = 1e-6
+    fd = np.zeros((12, 3))
+    for c in range(3):
+        e = np.zeros(3)
+        e[c] = h
+        d = k.values(u + e) - k.values(u - e)
+        d[6:] = (d[6:] + np.pi) % (2 * np.pi) - np.pi
+        fd[:, c] = d / (2 * h)
+    assert np.allclose(jac, fd, atol=1e-6)
+
+
+def test_gait_state_reproduces_its_own_configuration():
+    """What the gait exports: at T/2 the kernel rows equal the stretch the IK sees."""
+    gait = TripodGait(GEOM)
+    gait.start_period(0.0, 1.0, (0.3, -0.2, 0.4))
+    u1, u2 = np.array([0.2, 0.3, 0.1]), np.array([0.22, 0.5, 0.05])
+    for k in range(50):  # stride changes during the first half
+        gait.step(k * 0.01, u1 if k < 20 else u2)
+    # At T/2 (gamma = 0.5) tripod B still stands where it stood, seen from the plan.
+    state = gait.limb_state(0.5)
+    assert state.a_landed and not state.first_half
+    cmd = gait.step(0.5, u2)
+    k = PeriodLimbKernel(GEOM, state)
+    # Tripod A latched: seen from the end of the period with a constant u2 ...
+    end = body_ahead(state.body, state.gamma, u2, 1.0)
+    ls, _ = seen_from(end, state.footholds)
+    assert np.allclose(k.values(u2)[A], ls[A], atol=1e-12)
+    # ... and the stance feet in the plane are the latched footholds.
+    assert np.allclose(cmd.feet_world[A, :2], gait.footholds[A], atol=1e-12)
