@@ -132,3 +132,10 @@ def test_cli_exit_codes(tmp_path, capsys):
     assert main(["run", "paper_kinematic", "--duration", "-1", "--out", str(bad)]) == 2
     assert "--duration" in capsys.readouterr().err
     assert not bad.exists()
+
+
+def test_view_without_a_display_says_so(monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["view", "paper"]) == 2
+    assert "no display" in capsys.readouterr().err
