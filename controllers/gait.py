@@ -80,6 +80,20 @@ targets are continuous. When the caller passed its own body pose (the kinematic 
 integrated pose, the same pose that starts the next period), the footholds stay where
 they are in the plane, which is what keeps the body-frame targets continuous there.
 
+Measured surface (``step(..., surface_in_body=(n, h))``, the physics plant). The plan puts
+every foot on the nominal surface ``z = -height`` of the body frame. A real body sags
+and tilts under load (on a wall the gravity moment tips it about the lowest cups), so a
+swing foot sent to the nominal surface can stop millimetres short of the glass, outside
+the cup's suction reach. Given the measured surface ``n . p + h = 0`` in body
+coordinates, a foot at ``(x, y)`` reaches it at ``z_m = -(h + n_x x + n_y y) / n_z``; the
+normal shift ``z_m + height`` is blended into the swing foot with the horizontal swing
+profile ``Gamma_F(s)`` (0 at lift-off, 1 at touch-down), so the foot leaves from its
+stance target and lands on the measured surface. Stance feet keep the nominal height
+(``surface_legs = "swing"``, default), so the stance legs keep pushing the body back to
+its nominal height; ``"all"`` moves them onto the measured surface too. The horizontal
+targets, which drive the body, stay those of the plan; ``feet_world`` stays nominal.
+``press_depth`` is applied on top (targets that far into the surface).
+
 Phase codes: :data:`STANCE` = 0, :data:`SWING` = 1.
 """
 
@@ -101,6 +115,7 @@ SWING = 1
 
 SWING_PROFILES = ("cycloid",)
 SWING_FRAMES = ("body", "world")
+SURFACE_LEGS = ("swing", "all")
 
 
 class GaitError(WelchError):
@@ -132,6 +147,7 @@ class GaitConfig:
     press_depth: float = 0.0  # [m] stance feet commanded this far into the surface
     swing_profile: str = "cycloid"  # Gamma_F and lift shape: "cycloid"
     swing_frame: str = "body"  # [-] horizontal swing interpolation: "body" | "world"
+    surface_legs: str = "swing"  # [-] feet a measured surface moves: "swing" | "all"
 
     def __post_init__(self):
         src = "controllers/gait.py: GaitConfig"
@@ -150,6 +166,10 @@ class GaitConfig:
             )
         if self.swing_frame not in SWING_FRAMES:
             raise GaitError(f"{src}.swing_frame = {self.swing_frame!r}, allowed {SWING_FRAMES}")
+        if self.surface_legs not in SURFACE_LEGS:
+            raise GaitError(f"{src}.surface_legs = {self.surface_legs!r}, allowed {SURFACE_LEGS}")
+        if not (math.isfinite(self.press_depth) and self.press_depth >= 0.0):
+            raise GaitError(f"{src}.press_depth = {self.press_depth!r}, allowed [0, inf) m")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -350,7 +370,7 @@ class TripodGait:
         return _place(self._predict(u, 1.0), self._p0)
 
     # ---- one instant -------------------------------------------------------------
-    def step(self, t, u, body_pose=None) -> GaitCommand:
+    def step(self, t, u, body_pose=None, surface_in_body=None) -> GaitCommand:
         """Joint targets, cup commands and phases at time ``t`` for the current stride.
 
         Args:
@@ -359,6 +379,11 @@ class TripodGait:
             u: current stride (S_l, Psi, S_z) [m, rad, rad].
             body_pose: body pose (x, y, theta) the IK expresses the feet in; ``None``
                 uses :meth:`planned_body_pose`.
+            surface_in_body: measured support surface ``(n, h)`` seen from the body:
+                its unit normal ``n`` (3,) in body coordinates (pointing from the surface
+                to the body) and the body origin's height ``h`` [m] above it; ``None``
+                assumes the nominal surface ``z = -height`` (module docstring,
+                "Measured surface").
 
         Returns:
             :class:`GaitCommand`.
@@ -424,10 +449,37 @@ class TripodGait:
         foot_body[:, :2] = _express(body, feet[:, :2])
         feet[:, 2] -= cfg.press_depth
         foot_body[:, 2] = feet[:, 2] - self.geom.height
+        if surface_in_body is not None:
+            foot_body[:, 2] += self._surface_offset(foot_body, phase, surface_in_body, tau)
         ik = leg_ik(foot_body, self.geom)
         return GaitCommand(
             q=ik.q, suction=suction, phase=phase, feet_world=feet, body_pose=body, ik=ik
         )
+
+    def _surface_offset(self, foot_body, phase, surface, tau) -> np.ndarray:
+        """Normal shift of the foot targets that puts the nominal surface on the measured one.
+
+        The measured surface in the body frame is ``n . p + h = 0``; a foot at body-frame
+        ``(x, y)`` reaches it at ``z_m = -(h + n_x x + n_y y) / n_z``. The shift from the
+        nominal ``z = -height`` is applied in full to stance feet when
+        ``surface_legs = "all"``, and to swing feet blended in with the horizontal swing
+        profile ``Gamma_F(s)`` (0 at lift-off, 1 at touch-down), so a swing foot leaves
+        from its stance target and lands on the measured surface.
+        """
+        n = np.asarray(surface[0], dtype=float).reshape(3)
+        h = float(surface[1])
+        if not (np.all(np.isfinite(n)) and math.isfinite(h) and n[2] > 0.5):
+            raise GaitError(
+                "controllers/gait.py: surface_in_body needs a finite unit normal with n_z > 0.5"
+                f" and a finite height, got n = {n.tolist()!r}, h = {h!r}"
+            )
+        z_m = -(h + n[0] * foot_body[:, 0] + n[1] * foot_body[:, 1]) / n[2]
+        shift = z_m + self.geom.height
+        half = 0.5 * self._period
+        s = min(max((tau % half) / half, 0.0), 1.0) if tau < self._period else 1.0
+        gf, _ = swing_profile(s)
+        w = np.where(phase == SWING, float(gf), 1.0 if self.config.surface_legs == "all" else 0.0)
+        return w * shift
 
     def _switch_tripods(self, tau) -> None:
         """Tripod switches at exactly T/2 and T, however the calls fall around them.

@@ -151,7 +151,13 @@ class PhysicsPlant:
     mode = "physics"
 
     def __init__(
-        self, geom: RobotGeometry, ts: float, scene: str, timestep: float = 0.002, params=None
+        self,
+        geom: RobotGeometry,
+        ts: float,
+        scene: str,
+        timestep: float = 0.002,
+        params=None,
+        surface_feedback: bool = True,
     ):
         import mujoco
 
@@ -185,6 +191,9 @@ class PhysicsPlant:
         self._hi = geom.q_upper
         self.disturbance_hooks = []  # callables (plant, t) run before every physics step
         self._attached = np.zeros(6, dtype=bool)  # cup in contact during this stance
+        # Whether the gait gets the measured surface (body height and attitude over the
+        # support plane) at every physics step, so swing feet land on the real surface.
+        self.surface_feedback = bool(surface_feedback)
 
     # ---- frames ------------------------------------------------------------------
     def plane_to_world(self, pose, height=None):
@@ -246,6 +255,17 @@ class PhysicsPlant:
         c = float(np.clip(rot[:, 2] @ self.support_rot[:, 2], -1.0, 1.0))
         return float(np.arccos(c))
 
+    def surface_in_body(self):
+        """Measured support surface seen from the body: ``(normal in body, height)``.
+
+        The support plane's normal (towards the robot) in body coordinates and the base
+        origin's distance from the plane [m]: what an IMU and the stance legs' kinematics
+        give a real robot. The argument ``surface_in_body`` of
+        :meth:`controllers.gait.TripodGait.step`.
+        """
+        rot = _quat_to_mat(self.data.qpos[self.root_q + 3 : self.root_q + 7])
+        return rot.T @ self.support_rot[:, 2], self.height()
+
     def joint_positions(self) -> np.ndarray:
         return self.data.qpos[self.qadr]
 
@@ -271,7 +291,10 @@ class PhysicsPlant:
         unreachable = 0
         for s in range(self.nsub):
             ts = t + s * h
-            cmd = gait.step(ts, u)
+            if self.surface_feedback:
+                cmd = gait.step(ts, u, surface_in_body=self.surface_in_body())
+            else:
+                cmd = gait.step(ts, u)
             qc, nclamp = clamp_to_limits(cmd.q, self.geom)
             clamps += int(nclamp)
             unreachable += int(np.count_nonzero(~cmd.ik.reachable))

@@ -115,7 +115,7 @@
     <parent link="leg1_tibia"/>
     <child link="leg1_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="5" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg1_cup">
@@ -234,7 +234,7 @@
     <parent link="leg2_tibia"/>
     <child link="leg2_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="5" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg2_cup">
@@ -353,7 +353,7 @@
     <parent link="leg3_tibia"/>
     <child link="leg3_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="5" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg3_cup">
@@ -472,7 +472,7 @@
     <parent link="leg4_tibia"/>
     <child link="leg4_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="5" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg4_cup">
@@ -591,7 +591,7 @@
     <parent link="leg5_tibia"/>
     <child link="leg5_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="5" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg5_cup">
@@ -710,7 +710,7 @@
     <parent link="leg6_tibia"/>
     <child link="leg6_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="5" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg6_cup">

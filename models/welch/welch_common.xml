@@ -13,19 +13,19 @@
       <site group="4" rgba="0.9 0.2 0.2 1"/>
       <default class="coxa">
         <joint axis="0 0 1" range="-1.0471975511966 1.0471975511966"/>
-        <position kp="200" kv="4" ctrlrange="-1.0471975511966 1.0471975511966" forcerange="-25 25"/>
+        <position kp="1000" kv="4" ctrlrange="-1.0471975511966 1.0471975511966" forcerange="-25 25"/>
       </default>
       <default class="femur">
         <joint axis="0 -1 0" range="-1.5707963267949 1.5707963267949"/>
-        <position kp="200" kv="4" ctrlrange="-1.5707963267949 1.5707963267949" forcerange="-25 25"/>
+        <position kp="1000" kv="4" ctrlrange="-1.5707963267949 1.5707963267949" forcerange="-25 25"/>
       </default>
       <default class="tibia">
         <joint axis="0 -1 0" range="-0.785398163397448 1.39626340159546"/>
-        <position kp="200" kv="4" ctrlrange="-0.785398163397448 1.39626340159546" forcerange="-25 25"/>
+        <position kp="1000" kv="4" ctrlrange="-0.785398163397448 1.39626340159546" forcerange="-25 25"/>
       </default>
       <default class="ankle">
         <joint axis="0 -1 0" range="-1.5707963267949 1.5707963267949"/>
-        <position kp="20" kv="4" ctrlrange="-1.5707963267949 1.5707963267949" forcerange="-5 5"/>
+        <position kp="300" kv="4" ctrlrange="-1.5707963267949 1.5707963267949" forcerange="-12 12"/>
       </default>
       <default class="visual">
         <geom type="mesh" group="2" contype="0" conaffinity="0" density="0"/>
