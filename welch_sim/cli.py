@@ -17,6 +17,7 @@ from welch_sim import __version__  # noqa: E402
 from welch_sim.app import add_list_parser, add_run_parser, add_view_parser  # noqa: E402
 from welch_sim.exceptions import WelchSimError  # noqa: E402
 from welch_sim.info import add_info_parser  # noqa: E402
+from welch_sim.sweep import add_sweep_parser  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_list_parser(subparsers)
     add_info_parser(subparsers)
     add_view_parser(subparsers)
+    add_sweep_parser(subparsers)
     return parser
 
 

@@ -1,0 +1,878 @@
+"""Parameter sweeps: ``welch-sim sweep SWEEP.toml``, many runs of one base scenario.
+
+A sweep file names a base scenario and the scenario keys to vary, as a grid and/or as
+random samples drawn with a seed. Example (``scenarios/sweeps/paper_kinematic_horizon.toml``)::
+
+    name = "paper_kinematic_horizon"      # optional; default: the file's stem
+    description = "..."                   # optional
+    base = "paper_kinematic"              # shipped scenario name, or a TOML path
+                                          # (relative paths: from the sweep file)
+    seed = 0                              # seed of the random samples (integer >= 0)
+    metric = "rms_position_error_m"       # optional; default metric of the plot
+
+    [set]                                 # optional: fixed overrides of every run
+    "run.duration" = 20.0
+
+    [grid]                                # optional: every combination of these lists
+    "controller.n_p" = [10, 30]
+
+    [random]                              # optional: n samples of these distributions
+    n = 4
+    "initial.pose" = {low = [-0.1, -1.1, -0.2], high = [0.1, -0.9, 0.2]}
+    "controller.q_weight" = {low = 1.0, high = 100.0, log = true}
+    "controller.limb_model" = {choices = ["period_state", "semi_period"]}
+
+Keys are ``TABLE.FIELD`` of a scenario (``run``, ``initial``, ``controller``, ``gait``,
+``physics``, ``video``, validated like a scenario file) or ``reference.KEY`` /
+``disturbance.KEY`` (merged into the base's table and checked when the run starts).
+A key may appear in only one of ``[set]``, ``[grid]`` and ``[random]``.
+
+Random distributions: ``{low, high}`` is uniform on [low, high] (an integer field draws
+integers, both ends included; a tuple field such as ``initial.pose`` takes a scalar or a
+list per element); ``log = true`` makes it log-uniform (low > 0); ``{choices = [...]}``
+picks one of the values. Samples are drawn once, key by key in file order, from
+``numpy.random.default_rng(seed)``; a scenario's own ``run.seed`` is not changed unless
+swept or set.
+
+Runs: the grid points (the first key varies slowest) times the random samples (each
+grid point is combined with the same ``n`` samples), or the grid alone, or the samples
+alone; with neither, the one run of the base with ``[set]``. Run ids are ``r0000``,
+``r0001``, ... in that order.
+
+Outputs in ``--out`` (default ``runs/sweeps/<name>/``): one directory per run with the
+outputs of ``welch-sim run`` (written by :func:`welch_sim.app.run_scenario`; no video and
+no plots unless ``--video`` / ``--plots``), ``plan.json`` (the parameters of every run),
+``sweep.csv`` (one row per run: ``run_id``, the parameters, tuple values split into
+``key[i]`` columns, the scalar metrics of ``summary.json``, ``status``, ``error``,
+``resumed``) and ``sweep_<metric>.png`` (the metric against each swept parameter).
+
+Status: ``ok``; ``unsafe`` (the run finished but the robot fell, detached or violated a
+joint limit, as the exit code 3 of ``welch-sim run``); ``failed`` (it raised, e.g. an
+invalid combination such as ``controller.n_c > controller.n_p``: the error's one line is
+recorded and the sweep goes on). A worker process that dies takes the runs it was
+running with it (recorded as failed); the pool is restarted for the rest.
+
+Resume: running the same sweep into the same ``--out`` skips every run whose directory
+holds a ``summary.json`` of a finished (not interrupted) run with the same parameters,
+and re-reads its metrics. A ``--out`` made by a sweep with other parameters for some run
+id is refused unless ``--force``, which re-runs those runs.
+
+Backends: ``local`` is a process pool on this machine (spawn context: MuJoCo and OpenMP
+do not survive a fork after initialisation; default: one worker per core). ``ray`` runs
+the same tasks on a Ray cluster (``pip install -e '.[ray]'``; ``--address`` or
+``RAY_ADDRESS``, else a local Ray instance with ``--workers`` CPUs). Ray workers write a
+run into a local temporary directory and send its files back, so the nodes need
+welch-sim installed but no shared file system; ``--workers`` caps the runs in flight.
+
+Exit codes: 0 every run finished (ok or unsafe); 1 some runs failed (see ``sweep.csv``);
+2 bad input (one line naming the file, the key and the allowed values); 130 interrupted
+(the finished runs are kept and ``sweep.csv`` lists them; run again to resume).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from welch_sim import scenario as scn
+from welch_sim.exceptions import ScenarioError
+from welch_sim.scenario import Scenario, load_scenario, with_overrides
+
+DEFAULT_METRIC = "rms_position_error_m"
+SWEEP_DIR = scn.SCENARIO_DIR / "sweeps"
+_SWEEP_KEYS = ("name", "description", "base", "seed", "metric", "set", "grid", "random")
+_FREE_TABLES = ("reference", "disturbance")
+_STATUSES = ("ok", "unsafe", "failed")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep: its id and the overridden scenario keys."""
+
+    run_id: str
+    params: dict  # "table.field" -> value (tuples for tuple fields)
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """A validated sweep file."""
+
+    name: str
+    description: str
+    source: str  # the sweep file
+    base: Scenario
+    seed: int
+    metric: str
+    fixed: dict  # "table.field" -> value, applied to every run
+    swept: tuple[str, ...]  # keys of [grid] then [random], in file order
+    runs: tuple[RunSpec, ...]
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """What :func:`run_sweep` did: the rows of ``sweep.csv`` and where things went."""
+
+    rows: list[dict]  # one per run, in run-id order
+    out: Path
+    csv_path: Path
+    plot_path: Path | None
+    n_resumed: int
+    n_failed: int
+    interrupted: bool = False
+
+
+# ---- loading ---------------------------------------------------------------------------
+
+
+def _err(src: str, key: str, msg: str) -> ScenarioError:
+    return ScenarioError(f"{src}: {key}: {msg}")
+
+
+def _field(src: str, key: str):
+    """The scenario dataclass field of ``key`` (None for reference.* / disturbance.*)."""
+    table, _, name = key.partition(".")
+    if table in _FREE_TABLES and name:
+        return None
+    if table not in scn._TABLES or not name:
+        allowed = ", ".join([*scn._TABLES, *_FREE_TABLES])
+        raise _err(src, key, f"unknown key; allowed: TABLE.FIELD with TABLE one of {allowed}")
+    fields = {f.name: f for f in dataclasses.fields(scn._TABLES[table])}
+    if name not in fields:
+        close = scn._did_you_mean(name, fields)
+        raise _err(src, key, f"unknown key{close}; allowed: " + ", ".join(fields))
+    return fields[name]
+
+
+def _value(src: str, key: str, value: Any, field) -> Any:
+    """A value coerced and range-checked like the same key of a scenario file."""
+    if field is None:
+        return value
+    if value is None and type(None) in getattr(field.type, "__args__", ()):
+        return None
+    v = scn._coerce(src, key, value, field)
+    scn._check_value(src, key, v)
+    return v
+
+
+def _field_kind(field) -> tuple[str, int]:
+    """("int" | "float" | "tuple" | "other", tuple length) of a dataclass field."""
+    tp = field.type if not isinstance(field.type, str) else eval(field.type)  # noqa: S307
+    args = [a for a in getattr(tp, "__args__", ()) if a is not type(None)]
+    if getattr(tp, "__origin__", None) is tuple:
+        return "tuple", len(tp.__args__)
+    if args and len(args) == 1:
+        tp = args[0]
+    if getattr(tp, "__origin__", None) is tuple:
+        return "tuple", len(tp.__args__)
+    if tp is int:
+        return "int", 1
+    if tp is float:
+        return "float", 1
+    return "other", 1
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+class _Distribution:
+    """One ``[random]`` entry: uniform / log-uniform on [low, high], or a choice."""
+
+    def __init__(self, src: str, key: str, spec: Any, field):
+        self.key = key
+        where = f"random.{key}"
+        if not isinstance(spec, dict):
+            raise _err(
+                src, where, f"must be {{low = .., high = ..}} or {{choices = [..]}}, got {spec!r}"
+            )
+        extra = set(spec) - {"low", "high", "log", "choices"}
+        if extra:
+            raise _err(
+                src, where, f"unknown key {sorted(extra)[0]!r}; allowed: low, high, log, choices"
+            )
+        self.choices = None
+        if "choices" in spec:
+            if set(spec) != {"choices"}:
+                raise _err(src, where, "choices cannot be combined with low/high/log")
+            ch = spec["choices"]
+            if not isinstance(ch, list) or not ch:
+                raise _err(src, where, f"choices must be a non-empty list, got {ch!r}")
+            self.choices = [_value(src, key, v, field) for v in ch]
+            return
+        if "low" not in spec or "high" not in spec:
+            raise _err(src, where, "needs both low and high (or choices)")
+        if field is None:
+            self.kind, n = "float", 1
+        else:
+            self.kind, n = _field_kind(field)
+        if self.kind == "other":
+            raise _err(src, where, "low/high apply to numbers only; use choices")
+        self.log = spec.get("log", False)
+        if not isinstance(self.log, bool):
+            raise _err(src, where, f"log must be true or false, got {self.log!r}")
+
+        def vec(name):
+            v = spec[name]
+            v = [v] * n if _is_number(v) else v
+            if not isinstance(v, list) or len(v) != n or not all(_is_number(x) for x in v):
+                shape = "a number" if n == 1 else f"a number or a list of {n} numbers"
+                raise _err(src, f"{where}.{name}", f"must be {shape}, got {spec[name]!r}")
+            if self.kind == "int" and not all(isinstance(x, int) for x in v):
+                raise _err(src, f"{where}.{name}", f"must be an integer, got {spec[name]!r}")
+            return np.asarray(v, dtype=float)
+
+        self.low, self.high = vec("low"), vec("high")
+        if np.any(self.low > self.high):
+            raise _err(
+                src, where, f"needs low <= high, got low = {spec['low']}, high = {spec['high']}"
+            )
+        if self.log and np.any(self.low <= 0):
+            raise _err(src, where, f"log = true needs low > 0, got low = {spec['low']}")
+        for end in (self.low, self.high):  # the ends must be valid values of the key
+            _value(src, key, self._pack(end), field)
+
+    def _pack(self, x: np.ndarray):
+        if self.kind == "tuple":
+            return [float(v) for v in x]
+        if self.kind == "int":
+            return int(round(float(x[0])))
+        return float(x[0])
+
+    def draw(self, rng: np.random.Generator):
+        if self.choices is not None:
+            return self.choices[int(rng.integers(len(self.choices)))]
+        if self.kind == "int":
+            lo, hi = self.low, self.high
+            if self.log:
+                x = np.floor(np.exp(rng.uniform(np.log(lo), np.log(hi + 1))))
+                return int(min(x[0], hi[0]))
+            return int(rng.integers(int(lo[0]), int(hi[0]) + 1))
+        if self.log:
+            x = np.exp(rng.uniform(np.log(self.low), np.log(self.high)))
+        else:
+            x = rng.uniform(self.low, self.high)
+        x = np.clip(x, self.low, self.high)  # exp/log round-off at the ends
+        return tuple(float(v) for v in x) if self.kind == "tuple" else float(x[0])
+
+
+def _table(src: str, data: dict, name: str) -> dict:
+    t = data.get(name, {})
+    if not isinstance(t, dict):
+        raise _err(src, name, f"must be a table ([{name}]), got {t!r}")
+    return t
+
+
+def _load_base(src: str, base: Any, sweep_dir: Path) -> Scenario:
+    if not isinstance(base, str) or not base:
+        raise _err(src, "base", f"must be a shipped scenario name or a TOML path, got {base!r}")
+    local = sweep_dir / base
+    try:
+        return load_scenario(str(local) if local.is_file() else base)
+    except ScenarioError as exc:
+        raise _err(src, "base", str(exc)) from None
+
+
+def sweep_from_dict(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> Sweep:
+    """Validate a parsed sweep file into a :class:`Sweep` (see the module docstring)."""
+    src = source
+    for k in data:
+        if k not in _SWEEP_KEYS:
+            close = scn._did_you_mean(k, _SWEEP_KEYS)
+            raise _err(src, k, f"unknown key{close}; allowed: " + ", ".join(_SWEEP_KEYS))
+    if "base" not in data:
+        raise _err(src, "base", 'is missing (e.g. base = "paper_kinematic")')
+    base = _load_base(src, data["base"], base_dir or Path.cwd())
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name or "/" in name:
+        raise _err(src, "name", f"must be a non-empty string without '/', got {name!r}")
+    desc = data.get("description", "")
+    if not isinstance(desc, str):
+        raise _err(src, "description", f"must be a string, got {desc!r}")
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise _err(src, "seed", f"must be an integer >= 0, got {seed!r}")
+    metric = data.get("metric", DEFAULT_METRIC)
+    if not isinstance(metric, str) or not metric:
+        raise _err(src, "metric", f"must be the name of a summary.json key, got {metric!r}")
+
+    seen: dict[str, str] = {}
+
+    def claim(key: str, where: str) -> None:
+        if key in seen:
+            raise _err(src, f"{where}.{key}", f"is already given in [{seen[key]}]")
+        seen[key] = where
+
+    fixed = {}
+    for key, v in _table(src, data, "set").items():
+        claim(key, "set")
+        fixed[key] = _value(src, key, v, _field(src, key))
+
+    grid: dict[str, list] = {}
+    for key, vals in _table(src, data, "grid").items():
+        claim(key, "grid")
+        field = _field(src, key)
+        if not isinstance(vals, list) or not vals:
+            raise _err(src, f"grid.{key}", f"must be a non-empty list of values, got {vals!r}")
+        grid[key] = [_value(src, key, v, field) for v in vals]
+
+    rnd = dict(_table(src, data, "random"))
+    n = rnd.pop("n", None)
+    dists = []
+    if rnd or n is not None:
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise _err(src, "random.n", f"must be an integer >= 1 (number of samples), got {n!r}")
+        if not rnd:
+            raise _err(src, "random", "has n but no key to sample")
+        for key, spec in rnd.items():
+            claim(key, "random")
+            dists.append(_Distribution(src, key, spec, _field(src, key)))
+
+    rng = np.random.default_rng(seed)
+    samples = [{d.key: d.draw(rng) for d in dists} for _ in range(n or 0)] or [{}]
+    points = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())]
+    runs = []
+    for point in points:
+        for sample in samples:
+            runs.append(RunSpec(f"r{len(runs):04d}", {**fixed, **point, **sample}))
+    return Sweep(
+        name=name,
+        description=desc,
+        source=str(source),
+        base=base,
+        seed=seed,
+        metric=metric,
+        fixed=fixed,
+        swept=tuple(grid) + tuple(d.key for d in dists),
+        runs=tuple(runs),
+    )
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Read and validate a sweep TOML file (a path, or the name of one in ``scenarios/sweeps``)."""
+    p = Path(path)
+    if not p.is_file() and p.suffix != ".toml" and (SWEEP_DIR / f"{p}.toml").is_file():
+        p = SWEEP_DIR / f"{p}.toml"
+    if not p.is_file():
+        raise ScenarioError(f"{p}: sweep file not found")
+    try:
+        data = tomllib.loads(p.read_text())
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot be read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{p}: invalid TOML: {exc}") from None
+    return sweep_from_dict(data, source=str(p), base_dir=p.parent)
+
+
+def apply_params(base: Scenario, params: dict) -> Scenario:
+    """``base`` with the ``"table.field"`` overrides applied (validated by ``with_overrides``)."""
+    changes: dict[str, dict] = {}
+    for key, v in params.items():
+        table, _, name = key.partition(".")
+        if table in _FREE_TABLES and table not in changes:
+            changes[table] = dict(getattr(base, table))
+        changes.setdefault(table, {})[name] = v
+    return with_overrides(base, **changes) if changes else base
+
+
+# ---- running ---------------------------------------------------------------------------
+
+
+def _jsonable(v):
+    if isinstance(v, tuple | list):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    return v
+
+
+def _fingerprint(base: Scenario, params: dict) -> str:
+    """Identifies what a run computes: the base scenario and its overrides."""
+    text = repr(base) + json.dumps(_jsonable(params), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _one_line(exc: BaseException) -> str:
+    msg = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
+
+
+def _row(status: str, summary: dict | None, error: str = "", seconds: float = 0.0) -> dict:
+    return {"status": status, "summary": summary or {}, "error": error, "seconds": seconds}
+
+
+def execute_run(base: Scenario, params: dict, out_dir: str, plots: bool, video: bool) -> dict:
+    """Run one sweep point into ``out_dir``; never raises on a failed run.
+
+    Returns ``{"status", "summary", "error", "seconds"}``. Module-level so that spawned
+    pool workers and Ray workers can import it.
+    """
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from welch_sim.app import run_scenario, unsafe_reasons
+
+    t0 = time.perf_counter()
+    try:
+        s = apply_params(base, params)
+        if not video and s.run.video:
+            s = with_overrides(s, run={"video": False})
+        summary, _ = run_scenario(s, Path(out_dir), plots=plots, force=False, quiet=True)
+    except Exception as exc:  # noqa: BLE001 - a failed run is a result of the sweep
+        return _row("failed", None, _one_line(exc), time.perf_counter() - t0)
+    if summary.get("interrupted"):
+        return _row("failed", summary, "interrupted", time.perf_counter() - t0)
+    status = "unsafe" if unsafe_reasons(summary) else "ok"
+    return _row(status, summary, "; ".join(unsafe_reasons(summary)), time.perf_counter() - t0)
+
+
+def execute_run_packed(base: Scenario, params: dict, plots: bool, video: bool):
+    """:func:`execute_run` into a temporary directory; returns (row, {file name: bytes})."""
+    with tempfile.TemporaryDirectory(prefix="welch-sweep-") as tmp:
+        out = Path(tmp) / "run"
+        row = execute_run(base, params, str(out), plots, video)
+        files = {}
+        if out.is_dir():
+            files = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    return row, files
+
+
+def _unpack(files: dict, out: Path) -> None:
+    from welch_sim import outputs
+
+    if not files:
+        return
+    tmp = outputs.prepare_output_dir(out, force=True)
+    for name, data in files.items():
+        (tmp / name).write_bytes(data)
+    outputs.commit_output_dir(tmp, out)
+
+
+def _local_backend(tasks, workers: int, on_done) -> None:
+    """Run ``tasks`` [(run_id, base, params, out_dir, plots, video)] in a spawn pool."""
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    ctx = mp.get_context("spawn")
+    todo = list(reversed(tasks))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    running = {}
+    try:
+        while todo or running:
+            while todo and len(running) < workers:
+                task = todo.pop()
+                running[pool.submit(execute_run, *task[1:])] = task
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            broken = False
+            for fut in done:
+                task = running.pop(fut)
+                try:
+                    on_done(task[0], fut.result())
+                except BrokenProcessPool:
+                    broken = True
+                    on_done(
+                        task[0], _row("failed", None, "worker process died (BrokenProcessPool)")
+                    )
+            if broken:  # the pool is unusable: the others in flight died with it
+                for task in running.values():
+                    on_done(
+                        task[0], _row("failed", None, "worker process died (BrokenProcessPool)")
+                    )
+                running.clear()
+                pool.shutdown(wait=False, cancel_futures=True)
+                pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in list(getattr(pool, "_processes", {}).values()):
+            p.terminate()
+        raise
+    pool.shutdown(wait=True)
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError:
+        raise ScenarioError(
+            "--backend ray: ray is not installed; install the extra: pip install -e '.[ray]'"
+        ) from None
+    return ray
+
+
+def _ray_backend(tasks, workers: int | None, on_done, address: str | None) -> None:
+    """Run ``tasks`` as Ray tasks; files come back to this process and are written here."""
+    ray = _import_ray()
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    started = False
+    if not ray.is_initialized():
+        kw = {"address": address, "include_dashboard": False, "log_to_driver": False}
+        if address is None:
+            kw["num_cpus"] = workers or os.cpu_count() or 1
+        ray.init(**kw)
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(execute_run_packed)
+        cap = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+        todo = list(reversed(tasks))
+        running = {}
+        while todo or running:
+            while todo and len(running) < cap:
+                task = todo.pop()
+                running[remote.remote(task[1], task[2], task[4], task[5])] = task
+            done, _ = ray.wait(list(running), num_returns=1)
+            for ref in done:
+                task = running.pop(ref)
+                try:
+                    row, files = ray.get(ref)
+                except Exception as exc:  # noqa: BLE001 - a lost worker or node
+                    row, files = _row("failed", None, _one_line(exc)), {}
+                _unpack(files, Path(task[3]))
+                on_done(task[0], row)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _read_summary(run_dir: Path) -> dict | None:
+    """The summary of a completed run in ``run_dir`` (None if there is none)."""
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(summary, dict) or summary.get("interrupted"):
+        return None
+    return summary
+
+
+def _prepare_out(sweep: Sweep, out: Path, force: bool) -> set[str]:
+    """Check ``out`` can hold this sweep; returns the run ids its old plan agrees on."""
+    plan = {r.run_id: _fingerprint(sweep.base, r.params) for r in sweep.runs}
+    plan_path = out / "plan.json"
+    old = None
+    if out.exists():
+        if not out.is_dir():
+            raise ScenarioError(f"{out}: --out: exists and is not a directory")
+        if plan_path.is_file():
+            try:
+                old = json.loads(plan_path.read_text()).get("fingerprints", {})
+            except (OSError, ValueError, AttributeError):
+                old = None
+        if old is None and any(out.iterdir()) and not force:
+            raise ScenarioError(
+                f"{out}: --out: exists and is not a sweep's output; choose another "
+                "directory or pass --force"
+            )
+        changed = sorted(k for k, v in (old or {}).items() if plan.get(k) != v)
+        if changed and not force:
+            raise ScenarioError(
+                f"{out}: --out: holds a sweep with other parameters for {len(changed)} runs "
+                f"({changed[0]}, ...); choose another directory or pass --force to re-run them"
+            )
+    trusted = {k for k, v in (old or {}).items() if plan.get(k) == v}
+    for r in sweep.runs:  # runs of another plan (or of none): never resumed
+        if r.run_id not in trusted and (out / r.run_id).exists():
+            shutil.rmtree(out / r.run_id, ignore_errors=True)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {
+        "sweep": sweep.source,
+        "name": sweep.name,
+        "base": sweep.base.source,
+        "seed": sweep.seed,
+        "swept": list(sweep.swept),
+        "runs": {r.run_id: _jsonable(r.params) for r in sweep.runs},
+        "fingerprints": plan,
+    }
+    plan_path.write_text(json.dumps(doc, indent=2) + "\n")
+    return trusted
+
+
+def _param_columns(sweep: Sweep) -> list[tuple[str, str, int | None]]:
+    """(column, key, element index) for every parameter, tuples split per element."""
+    cols = []
+    keys = list(dict.fromkeys([*sweep.fixed, *sweep.swept]))
+    for key in keys:
+        v = next((r.params[key] for r in sweep.runs if key in r.params), None)
+        if isinstance(v, tuple | list) and all(_is_number(x) for x in v):
+            cols += [(f"{key}[{i}]", key, i) for i in range(len(v))]
+        else:
+            cols.append((key, key, None))
+    return cols
+
+
+def _scalar(v) -> bool:
+    return v is None or isinstance(v, bool | int | float | str)
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, tuple | list | dict):
+        return json.dumps(_jsonable(v))
+    return str(v)
+
+
+def write_table(sweep: Sweep, rows: list[dict], path: Path) -> list[str]:
+    """Write ``sweep.csv``; returns its header."""
+    pcols = _param_columns(sweep)
+    metrics: list[str] = []
+    for r in rows:
+        for k, v in r["summary"].items():
+            if _scalar(v) and k not in metrics:
+                metrics.append(k)
+    header = ["run_id", *[c for c, _, _ in pcols], *metrics, "status", "error", "resumed"]
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for r in rows:
+            params = r["params"]
+            pv = [
+                _fmt(params.get(key) if i is None else params.get(key, [None] * (i + 1))[i])
+                for _, key, i in pcols
+            ]
+            mv = [_fmt(r["summary"].get(m)) for m in metrics]
+            w.writerow([r["run_id"], *pv, *mv, r["status"], r["error"], int(r["resumed"])])
+    return header
+
+
+def plot_metric(sweep: Sweep, rows: list[dict], metric: str, path: Path) -> Path:
+    """``metric`` against each swept parameter (one panel each), finished runs only."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pcols = [c for c in _param_columns(sweep) if c[1] in sweep.swept]
+    numeric = []
+    for col, key, i in pcols:
+        vals = [r["params"].get(key) for r in rows]
+        vals = [v if i is None else v[i] for v in vals]
+        if len({json.dumps(_jsonable(v)) for v in vals}) > 1:
+            numeric.append((col, vals))
+    panels = numeric or [("run", [r["run_id"] for r in rows])]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6), squeeze=False)
+    y = [r["summary"].get(metric) for r in rows]
+    colors = {"ok": "C0", "unsafe": "C3"}
+    for ax, (col, vals) in zip(axes[0], panels, strict=True):
+        for status, color in colors.items():
+            pts = [
+                (x, v)
+                for x, v, r in zip(vals, y, rows, strict=True)
+                if r["status"] == status and _is_number(v)
+            ]
+            if pts and not all(_is_number(x) for x, _ in pts):
+                pts = [(str(x), v) for x, v in pts]
+            if pts:
+                ax.plot(*zip(*pts, strict=True), "o", color=color, label=status, alpha=0.8)
+        ax.set_xlabel(col)
+        ax.set_ylabel(metric)
+        ax.grid(alpha=0.3)
+    n_failed = sum(r["status"] == "failed" for r in rows)
+    axes[0][0].legend(loc="best", fontsize=8)
+    fig.suptitle(
+        f"{sweep.name}: {metric}" + (f" ({n_failed} failed runs not shown)" if n_failed else "")
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def run_sweep(
+    sweep: Sweep,
+    out: Path,
+    *,
+    workers: int | None = None,
+    backend: str = "local",
+    address: str | None = None,
+    metric: str | None = None,
+    plots: bool = False,
+    video: bool = False,
+    force: bool = False,
+    progress=None,
+) -> SweepResult:
+    """Run every run of ``sweep`` (resuming finished ones) and write the table and plot.
+
+    ``progress(row, n_done, n_total)`` is called as each run finishes or is resumed.
+    Returns a :class:`SweepResult` (its rows in run-id order).
+    """
+    if backend not in ("local", "ray"):
+        raise ScenarioError(f"--backend: must be one of local, ray, got {backend!r}")
+    if workers is not None and (isinstance(workers, bool) or workers < 1):
+        raise ScenarioError(f"--workers: must be an integer >= 1, got {workers!r}")
+    if backend == "ray":
+        _import_ray()  # before any work: a clear message when the extra is missing
+    out = Path(out)
+    trusted = _prepare_out(sweep, out, force)
+    rows = {
+        r.run_id: {"run_id": r.run_id, "params": r.params, "resumed": False, **_row("failed", None)}
+        for r in sweep.runs
+    }
+    done_ids: set[str] = set()
+    total = len(sweep.runs)
+
+    def on_done(run_id: str, row: dict) -> None:
+        rows[run_id].update(row)
+        done_ids.add(run_id)
+        if progress is not None:
+            progress(rows[run_id], len(done_ids), total)
+
+    tasks = []
+    from welch_sim.app import unsafe_reasons
+
+    for r in sweep.runs:
+        summary = _read_summary(out / r.run_id) if r.run_id in trusted else None
+        if summary is not None:
+            rows[r.run_id]["resumed"] = True
+            why = unsafe_reasons(summary)
+            on_done(r.run_id, _row("unsafe" if why else "ok", summary, "; ".join(why)))
+            continue
+        if (out / r.run_id).exists():  # an interrupted or foreign directory: run again
+            shutil.rmtree(out / r.run_id, ignore_errors=True)
+        tasks.append((r.run_id, sweep.base, r.params, str(out / r.run_id), plots, video))
+
+    n_workers = workers or os.cpu_count() or 1
+    interrupted = False
+    try:
+        if tasks and backend == "local":
+            _local_backend(tasks, min(n_workers, len(tasks)), on_done)
+        elif tasks:
+            _ray_backend(tasks, workers, on_done, address)
+    except KeyboardInterrupt:
+        interrupted = True
+    ordered = [rows[r.run_id] for r in sweep.runs]
+    for r in ordered:
+        if r["run_id"] not in done_ids:
+            r["error"] = "not run (sweep interrupted)"
+    csv_path = out / "sweep.csv"
+    write_table(sweep, ordered, csv_path)
+    metric = metric or sweep.metric
+    plot_path = None
+    finished = [r for r in ordered if r["status"] != "failed"]
+    if finished:
+        allowed = [k for k, v in finished[0]["summary"].items() if _is_number(v)]
+        if metric not in allowed:
+            raise ScenarioError(
+                f"{sweep.source}: metric: unknown metric {metric!r}"
+                f"{scn._did_you_mean(metric, allowed)}; allowed: " + ", ".join(allowed)
+            )
+        plot_path = plot_metric(sweep, ordered, metric, out / f"sweep_{metric}.png")
+    return SweepResult(
+        rows=ordered,
+        out=out,
+        csv_path=csv_path,
+        plot_path=plot_path,
+        n_resumed=sum(r["resumed"] for r in ordered),
+        n_failed=sum(r["status"] == "failed" for r in ordered),
+        interrupted=interrupted,
+    )
+
+
+# ---- command line ----------------------------------------------------------------------
+
+
+def add_sweep_parser(sub) -> None:
+    """Register ``welch-sim sweep``."""
+    p = sub.add_parser(
+        "sweep",
+        help="run a grid and/or random samples of scenario keys, in parallel",
+        description="Run a sweep file (see scenarios/sweeps/): a base scenario, a [grid] "
+        "and/or [random] samples over scenario keys such as controller.n_p or "
+        "initial.pose. Writes one run directory per run, sweep.csv and a plot of --metric "
+        "into --out; finished runs found there are skipped (resume). Exit codes: 0 every "
+        "run finished, 1 some runs failed (listed in sweep.csv), 2 bad input, 130 "
+        "interrupted.",
+    )
+    p.add_argument("sweep", help="sweep TOML file, or the name of one in scenarios/sweeps/")
+    p.add_argument(
+        "--workers",
+        type=int,
+        help="parallel runs (local default: the number of cores; ray: the runs in flight, "
+        "default the cluster's CPUs)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="local: a process pool here; ray: a Ray cluster (pip install -e '.[ray]')",
+    )
+    p.add_argument(
+        "--address",
+        help="Ray cluster address for --backend ray (default: RAY_ADDRESS, else a local "
+        "Ray instance)",
+    )
+    p.add_argument("--out", type=Path, help="output directory (default runs/sweeps/<name>/)")
+    p.add_argument(
+        "--metric",
+        help=f"summary.json key plotted against the swept parameters (default: the file's "
+        f"metric, else {DEFAULT_METRIC})",
+    )
+    p.add_argument("--plots", action="store_true", help="write each run's PNG plots (slower)")
+    p.add_argument("--video", action="store_true", help="keep video.mp4 for physics runs")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="use an --out that is not this sweep's output; re-run runs whose parameters changed",
+    )
+    p.add_argument("--quiet", action="store_true", help="no line per finished run")
+    p.set_defaults(func=cmd_sweep)
+
+
+def cmd_sweep(args) -> int:
+    sweep = load_sweep(args.sweep)
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError(f"--workers: must be an integer >= 1, got {args.workers}")
+    out = args.out if args.out is not None else Path("runs") / "sweeps" / sweep.name
+    metric = args.metric or sweep.metric
+    t0 = time.perf_counter()
+
+    def progress(row, n_done, n_total):
+        if args.quiet:
+            return
+        val = row["summary"].get(metric)
+        what = f"{metric} = {val:.4g}" if _is_number(val) else row["error"]
+        how = "resumed" if row["resumed"] else f"{row['seconds']:.1f} s"
+        print(f"[{n_done}/{n_total}] {row['run_id']} {row['status']} ({how}) {what}", flush=True)
+
+    res = run_sweep(
+        sweep,
+        out,
+        workers=args.workers,
+        backend=args.backend,
+        address=args.address,
+        metric=metric,
+        plots=args.plots,
+        video=args.video,
+        force=args.force,
+        progress=progress,
+    )
+    n = len(res.rows)
+    if not args.quiet:
+        print(
+            f"{sweep.name}: {n} runs ({res.n_resumed} resumed, {res.n_failed} failed) in "
+            f"{time.perf_counter() - t0:.1f} s; table in {res.csv_path}"
+            + (f", plot in {res.plot_path}" if res.plot_path else "")
+        )
+    if res.interrupted:
+        print(f"welch-sim: {sweep.name}: interrupted; run again to resume", file=sys.stderr)
+        return 130
+    if res.n_failed:
+        print(
+            f"welch-sim: {sweep.name}: {res.n_failed} of {n} runs failed (see {res.csv_path})",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
