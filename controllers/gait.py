@@ -87,10 +87,14 @@ swing foot sent to the nominal surface can stop millimetres short of the glass, 
 the cup's suction reach. Given the measured surface ``n . p + h = 0`` in body
 coordinates, a foot at ``(x, y)`` reaches it at ``z_m = -(h + n_x x + n_y y) / n_z``; the
 normal shift ``z_m + height`` is blended into the swing foot with the horizontal swing
-profile ``Gamma_F(s)`` (0 at lift-off, 1 at touch-down), so the foot leaves from its
-stance target and lands on the measured surface. Stance feet keep the nominal height
-(``surface_legs = "swing"``, default), so the stance legs keep pushing the body back to
-its nominal height; ``"all"`` moves them onto the measured surface too. The horizontal
+profile ``Gamma_F(s)`` (0 at lift-off, 1 at touch-down), so the foot lands on the
+measured surface. With ``surface_legs = "swing"`` (default) stance feet keep the
+nominal height, so the stance legs push the body back to it; at touch-down the target
+of the landed foot steps by the shift (a few millimetres: the cup is on the glass and
+the step is a short preload or release). Returning it gradually over the stance
+instead moves stance feet off the configurations the limb constraints checked, and on
+the wall drove joints out of range at the stretch bound. ``"all"`` keeps stance feet
+on the measured surface. The horizontal
 targets, which drive the body, stay those of the plan; ``feet_world`` stays nominal.
 ``press_depth`` is applied on top (targets that far into the surface).
 
@@ -461,10 +465,9 @@ class TripodGait:
 
         The measured surface in the body frame is ``n . p + h = 0``; a foot at body-frame
         ``(x, y)`` reaches it at ``z_m = -(h + n_x x + n_y y) / n_z``. The shift from the
-        nominal ``z = -height`` is applied in full to stance feet when
-        ``surface_legs = "all"``, and to swing feet blended in with the horizontal swing
-        profile ``Gamma_F(s)`` (0 at lift-off, 1 at touch-down), so a swing foot leaves
-        from its stance target and lands on the measured surface.
+        nominal ``z = -height`` is weighted by ``Gamma_F(s)`` for swing feet (``s`` the
+        phase in the half period), and by 0 for stance feet (1 when
+        ``surface_legs = "all"``).
         """
         n = np.asarray(surface[0], dtype=float).reshape(3)
         h = float(surface[1])
@@ -478,7 +481,8 @@ class TripodGait:
         half = 0.5 * self._period
         s = min(max((tau % half) / half, 0.0), 1.0) if tau < self._period else 1.0
         gf, _ = swing_profile(s)
-        w = np.where(phase == SWING, float(gf), 1.0 if self.config.surface_legs == "all" else 0.0)
+        stance_w = 1.0 if self.config.surface_legs == "all" else 0.0
+        w = np.where(phase == SWING, float(gf), stance_w)
         return w * shift
 
     def _switch_tripods(self, tau) -> None:

@@ -1,0 +1,47 @@
+"""The paper's reference on the vertical glass wall in physics: the robot holds on."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.geometry import RobotGeometry
+from welch_sim.metrics import summarize
+from welch_sim.plant import PhysicsPlant
+from welch_sim.runner import run_loop
+from welch_sim.scenario import load_scenario, with_overrides
+
+GEOM = RobotGeometry.from_params()
+
+
+def test_measured_surface_at_rest_on_the_wall():
+    """Standing in the home pose on the wall the body is parallel to the glass at H."""
+    plant = PhysicsPlant(GEOM, 0.01, "wall")
+    plant.reset([0.0, -1.0, 0.0], settle=0.3)
+    n, h = plant.surface_in_body()
+    np.testing.assert_allclose(np.linalg.norm(n), 1.0, atol=1e-9)
+    assert n[2] > np.cos(0.02)  # tilt under the gravity moment below 0.02 rad
+    assert abs(h - GEOM.height) < 0.005
+
+
+@pytest.fixture(scope="module")
+def wall_run():
+    s = with_overrides(load_scenario("wall_climb"), run={"duration": 7.0})
+    return run_loop(s)
+
+
+def test_wall_climb_holds_on(wall_run):
+    """7 s of the wall scenario (the fast first strides at their bounds included)."""
+    m = summarize(wall_run)
+    assert not wall_run.fell, wall_run.events
+    assert m["duration_s"] == pytest.approx(7.0, abs=0.011)
+    assert m["joint_limit_violations"] == 0
+    assert m["command_clamps"] == 0
+    assert m["cup_detachments"] == 0
+
+
+def test_wall_climb_closes_on_the_reference(wall_run):
+    """The robot starts 2.5 m from the reference; after 7 s it has covered most of it."""
+    d = wall_run.pose[:, :2] - wall_run.pose_ref[:, :2]
+    e = np.hypot(d[:, 0], d[:, 1])
+    assert e[-1] < 0.5 * e[0], (e[0], e[-1])
