@@ -165,9 +165,11 @@ def readme_text(params: WelchParams) -> str:
         "cylinder for the shell, a cylinder of the cup's mean radius for the cup |",
         f"| positioning servos (q1-q3) | kp {a.kp} N m/rad, kv {a.kv} N m s/rad, "
         f"limit {a.force_limit} N m | Dynamixel-Pro-class (e.g. PH54-200: 44.7 N m stall, "
-        "~25 N m continuous) |",
+        "~25 N m continuous); kp reaches the limit at 1.4 deg of error, the stiffness of a "
+        "servo position loop |",
         f"| cup-pitch servo (q4) | kp {a.cup_kp} N m/rad, limit {a.cup_force_limit} N m | "
-        "smaller servo; the flat cup face on the surface carries most of the moment |",
+        "H54-100-class (24.8 N m stall) at half its stall torque: on the wall it carries a "
+        "stance cup's shear over l4 (7.8 kg g / 3 x 0.15 m = 3.8 N m) |",
         f"| joint armature, damping, friction | {a.armature} kg m^2, {a.damping} N m s/rad, "
         f"{a.frictionloss} N m | reflected rotor inertia and gearbox losses of such servos |",
         f"| URDF velocity limit | {URDF_VELOCITY_LIMIT} rad/s | no-load speed of the servo "
