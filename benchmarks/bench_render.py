@@ -1,0 +1,153 @@
+"""Benchmark of offscreen rendering: frames per second at 640x480 and 1280x720.
+
+The scene, camera and flags are those of a run's video: a
+:class:`welch_sim.video.VideoRecorder` on the floor scene of a
+:class:`welch_sim.plant.PhysicsPlant` (shadows off, the reference path drawn as
+lines), the robot walking a few control periods between frames so the scene changes.
+Two rates per size: ``render_fps`` (``update_scene`` + path + ``render``, the pixels
+read back into numpy) and ``capture_fps`` (the recorder's ``capture``: the same plus
+H.264 encoding into the MP4). The physics steps between frames are not timed.
+
+The backend (``MUJOCO_GL``: egl, or osmesa after a failed EGL start) and the GL
+renderer string (``glGetString(GL_RENDERER)`` through PyOpenGL with the renderer's
+context current) are recorded. Results go to ``benchmarks/results/render.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from controllers.geometry import RobotGeometry  # noqa: E402
+from controllers.params import load_params  # noqa: E402
+from welch_sim.plant import PhysicsPlant  # noqa: E402
+from welch_sim.video import VideoRecorder, gl_backend  # noqa: E402
+
+SIZES = [(640, 480), (1280, 720)]  # [px]
+FRAMES = 150  # timed frames per size and rate
+WARMUP = 10
+TARGET_FPS_640 = 30.0
+RESULT = ROOT / "benchmarks" / "results" / "render.json"
+
+
+def gl_strings(recorder) -> dict:
+    """GL vendor/renderer/version of the recorder's context (None without PyOpenGL)."""
+    try:
+        from OpenGL import GL
+    except Exception as exc:  # noqa: BLE001 - PyOpenGL missing or without this platform
+        return {"error": f"PyOpenGL not usable: {exc}"}
+    ctx = getattr(recorder.renderer, "_gl_context", None)
+    if ctx is not None:
+        ctx.make_current()
+
+    def get(name):
+        v = GL.glGetString(name)
+        return v.decode() if isinstance(v, bytes) else v
+
+    return {
+        "vendor": get(GL.GL_VENDOR),
+        "renderer": get(GL.GL_RENDERER),
+        "version": get(GL.GL_VERSION),
+    }
+
+
+def bench_size(plant, width, height, path_xy):
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = VideoRecorder(
+            plant, Path(tmp) / "video.mp4", width, height, fps=30, path_xy=path_xy, shadows=False
+        )
+        try:
+            gl = gl_strings(rec)
+            mj, d = rec.mj, plant.data
+
+            def render_once():
+                rec.cam.lookat[:] = d.xpos[plant.base]
+                rec.renderer.update_scene(d, rec.cam)
+                rec.renderer.scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = int(rec.shadows)
+                rec._draw_path()
+                return rec.renderer.render()
+
+            def move():
+                d.ctrl[plant.act_q.ravel()] = 0.1 * np.sin(d.time * 4.0)
+                mj.mj_step(plant.model, d, nstep=5)
+
+            for _ in range(WARMUP):
+                move()
+                render_once()
+            t_render = 0.0
+            for _ in range(FRAMES):
+                move()
+                t0 = time.perf_counter()
+                img = render_once()
+                t_render += time.perf_counter() - t0
+            assert img.shape == (height, width, 3)
+            t_capture = 0.0
+            for _ in range(FRAMES):
+                move()
+                t0 = time.perf_counter()
+                rec.capture(rec.next_t)  # exactly one frame
+                t_capture += time.perf_counter() - t0
+        finally:
+            rec.close()
+    return {
+        "width": width,
+        "height": height,
+        "frames": FRAMES,
+        "render_fps": FRAMES / t_render,
+        "render_ms_per_frame": 1e3 * t_render / FRAMES,
+        "capture_fps": FRAMES / t_capture,
+        "capture_ms_per_frame": 1e3 * t_capture / FRAMES,
+        "scene_geoms_last_frame": int(rec.renderer.scene.ngeom),
+    }, gl
+
+
+def main() -> int:
+    t_start = time.perf_counter()
+    geom = RobotGeometry.from_params()
+    plant = PhysicsPlant(geom, 0.01, "floor", 0.002, params=load_params())
+    plant.reset(np.array([0.0, -1.0, 0.0]), settle=0.1)
+    t = np.linspace(0.0, 50.0, 600)  # a path of the video's size (600 points)
+    path_xy = np.stack([0.15 * t, 1.5 * np.cos(np.pi * t / 15.0)], axis=1)
+    sizes, gl = [], None
+    for w, h in SIZES:
+        r, gl_s = bench_size(plant, w, h, path_xy)
+        sizes.append(r)
+        gl = gl or gl_s
+    fps640 = next(r["render_fps"] for r in sizes if (r["width"], r["height"]) == (640, 480))
+    out = {
+        "backend": gl_backend(),
+        "gl": gl,
+        "shadows": False,
+        "sizes": sizes,
+        "target_render_fps_640x480": TARGET_FPS_640,
+        "target_met": fps640 >= TARGET_FPS_640,
+        "machine": {"cpus": os.cpu_count(), "load_avg_1min_at_start": os.getloadavg()[0]},
+        "wall_s": time.perf_counter() - t_start,
+    }
+    RESULT.parent.mkdir(parents=True, exist_ok=True)
+    RESULT.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"backend {out['backend']}, GL renderer: {gl.get('renderer', gl.get('error'))}")
+    print(f"{'size':>10} {'render fps':>11} {'ms/frame':>9} {'capture fps':>12} {'ms/frame':>9}")
+    for r in sizes:
+        print(
+            f"{r['width']:>5}x{r['height']:<4} {r['render_fps']:11.1f} "
+            f"{r['render_ms_per_frame']:9.2f} {r['capture_fps']:12.1f} "
+            f"{r['capture_ms_per_frame']:9.2f}"
+        )
+    print(f"target >= {TARGET_FPS_640:.0f} fps at 640x480: {out['target_met']}")
+    print(f"-> {RESULT.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
