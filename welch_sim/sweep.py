@@ -66,7 +66,9 @@ welch-sim installed but no shared file system; ``--workers`` caps the runs in fl
 
 Exit codes: 0 every run finished (ok or unsafe); 1 some runs failed (see ``sweep.csv``);
 2 bad input (one line naming the file, the key and the allowed values); 130 interrupted
-(the finished runs are kept and ``sweep.csv`` lists them; run again to resume).
+(the finished runs are kept and ``sweep.csv`` lists them; run again to resume). The
+metric's name is checked against the first finished summary, so an unknown one is
+reported (exit 2) after the runs, which are kept: run again with a valid one to plot.
 """
 
 from __future__ import annotations
@@ -759,6 +761,7 @@ def run_sweep(
             r["error"] = "not run (sweep interrupted)"
     csv_path = out / "sweep.csv"
     write_table(sweep, ordered, csv_path)
+    where = f"--metric {metric}" if metric else f"{sweep.source}: metric"
     metric = metric or sweep.metric
     plot_path = None
     finished = [r for r in ordered if r["status"] != "failed"]
@@ -766,7 +769,7 @@ def run_sweep(
         allowed = [k for k, v in finished[0]["summary"].items() if _is_number(v)]
         if metric not in allowed:
             raise ScenarioError(
-                f"{sweep.source}: metric: unknown metric {metric!r}"
+                f"{where}: unknown metric {metric!r}"
                 f"{scn._did_you_mean(metric, allowed)}; allowed: " + ", ".join(allowed)
             )
         plot_path = plot_metric(sweep, ordered, metric, out / f"sweep_{metric}.png")

@@ -251,3 +251,16 @@ def test_ray_backend_gives_the_local_table(first, sweep_file, tmp_path):
     compared = [k for k in a[0] if k not in WALL_CLOCK]
     assert [{k: r[k] for k in compared} for r in a] == [{k: r[k] for k in compared} for r in b]
     assert (tmp_path / "ray" / "r0003" / "timeseries.csv").is_file()
+
+
+def test_unknown_metric_exits_2_and_keeps_the_runs(first, sweep_file, tmp_path, capsys):
+    src, _ = first
+    out = tmp_path / "metric"
+    shutil.copytree(src, out)
+    args = ["sweep", str(sweep_file), "--out", str(out), "--quiet"]
+    assert main([*args, "--metric", "rms_position_eror_m"]) == 2
+    err = capsys.readouterr().err
+    assert "--metric" in err and "rms_position_error_m" in err and err.count("\n") == 1
+    assert (out / "r0003" / "summary.json").is_file()
+    assert main([*args, "--metric", "max_stretch_m"]) == 0
+    assert (out / "sweep_max_stretch_m.png").stat().st_size > 0
