@@ -20,13 +20,14 @@ import time
 
 import numpy as np
 
+from controllers.exceptions import WelchError
 from controllers.feasible import FeasibleRegion
 from controllers.gait import GaitConfig, TripodGait
 from controllers.geometry import RobotGeometry
 from controllers.limb import LimbBounds, PeriodLimbKernel
 from controllers.mpc import MpcConfig, StrideMpc
 from controllers.params import load_params
-from controllers.planning import segment
+from controllers.planning import Segmentation, segment
 from controllers.references import reference_from_config
 from controllers.stride import gamma_b, wrap_angle
 from welch_sim.disturbances import PoseNoise, install_physical, parse_disturbances
@@ -95,9 +96,15 @@ def make_gait(s: Scenario, geom: RobotGeometry) -> TripodGait:
     kw = {}
     if s.gait.lift_height is not None:
         kw["lift_height"] = s.gait.lift_height
-    if s.gait.suction_lead is not None:
-        kw["suction_lead"] = s.gait.suction_lead
-    return TripodGait(geom, GaitConfig(**kw))
+    for key in ("suction_lead", "suction_engage", "press_depth", "surface_legs"):
+        value = getattr(s.gait, key)
+        if value is not None:
+            kw[key] = value
+    try:
+        cfg = GaitConfig(**kw)
+    except WelchError as exc:
+        raise ScenarioError(f"{s.source}: [gait]: {exc}") from None
+    return TripodGait(geom, cfg)
 
 
 def reference_stride_length(s: Scenario, geom: RobotGeometry):
@@ -133,7 +140,7 @@ def run_loop(
             f"{reference.t_end - t0:.3f} s, got {duration}"
         )
     region, stride_len = reference_stride_length(s, geom)
-    seg = segment(reference, stride_len, dt=ts)
+    seg = merge_short_last_period(segment(reference, stride_len, dt=ts), MIN_PERIOD_S)
     # Stride periods start and end on control ticks: the MPC and the plant act at ticks,
     # so a period boundary between two ticks is moved to the nearest one (<= ts / 2).
     n_periods = len(seg.periods)
@@ -250,6 +257,22 @@ def run_loop(
         timing=timing,
         disturbances=dist,
         **{key: (val[:k] if isinstance(val, np.ndarray) else val[:k]) for key, val in rec.items()},
+    )
+
+
+MIN_PERIOD_S = 0.2  # [s] a last period shorter than this joins the one before
+
+
+def merge_short_last_period(seg: Segmentation, min_period: float) -> Segmentation:
+    """Eq. 18 ends the last period at the trajectory's end, however short that leaves
+    it; a tripod cannot swing in a few milliseconds, so a last period shorter than
+    ``min_period`` is merged into the one before (its key point P_{n-1} is dropped)."""
+    if seg.n_periods < 2 or seg.periods[-1] >= min_period:
+        return seg
+    times = np.delete(np.asarray(seg.times), -2)
+    poses = np.delete(np.asarray(seg.poses), -2, axis=0)
+    return Segmentation(
+        times=times, poses=poses, periods=np.diff(times), stride_length=seg.stride_length
     )
 
 

@@ -58,6 +58,9 @@ class ControllerConfig:
 class GaitSettings:
     lift_height: float | None = None  # [m] None = the gait's default
     suction_lead: float | None = None  # [s] None = the gait's default
+    suction_engage: float | None = None  # [s] cups on this long before touch-down
+    press_depth: float | None = None  # [m] stance feet commanded into the surface
+    surface_legs: str | None = None  # "swing" | "all": legs that follow the measured surface
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,6 +107,7 @@ _CHOICES = {
     "run.scene": ("floor", "wall"),
     "controller.reference_stride": ("common", "replanned"),
     "controller.limb_model": ("period_state", "semi_period"),
+    "gait.surface_legs": ("swing", "all"),
 }
 # key -> (kind, lower, lower_inclusive)  kinds: pos (> 0), nonneg (>= 0), int>=1
 _POSITIVE = {
@@ -122,6 +126,8 @@ _NONNEG = {
     "controller.stretch_margin",
     "controller.yaw_margin",
     "gait.suction_lead",
+    "gait.suction_engage",
+    "gait.press_depth",
     "physics.settle",
     "run.seed",
 }
