@@ -172,19 +172,30 @@ def run_scenario(
 
                 ts = np.linspace(reference.t_start, reference.t_end, 600)
                 path_xy = reference.sample(ts)[0][:, :2]
-                video["rec"] = VideoRecorder(
-                    plant,
-                    tmp / "video.mp4",
-                    s.video.width,
-                    s.video.height,
-                    s.video.fps,
-                    path_xy=path_xy,
-                    shadows=s.video.shadows,
-                )
-                video["rec"].capture(0.0)
+                try:
+                    video["rec"] = VideoRecorder(
+                        plant,
+                        tmp / "video.mp4",
+                        s.video.width,
+                        s.video.height,
+                        s.video.fps,
+                        path_xy=path_xy,
+                        shadows=s.video.shadows,
+                    )
+                    video["rec"].capture(0.0)
+                except Exception as exc:  # noqa: BLE001 - no GL: run on, say so, no video
+                    video.pop("rec", None)
+                    video["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+                    print(
+                        f"welch-sim: no video: offscreen rendering failed with "
+                        f"MUJOCO_GL={os.environ.get('MUJOCO_GL')} ({video['error']}); "
+                        "install Mesa's EGL or OSMesa, or pass --no-video",
+                        file=sys.stderr,
+                    )
 
             def on_tick(plant, t):
-                video["rec"].capture(t)
+                if "rec" in video:
+                    video["rec"].capture(t)
 
         duration = s.run.duration
         progress = Progress(duration or 50.0, enabled=not quiet and sys.stderr.isatty())
@@ -200,6 +211,8 @@ def run_scenario(
         if "rec" in video:
             summary["video_frames"] = video["rec"].frames
             summary["video_fps"] = video["rec"].fps
+        if "error" in video:
+            summary["video_error"] = video["error"]
         outputs.write_timeseries(result, tmp / "timeseries.csv")
         outputs.write_periods(result, tmp / "periods.csv")
         if plots:

@@ -1,4 +1,4 @@
-"""Command-line interface: ``welch-sim {run,list,info,view}``.
+"""Command-line interface: ``welch-sim {run,list,info,view,sweep}``.
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the file, key and the
 allowed values); 3 a run finished but the robot fell, detached from the wall or

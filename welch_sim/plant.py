@@ -74,7 +74,7 @@ class KinematicPlant:
 
     mode = "kinematic"
 
-    def __init__(self, geom: RobotGeometry, ts: float, substeps: int = 5):
+    def __init__(self, geom: RobotGeometry, ts: float, substeps: int = 1):
         self.geom = geom
         self.ts = ts
         self.substeps = substeps
@@ -88,7 +88,12 @@ class KinematicPlant:
         return self.z.copy()
 
     def advance(self, t, u, gait, gamma_fn) -> TickRecord:
-        """Integrate Eq. 3 over one control period (RK4 on ``substeps`` sub-steps)."""
+        """Integrate Eq. 3 over one control period (RK4 on ``substeps`` sub-steps).
+
+        With u constant over the tick the solution of Eq. 3 is a straight line at
+        constant velocity, on which every RK4 stage lands exactly, so one sub-step is
+        exact (up to a period end inside the tick, which the tick grid rules out).
+        """
         cmd = gait.step(t, u)
         dev = float(np.max(np.abs(cmd.body_pose - self.z)))
         self.plan_deviation = max(self.plan_deviation, dev)

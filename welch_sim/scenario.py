@@ -323,7 +323,7 @@ def load_scenario(name_or_path: str) -> Scenario:
 def with_overrides(s: Scenario, **changes: dict[str, Any]) -> Scenario:
     """A copy with some table fields replaced, e.g. ``with_overrides(s, run={"mode": ...})``.
 
-    Values are validated like the file's.
+    Values are validated like the file's (type, range, choices, cross-checks).
     """
     kwargs = {}
     for table, fields in changes.items():
@@ -333,11 +333,19 @@ def with_overrides(s: Scenario, **changes: dict[str, Any]) -> Scenario:
                 key = f"{table}.{k}"
                 f = {f.name: f for f in dataclasses.fields(_TABLES[table])}
                 if k not in f:
-                    raise _err("<override>", key, "unknown key")
+                    raise _err("<override>", key, f"unknown key{_did_you_mean(k, f)}")
+                if v is not None:
+                    raw = list(v) if isinstance(v, tuple) else v
+                    v = _coerce("<override>", key, raw, f[k])
+                    _check_value("<override>", key, v)
                 cur[k] = v
             kwargs[table] = _TABLES[table](**cur)
         elif table in ("reference", "disturbance"):
             kwargs[table] = fields
+            if table == "disturbance":
+                from welch_sim.disturbances import parse_disturbances
+
+                parse_disturbances(fields, "<override>")
         else:
             raise _err("<override>", table, "unknown table")
     out = dataclasses.replace(s, **kwargs)

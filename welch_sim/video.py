@@ -35,10 +35,16 @@ def _make_renderer(model, width, height):
             "(set MUJOCO_GL=osmesa to skip this attempt)",
             file=sys.stderr,
         )
-        from mujoco import osmesa
-        from mujoco import renderer as mj_renderer
+        import importlib
 
-        mj_renderer.gl_context.GLContext = osmesa.GLContext
+        from mujoco import osmesa
+
+        # The module that defines mujoco.Renderer picks its GL context class at import
+        # time from MUJOCO_GL; point it at OSMesa instead.
+        module = importlib.import_module(mujoco.Renderer.__module__)
+        module.gl_context.GLContext = osmesa.GLContext
+        if hasattr(module, "GLContext"):
+            module.GLContext = osmesa.GLContext
         os.environ["MUJOCO_GL"] = "osmesa"
         return mujoco.Renderer(model, height=height, width=width)
 

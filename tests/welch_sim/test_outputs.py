@@ -139,3 +139,29 @@ def test_view_without_a_display_says_so(monkeypatch, capsys):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     assert main(["view", "paper"]) == 2
     assert "no display" in capsys.readouterr().err
+
+
+def test_a_run_without_working_gl_still_completes(tmp_path, monkeypatch, capsys):
+    import welch_sim.video as video
+
+    class Broken:
+        def __init__(self, *a, **k):
+            raise RuntimeError("gladLoadGL error")
+
+    monkeypatch.setattr(video, "VideoRecorder", Broken)
+    s = with_overrides(load_scenario("paper"), run={"duration": 0.3, "video": True})
+    summary, out = run_scenario(s, tmp_path / "r", plots=False)
+    assert "gladLoadGL" in summary["video_error"]
+    assert not (out / "video.mp4").exists() and (out / "timeseries.csv").exists()
+    assert "no video" in capsys.readouterr().err
+
+
+def test_overrides_are_validated_like_the_file():
+    s = load_scenario("paper_kinematic")
+    with pytest.raises(ScenarioError, match="run.duration"):
+        with_overrides(s, run={"duration": -1.0})
+    with pytest.raises(ScenarioError, match="run.mode"):
+        with_overrides(s, run={"mode": "fast"})
+    with pytest.raises(ScenarioError, match="did you mean 'n_p'"):
+        with_overrides(s, controller={"n_pp": 3})
+    assert with_overrides(s, initial={"pose": (0.1, 0.2, 0.3)}).initial.pose == (0.1, 0.2, 0.3)
