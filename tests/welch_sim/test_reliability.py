@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import signal
 import subprocess
@@ -309,3 +310,32 @@ def test_random_references_keep_every_joint_in_range(wps, speed, directed, start
     assert r.n >= 50
     assert m["joint_limit_violations"] == 0 and m["command_clamps"] == 0
     assert _in_range(r.q, tol=0.0)
+
+
+@settings(max_examples=2, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.floats(-1.0, 1.0),
+    st.floats(-1.0, 1.0),
+    st.floats(-0.8, 0.8),
+    st.floats(0.05, 0.2),
+    st.floats(-math.pi, math.pi),
+)
+def test_random_physics_runs_keep_measured_joints_in_range(dx, dy, dth, speed, heading):
+    """A few random physics runs: a line reference, a start pose within ~1 m of it."""
+    s = scenario_from_dict(
+        {
+            "run": {"mode": "physics", "duration": 4.0, "settle_time": 0.0},
+            "reference": {
+                "type": "line",
+                "start": [0.0, 0.0],
+                "velocity": [speed * math.cos(heading), speed * math.sin(heading)],
+                "duration": 4.0,
+            },
+            "initial": {"pose": [dx, dy, heading + dth]},
+        }
+    )
+    r = run_loop(s)
+    m = summarize(r)
+    assert not m["fell"]
+    assert m["joint_limit_violations"] == 0  # measured qpos at every physics step
+    assert _in_range(r.q)

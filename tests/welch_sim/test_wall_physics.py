@@ -45,3 +45,34 @@ def test_wall_climb_closes_on_the_reference(wall_run):
     d = wall_run.pose[:, :2] - wall_run.pose_ref[:, :2]
     e = np.hypot(d[:, 0], d[:, 1])
     assert e[-1] < 0.5 * e[0], (e[0], e[-1])
+
+
+@pytest.mark.slow
+def test_wall_climb_full_run():
+    m = summarize(run_loop(load_scenario("wall_climb")))
+    assert not m["fell"] and m["joint_limit_violations"] == 0 and m["command_clamps"] == 0
+    assert m["cup_detachments"] == 0
+    assert m["rms_position_error_m"] <= 0.05
+
+
+def test_cup_failure_on_the_wall_the_other_stance_cups_hold():
+    """One cup loses its suction for a whole stance phase: its two partners hold.
+
+    Leg 1 (tripod A, on the horizontal axis of the wall). Losing leg 2 or leg 4 of
+    tripod B is not survived cleanly yet (the README's known limits give the numbers).
+    """
+    s = with_overrides(
+        load_scenario("wall_climb"),
+        run={"duration": 6.0, "settle_time": 0.0},
+        initial={"pose": (0.0, 1.5, 0.0)},  # on the reference (Eq. 21 at t = 0)
+        disturbance={"cup_failure": {"t": 2.0, "leg": 1}},
+    )
+    r = run_loop(s)
+    m = summarize(r)
+    assert not m["fell"], r.events
+    assert m["joint_limit_violations"] == 0
+    (report,) = m["disturbances"]
+    assert report["t_applied_s"] is not None and report["t_applied_s"] >= 2.0
+    assert any("suction back" in w for _, w in r.events)  # the whole stance phase passed
+    assert report["recovery_time_s"] is not None and report["recovery_time_s"] <= 2.0
+    assert m["max_position_error_m"] < 0.05
