@@ -197,75 +197,53 @@ class PeriodLimbKernel:
         self._alpha = geom.alpha
         nominal = self._p0 - self._hip
         self._d_fixed = nominal
+        self._bc = self._b[0] + 1j * self._b[1]
+        self._fc = self._f[:, 0] + 1j * self._f[:, 1]
+        self._p0c = self._p0[:, 0] + 1j * self._p0[:, 1]
+        self._hipc = self._hip[:, 0] + 1j * self._hip[:, 1]
+        self._d_fixed_c = nominal[:, 0] + 1j * nominal[:, 1]
 
     def _eval(self, u, jac: bool):
+        # Horizontal vectors as complex numbers: a rotation by a is a product by e^{ia}.
         u = np.asarray(u, dtype=float)
         one = u.ndim == 1
         u = u.reshape(-1, 3)
         s_l, psi, s_z = u[:, 0:1], u[:, 1:2], u[:, 2:3]  # (N, 1)
-        b = self._b
-        phi = psi + b[2] - self._g * s_z
-        cp, sp = np.cos(phi), np.sin(phi)
-        v = np.concatenate([s_l * cp, s_l * sp, s_z], axis=1)  # (N, 3)
-        tau = self._tau[None, :]  # (1, 6)
-        m_x = b[0] + tau * v[:, 0:1]
-        m_y = b[1] + tau * v[:, 1:2]
-        m_t = b[2] + tau * v[:, 2:3]  # (N, 6)
+        g = self._g
+        e_phi = np.exp(1j * (psi + self._b[2] - g * s_z))
+        v = s_l * e_phi  # body translation per unit Gamma, (N, 1)
+        tau = self._tau  # (6,)
+        m = self._bc + tau * v  # body position at the instant of each leg's row, (N, 6)
+        m_t = self._b[2] + tau * s_z  # its heading
         te = self._tau_end
-        e_t = b[2] + te * v[:, 2:3]  # (N, 1)
-        ce, se = np.cos(e_t), np.sin(e_t)
-        rp_x = ce * self._p0[:, 0] - se * self._p0[:, 1]  # Rz(E_theta) p0, (N, 6)
-        rp_y = se * self._p0[:, 0] + ce * self._p0[:, 1]
-        ef_x = b[0] + te * v[:, 0:1] + rp_x
-        ef_y = b[1] + te * v[:, 1:2] + rp_y
-        f_x = np.where(self._end, ef_x, self._f[:, 0])
-        f_y = np.where(self._end, ef_y, self._f[:, 1])
-        cm, sm = np.cos(m_t), np.sin(m_t)
-        rx, ry = f_x - m_x, f_y - m_y
-        w_x = cm * rx + sm * ry
-        w_y = -sm * rx + cm * ry
-        d_x = np.where(self._fixed, self._d_fixed[:, 0], w_x - self._hip[:, 0])
-        d_y = np.where(self._fixed, self._d_fixed[:, 1], w_y - self._hip[:, 1])
-        ls = np.hypot(d_x, d_y)
-        q1 = np.arctan2(d_y, d_x) - self._alpha
+        rp = np.exp(1j * (self._b[2] + te * s_z)) * self._p0c  # Rot(E_theta) p0, (N, 6)
+        f = np.where(self._end, self._bc + te * v + rp, self._fc)
+        rot_m = np.exp(-1j * m_t)
+        w = rot_m * (f - m)
+        d = np.where(self._fixed, self._d_fixed_c, w - self._hipc)
+        ls = np.abs(d)
+        q1 = np.angle(d) - self._alpha
         q1 = (q1 + np.pi) % (2.0 * np.pi) - np.pi
-        g = np.concatenate([ls, q1], axis=1)
+        out = np.concatenate([ls, q1], axis=1)
         if not jac:
-            return g[0] if one else g
-        # dv/du, (N, 3 [v comps], 3 [u comps])
-        dv = np.zeros((u.shape[0], 3, 3))
-        dv[:, 0, 0] = cp[:, 0]
-        dv[:, 1, 0] = sp[:, 0]
-        dv[:, 0, 1] = -(s_l * sp)[:, 0]
-        dv[:, 1, 1] = (s_l * cp)[:, 0]
-        dv[:, 0, 2] = (s_l * sp)[:, 0] * self._g
-        dv[:, 1, 2] = -(s_l * cp)[:, 0] * self._g
-        dv[:, 2, 2] = 1.0
-        t6 = self._tau[None, :, None]  # (1, 6, 1)
-        dm_x = t6 * dv[:, None, 0, :]  # (N, 6, 3)
-        dm_y = t6 * dv[:, None, 1, :]
-        dm_t = t6 * dv[:, None, 2, :]
-        # end foothold derivative: te * (dv_xy + J Rz(E) p0 dv_theta)
-        def_x = te * (dv[:, None, 0, :] - rp_y[:, :, None] * dv[:, None, 2, :])
-        def_y = te * (dv[:, None, 1, :] + rp_x[:, :, None] * dv[:, None, 2, :])
-        endm = self._end[None, :, None]
-        df_x = np.where(endm, def_x, 0.0)
-        df_y = np.where(endm, def_y, 0.0)
-        gx, gy = df_x - dm_x, df_y - dm_y
-        cm3, sm3 = cm[:, :, None], sm[:, :, None]
-        dw_x = cm3 * gx + sm3 * gy + w_y[:, :, None] * dm_t
-        dw_y = -sm3 * gx + cm3 * gy - w_x[:, :, None] * dm_t
-        fixed = self._fixed[None, :, None]
-        dw_x = np.where(fixed, 0.0, dw_x)
-        dw_y = np.where(fixed, 0.0, dw_y)
-        dx, dy = d_x[:, :, None], d_y[:, :, None]
-        l3 = ls[:, :, None]
-        dls = (dx * dw_x + dy * dw_y) / l3
-        dq1 = (dx * dw_y - dy * dw_x) / (l3 * l3)
-        jacm = np.concatenate([dls, dq1], axis=1)
+            return out[0] if one else out
+        n = u.shape[0]
+        dv = np.empty((n, 1, 3), dtype=complex)  # dv/du
+        dv[:, 0, 0] = e_phi[:, 0]
+        dv[:, 0, 1] = 1j * v[:, 0]
+        dv[:, 0, 2] = -1j * g * v[:, 0]
+        t3 = tau[None, :, None]
+        dm = t3 * dv  # (N, 6, 3)
+        df = np.where(self._end[None, :, None], te * dv, 0.0)
+        df[..., 2] += np.where(self._end, te * 1j * rp, 0.0)
+        dw = rot_m[..., None] * (df - dm)
+        dw[..., 2] -= 1j * w * tau
+        dw = np.where(self._fixed[None, :, None], 0.0, dw)
+        c = d.conj()[..., None] * dw
+        jacm = np.concatenate([c.real / ls[..., None], c.imag / (ls * ls)[..., None]], axis=1)
         if one:
-            return g[0], jacm[0]
-        return g, jacm
+            return out[0], jacm[0]
+        return out, jacm
 
     def values(self, u) -> np.ndarray:
         """g(u) = [L_s,1..6, q1,1..6], shape (12,) or (N, 12)."""

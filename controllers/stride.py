@@ -29,6 +29,10 @@ def gamma_b(tau, period):
         ``(gamma, gamma_dot)``: Gamma_B in [0, 1] (tau clipped to [0, T]) and
         dGamma_B/dt [1/s] (``1/T`` inside the period, 0 outside).
     """
+    if isinstance(tau, float) and isinstance(period, float):  # scalar fast path
+        if 0.0 <= tau <= period:
+            return tau / period, 1.0 / period
+        return (0.0 if tau < 0.0 else 1.0), 0.0
     tau = np.asarray(tau, dtype=float)
     period = np.asarray(period, dtype=float)
     gamma = np.clip(tau / period, 0.0, 1.0)

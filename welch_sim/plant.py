@@ -176,6 +176,7 @@ class PhysicsPlant:
         self.model.opt.timestep = timestep
         self.data = mujoco.MjData(self.model)
         self.nsub = int(round(ts / timestep))
+        self._qbuf = np.zeros((self.nsub, 6, 4))  # measured joints of the current tick
         m = self.model
         names = [[f"leg{j}_q{k}" for k in range(1, 5)] for j in range(1, 7)]
         self.qadr = np.array([[m.joint(n).qposadr[0] for n in row] for row in names])
@@ -289,11 +290,9 @@ class PhysicsPlant:
         """One control period: ``nsub`` physics steps, gait targets at every step."""
         m, d = self.model, self.data
         h = m.opt.timestep
-        viol = 0
-        max_exc = 0.0
         clamps = 0
-        max_stretch = 0.0
         unreachable = 0
+        qbuf = self._qbuf
         for s in range(self.nsub):
             ts = t + s * h
             if self.surface_feedback:
@@ -308,17 +307,12 @@ class PhysicsPlant:
             for hook in self.disturbance_hooks:
                 hook(self, ts)
             self.mj.mj_step(m, d)
-            q = d.qpos[self.qadr]
-            exc = np.maximum(np.maximum(self._lo - q, q - self._hi), 0.0)
-            n = int(np.count_nonzero(exc > LIMIT_TOLERANCE))
-            if n:
-                viol += n
-            e = float(exc.max())
-            if e > max_exc:
-                max_exc = e
-            st = float(horizontal_stretch(q, self.geom).max())
-            if st > max_stretch:
-                max_stretch = st
+            qbuf[s] = d.qpos[self.qadr]  # measured joints after every physics step
+        # The limit and stretch checks of every physics step, evaluated once per tick.
+        exc = np.maximum(np.maximum(self._lo - qbuf, qbuf - self._hi), 0.0)
+        viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))
+        max_exc = float(exc.max())
+        max_stretch = float(horizontal_stretch(qbuf, self.geom).max())
         self.t_sim = t + self.nsub * h
         # A detachment: a stance cup (suction on) that touched the surface during this
         # stance phase and has lost contact (counted once per event).
