@@ -157,9 +157,10 @@ def run_scenario(
     """Run ``s`` and write all outputs into ``out`` (atomically). Returns (summary, out)."""
     from welch_sim import outputs
     from welch_sim.metrics import summarize
-    from welch_sim.runner import run_loop
+    from welch_sim.runner import prepare, run_loop
 
     out = Path(out)
+    prepare(s)  # bad input is reported before anything is written
     tmp = outputs.prepare_output_dir(out, force=force)
     try:
         video = {}
@@ -256,7 +257,8 @@ def cmd_run(args) -> int:
         print(
             f"{s.name}: {summary['mode']} {summary['scene']}, {summary['duration_s']:.1f} s in "
             f"{time.perf_counter() - t0:.1f} s; RMS position error after "
-            f"{summary['settle_time_s']:.0f} s: {summary['rms_position_error_m'] * 100:.2f} cm; "
+            f"{summary['rms_window_start_s']:.0f} s: "
+            f"{summary['rms_position_error_m'] * 100:.2f} cm; "
             f"joint-limit violations: {summary['joint_limit_violations']}"
         )
         print(f"outputs in {out}/")

@@ -18,8 +18,9 @@
     contact's, so this is exactly a low-friction patch of the surface.
 
 Each active disturbance is reported in ``summary.json`` with the time it acted and
-the time tracking took to recover (position error back under ``recovery_tol``,
-default 5 cm, and staying there for ``recovery_hold`` s, default 1 s).
+the time tracking took to recover: from the disturbance to the end of the last
+excursion of the position error above ``recovery_tol`` (default 5 cm), counted only
+when the error then stays in the band for at least ``recovery_hold`` s (default 1 s).
 """
 
 from __future__ import annotations
@@ -232,22 +233,21 @@ def install_physical(plant, d: Disturbances, events: list) -> None:
 
 
 def recovery_time(t: np.ndarray, err: np.ndarray, t_dist: float, tol: float, hold: float):
-    """Seconds after ``t_dist`` until ``err`` is below ``tol`` and stays so for ``hold``.
+    """Seconds from ``t_dist`` until the end of the last excursion of ``err`` above ``tol``.
 
-    0 if the error never left the band; None if it does not recover within the run.
+    0 if the error never reaches ``tol`` after ``t_dist``; None if it is still above it
+    at the end, or came back less than ``hold`` seconds before the end of the run (a
+    recovery is only counted once the error stayed in the band for ``hold``).
     """
-    k0 = int(np.searchsorted(t, t_dist))
+    k0 = int(np.searchsorted(t, t_dist - 1e-12))
     if k0 >= len(t):
         return None
     e = err[k0:]
     tt = t[k0:]
-    dt = float(t[1] - t[0]) if len(t) > 1 else 0.01
-    n_hold = max(1, int(round(hold / dt)))
-    ok = e < tol
-    run = 0
-    for i, flag in enumerate(ok):
-        run = run + 1 if flag else 0
-        if run >= n_hold:
-            start = i - n_hold + 1
-            return float(tt[start] - t_dist) if start > 0 or not ok[0] else 0.0
-    return None
+    above = np.nonzero(e >= tol)[0]
+    if len(above) == 0:
+        return 0.0
+    back = int(above[-1]) + 1
+    if back >= len(e) or float(t[-1] - tt[back]) < hold - 1e-9:
+        return None
+    return float(tt[back] - t_dist)

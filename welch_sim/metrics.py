@@ -42,8 +42,10 @@ def summarize(result) -> dict:
     he = heading_error(result)
     settle = s.run.settle_time
     after = t >= t[0] + settle if len(t) else np.zeros(0, dtype=bool)
-    if not np.any(after):
+    window_start = settle
+    if not np.any(after):  # a run shorter than the settle time: statistics over all of it
         after = np.ones_like(t, dtype=bool)
+        window_start = 0.0
 
     def rms(x):
         return float(np.sqrt(np.mean(np.square(x)))) if len(x) else float("nan")
@@ -59,6 +61,7 @@ def summarize(result) -> dict:
         "limb_constraints": s.controller.limb_constraints,
         "duration_s": duration,
         "settle_time_s": settle,
+        "rms_window_start_s": window_start,
         "rms_position_error_m": rms(e[after]),
         "max_position_error_m": float(e.max()) if len(e) else float("nan"),
         "final_position_error_m": float(e[-1]) if len(e) else float("nan"),
@@ -68,10 +71,12 @@ def summarize(result) -> dict:
         "time_to_reach_s": time_to_reach(t - t[0], e, s.run.converge_tol) if len(t) else None,
         "joint_limit_violations": int(result.violations.sum()),
         "max_joint_limit_excess_rad": float(result.max_excess.max()) if len(t) else 0.0,
+        # per joint k, from the joints logged at the control ticks
         "max_joint_limit_excess_by_joint_rad": _excess_by_joint(result),
         "max_stretch_m": float(result.stretch.max()) if len(t) else 0.0,
         "command_clamps": int(result.clamps.sum()),
         "cup_detachments": int(result.detached.sum()),
+        "ik_unreachable": int(result.unreachable.sum()),
         "mpc_ms_median": float(np.median(ms)) if len(ms) else None,
         "mpc_ms_p99": float(np.percentile(ms, 99)) if len(ms) else None,
         "mpc_fallbacks": int(result.mpc_fallback.sum()),
@@ -119,9 +124,7 @@ def _at(t, x, when):
 def _excess_by_joint(result) -> dict:
     if result.n == 0:
         return {}
-    from controllers.geometry import RobotGeometry
-
-    geom = RobotGeometry.from_params()
+    geom = result.geom
     lo, hi = np.asarray(geom.joint_lower), np.asarray(geom.joint_upper)
     q = result.q.reshape(-1, 4)
     exc = np.maximum(np.maximum(lo - q, q - hi), 0.0).max(axis=0)

@@ -308,6 +308,9 @@ class PhysicsPlant:
                 hook(self, ts)
             self.mj.mj_step(m, d)
             qbuf[s] = d.qpos[self.qadr]  # measured joints after every physics step
+            if not np.isfinite(d.qpos).all():  # diverged: the runner stops on diverged()
+                qbuf[s + 1 :] = qbuf[s]
+                break
         # The limit and stretch checks of every physics step, evaluated once per tick.
         exc = np.maximum(np.maximum(self._lo - qbuf, qbuf - self._hi), 0.0)
         viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))

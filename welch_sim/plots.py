@@ -56,7 +56,7 @@ def plot_errors(result, path: Path) -> Path:
 
 def plot_joints(result, path: Path, geom: RobotGeometry | None = None) -> Path:
     """All 24 joint angles against their limits (Fig. 10)."""
-    geom = geom or RobotGeometry.from_params()
+    geom = geom or getattr(result, "geom", None) or RobotGeometry.from_params()
     fig, axs = plt.subplots(4, 6, figsize=(16, 9), sharex=True)
     for k in range(4):
         for j in range(6):

@@ -58,7 +58,9 @@ class RunResult:
     clamps: np.ndarray  # (n,)
     stretch: np.ndarray  # (n,) [m]
     detached: np.ndarray  # (n,)
+    unreachable: np.ndarray  # (n,) leg targets beyond reach (IK flags) inside each tick
     segmentation: object
+    geom: RobotGeometry  # the geometry (and joint ranges) of this run
     period_times: np.ndarray  # (n_periods + 1,) [s] period boundaries on the tick grid
     region: object
     stride_length: float
@@ -118,6 +120,64 @@ def reference_stride_length(s: Scenario, geom: RobotGeometry):
     return region, float(length)
 
 
+def prepare(s: Scenario) -> dict:
+    """Everything a run needs before the robot moves; raises on bad input.
+
+    Builds the geometry, the reference, the segmentation on the tick grid and the gait,
+    and checks them against the run, so that bad input is reported before any output
+    is written (:func:`welch_sim.app.run_scenario` calls it first).
+    """
+    ts = s.controller.ts
+    geom, params = make_geometry(s)
+    reference = reference_from_config(
+        s.reference, base_dir=s.base_dir, source=f"{s.source}: reference"
+    )
+    duration = s.run.duration if s.run.duration is not None else reference.t_end - reference.t_start
+    t0 = reference.t_start
+    if t0 + duration > reference.t_end + 1e-9:
+        raise ScenarioError(
+            f"{s.source}: run.duration: must be <= the reference's length "
+            f"{reference.t_end - t0:.3f} s, got {duration}"
+        )
+    region, stride_len = reference_stride_length(s, geom)
+    gait = make_gait(s, geom)
+    gait_min = 2.0 * gait.config.suction_engage + ts  # both tripods swing, cups overlap
+    seg = merge_short_last_period(
+        segment(reference, stride_len, dt=ts), max(MIN_PERIOD_S, gait_min)
+    )
+    # Stride periods start and end on control ticks: the MPC and the plant act at ticks,
+    # so a period boundary between two ticks is moved to the nearest one (<= ts / 2).
+    n_periods = len(seg.periods)
+    tick_times = t0 + np.round((np.asarray(seg.times, dtype=float) - t0) / ts) * ts
+    tick_times = np.maximum.accumulate(tick_times)
+    for j in range(1, len(tick_times)):  # every period at least one tick long
+        tick_times[j] = max(tick_times[j], tick_times[j - 1] + ts)
+    shortest = float(np.min(np.diff(tick_times)))
+    if shortest < gait_min - 1e-9:
+        raise ScenarioError(
+            f"{s.source}: reference: a stride period of {shortest:.3f} s is too short for "
+            f"the tripod gait; allowed >= {gait_min:.3f} s (2 gait.suction_engage + ts): "
+            "slow the reference down or lower gait.suction_engage"
+        )
+    if duration < ts - 1e-12:
+        raise ScenarioError(
+            f"{s.source}: run.duration: must be >= controller.ts = {ts} s, got {duration}"
+        )
+    return {
+        "geom": geom,
+        "params": params,
+        "reference": reference,
+        "duration": duration,
+        "t0": t0,
+        "region": region,
+        "stride_len": stride_len,
+        "gait": gait,
+        "seg": seg,
+        "n_periods": n_periods,
+        "tick_times": tick_times,
+    }
+
+
 def run_loop(
     s: Scenario, plant_factory=None, progress=None, controller=None, on_start=None, on_tick=None
 ) -> RunResult:
@@ -129,27 +189,12 @@ def run_loop(
     segmentation)`` runs once after the reset; ``on_tick(plant, t)`` after every tick
     (video capture).
     """
-    geom, params = make_geometry(s)
+    p = prepare(s)
+    geom, params, reference = p["geom"], p["params"], p["reference"]
+    duration, t0, region, stride_len = p["duration"], p["t0"], p["region"], p["stride_len"]
+    gait, seg, n_periods, tick_times = p["gait"], p["seg"], p["n_periods"], p["tick_times"]
     ts = s.controller.ts
-    reference = reference_from_config(s.reference, base_dir=s.base_dir)
-    duration = s.run.duration if s.run.duration is not None else reference.t_end - reference.t_start
-    t0 = reference.t_start
-    if t0 + duration > reference.t_end + 1e-9:
-        raise ScenarioError(
-            f"{s.source}: run.duration: must be <= the reference's length "
-            f"{reference.t_end - t0:.3f} s, got {duration}"
-        )
-    region, stride_len = reference_stride_length(s, geom)
-    seg = merge_short_last_period(segment(reference, stride_len, dt=ts), MIN_PERIOD_S)
-    # Stride periods start and end on control ticks: the MPC and the plant act at ticks,
-    # so a period boundary between two ticks is moved to the nearest one (<= ts / 2).
-    n_periods = len(seg.periods)
-    tick_times = t0 + np.round((np.asarray(seg.times, dtype=float) - t0) / ts) * ts
-    tick_times = np.maximum.accumulate(tick_times)
-    for j in range(1, len(tick_times)):  # every period at least one tick long
-        tick_times[j] = max(tick_times[j], tick_times[j - 1] + ts)
     mpc = controller if controller is not None else make_controller(s, geom)
-    gait = make_gait(s, geom)
     if plant_factory is None:
         plant_factory = default_plant_factory
     plant = plant_factory(s, geom, params)
@@ -245,6 +290,7 @@ def run_loop(
     return RunResult(
         scenario=s,
         segmentation=seg,
+        geom=geom,
         period_times=tick_times,
         region=region,
         stride_length=stride_len,
@@ -309,6 +355,7 @@ def _allocate(n: int) -> dict:
         "clamps": np.zeros(n, dtype=int),
         "stretch": np.zeros(n),
         "detached": np.zeros(n, dtype=int),
+        "unreachable": np.zeros(n, dtype=int),
     }
 
 
@@ -331,3 +378,4 @@ def _store(rec, k, t, z, z_ref, u, u_r, i, res, tick) -> None:
     rec["clamps"][k] = tick.clamps
     rec["stretch"][k] = tick.max_stretch
     rec["detached"][k] = tick.detached
+    rec["unreachable"][k] = tick.unreachable

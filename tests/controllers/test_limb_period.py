@@ -112,21 +112,26 @@ def test_jacobian_matches_finite_differences(u, seed):
     assert np.allclose(jac, fd, atol=1e-6)
 
 
-def test_gait_state_reproduces_its_own_configuration():
-    """What the gait exports: at T/2 the kernel rows equal the stretch the IK sees."""
+def test_gait_state_rows_are_the_stretch_the_ik_will_see():
+    """The kernel's rows for the stride kept constant equal the IK's configuration then.
+
+    After stride changes in the first half, keep u2 to the end of the period: tripod A
+    stands on its latched footholds and, just before T, its stretch from the IK's joint
+    angles equals the kernel's row evaluated at T/2 for u2.
+    """
+    from welch_sim.plant import horizontal_stretch
+
     gait = TripodGait(GEOM)
     gait.start_period(0.0, 1.0, (0.3, -0.2, 0.4))
     u1, u2 = np.array([0.2, 0.3, 0.1]), np.array([0.22, 0.5, 0.05])
     for k in range(50):  # stride changes during the first half
         gait.step(k * 0.01, u1 if k < 20 else u2)
-    # At T/2 (gamma = 0.5) tripod B still stands where it stood, seen from the plan.
     state = gait.limb_state(0.5)
     assert state.a_landed and not state.first_half
-    cmd = gait.step(0.5, u2)
-    k = PeriodLimbKernel(GEOM, state)
-    # Tripod A latched: seen from the end of the period with a constant u2 ...
-    end = body_ahead(state.body, state.gamma, u2, 1.0)
-    ls, _ = seen_from(end, state.footholds)
-    assert np.allclose(k.values(u2)[A], ls[A], atol=1e-12)
-    # ... and the stance feet in the plane are the latched footholds.
-    assert np.allclose(cmd.feet_world[A, :2], gait.footholds[A], atol=1e-12)
+    rows = PeriodLimbKernel(GEOM, state).values(u2)
+    for k in range(50, 101):
+        cmd = gait.step(min(k * 0.01, 1.0 - 1e-9), u2)
+    stretch = horizontal_stretch(cmd.q, GEOM)
+    assert np.allclose(stretch[A], rows[A], atol=1e-6)
+    yaw = cmd.q[:, 0]
+    assert np.allclose(yaw[A], rows[6:][A], atol=1e-6)

@@ -246,6 +246,16 @@ def test_bad_disturbance_table_is_one_line():
 ON_REFERENCE = (0.0, 1.5, 0.0)  # Eq. 21 at t = 0
 
 
+@pytest.fixture(scope="module")
+def floor_baseline():
+    s = with_overrides(
+        load_scenario("paper"),
+        run={"duration": 8.0, "video": False, "settle_time": 0.0},
+        initial={"pose": ON_REFERENCE},
+    )
+    return run_loop(s)
+
+
 @pytest.mark.parametrize(
     "table",
     [
@@ -256,7 +266,7 @@ ON_REFERENCE = (0.0, 1.5, 0.0)  # Eq. 21 at t = 0
     ],
     ids=["push", "cup_failure", "slip_patch", "pose_noise"],
 )
-def test_disturbance_on_the_floor_is_survived_and_recovered(table):
+def test_disturbance_on_the_floor_is_survived_and_recovered(table, floor_baseline):
     s = with_overrides(
         load_scenario("paper"),
         run={"duration": 8.0, "video": False, "settle_time": 0.0},
@@ -264,12 +274,20 @@ def test_disturbance_on_the_floor_is_survived_and_recovered(table):
         disturbance=table,
     )
     r = run_loop(s)
+    # The disturbance really acted: the run differs from the undisturbed one.
+    base = floor_baseline
+    kind = next(iter(table))
+    if kind == "pose_noise":
+        assert np.max(np.abs(r.u - base.u)) > 1e-3  # the controller saw the noise
+    else:
+        k = int(round(table[kind].get("t", 0.0) / 0.01))  # the patch acts from t = 0
+        assert np.array_equal(r.pose[:k], base.pose[:k])  # identical before it acts
+        assert np.max(np.abs(r.q[k:] - base.q[k:])) > 1e-3  # and not after
     m = summarize(r)
     assert not m["fell"]
     assert m["joint_limit_violations"] == 0
     assert _in_range(r.q)
     (report,) = m["disturbances"]
-    kind = next(iter(table))
     assert report["kind"] == kind
     if kind != "pose_noise":
         assert report["t_applied_s"] is not None  # it really acted
