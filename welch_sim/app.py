@@ -119,7 +119,9 @@ def apply_flags(s: Scenario, args) -> Scenario:
         changes["initial"] = initial
     if args.reference_csv is not None:
         changes["reference"] = {"type": "csv", "path": str(Path(args.reference_csv).resolve())}
-    return with_overrides(s, **changes) if changes else s
+    return (
+        with_overrides(s, source=f"{s.source} with command-line flags", **changes) if changes else s
+    )
 
 
 class Progress:

@@ -320,7 +320,7 @@ def load_scenario(name_or_path: str) -> Scenario:
     return scenario_from_dict(data, source=str(path), base_dir=path.parent)
 
 
-def with_overrides(s: Scenario, **changes: dict[str, Any]) -> Scenario:
+def with_overrides(s: Scenario, source: str = "<override>", **changes: dict[str, Any]) -> Scenario:
     """A copy with some table fields replaced, e.g. ``with_overrides(s, run={"mode": ...})``.
 
     Values are validated like the file's (type, range, choices, cross-checks).
@@ -333,11 +333,11 @@ def with_overrides(s: Scenario, **changes: dict[str, Any]) -> Scenario:
                 key = f"{table}.{k}"
                 f = {f.name: f for f in dataclasses.fields(_TABLES[table])}
                 if k not in f:
-                    raise _err("<override>", key, f"unknown key{_did_you_mean(k, f)}")
+                    raise _err(source, key, f"unknown key{_did_you_mean(k, f)}")
                 if v is not None:
                     raw = list(v) if isinstance(v, tuple) else v
-                    v = _coerce("<override>", key, raw, f[k])
-                    _check_value("<override>", key, v)
+                    v = _coerce(source, key, raw, f[k])
+                    _check_value(source, key, v)
                 cur[k] = v
             kwargs[table] = _TABLES[table](**cur)
         elif table in ("reference", "disturbance"):
@@ -345,9 +345,9 @@ def with_overrides(s: Scenario, **changes: dict[str, Any]) -> Scenario:
             if table == "disturbance":
                 from welch_sim.disturbances import parse_disturbances
 
-                parse_disturbances(fields, "<override>")
+                parse_disturbances(fields, source)
         else:
-            raise _err("<override>", table, "unknown table")
+            raise _err(source, table, "unknown table")
     out = dataclasses.replace(s, **kwargs)
     _cross_checks(s.source, out)
     return out

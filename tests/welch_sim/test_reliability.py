@@ -134,7 +134,11 @@ def test_sigint_writes_partial_outputs_and_exits_130(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
-    time.sleep(6.0)
+    # Interrupt once the run is under way: its temporary output directory exists.
+    deadline = time.monotonic() + 120.0
+    while not list(tmp_path.glob(".run.tmp-*")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(2.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err.decode()
