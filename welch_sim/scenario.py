@@ -50,7 +50,7 @@ class ControllerConfig:
     # footholds really latched); "semi_period": Eq. 8-11 as printed (feet at p0 at t0)
     limb_model: str = "period_state"
     stretch_margin: float = 0.002  # [m] L_s <= S_hor,max - margin in the MPC
-    yaw_margin: float = 0.005  # [rad] q1 kept this far inside its range in the MPC
+    yaw_margin: float = 0.02  # [rad] q1 kept this far inside its range in the MPC
     reference_stride_m: float | None = None  # [m] None = Eq. 16 mean of the feasible region
 
 

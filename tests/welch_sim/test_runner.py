@@ -94,8 +94,9 @@ def test_physics_floor_tracks_the_paper_reference():
 
 
 @pytest.mark.slow
-def test_physics_floor_full_paper_run():
-    r = run_loop(with_overrides(load_scenario("paper"), run={"video": False}))
+@pytest.mark.parametrize("name", ["paper", "figure_eight"])
+def test_physics_floor_full_runs(name):
+    r = run_loop(with_overrides(load_scenario(name), run={"video": False}))
     m = summarize(r)
     assert not m["fell"] and m["joint_limit_violations"] == 0 and m["command_clamps"] == 0
     assert m["rms_position_error_m"] <= 0.05
@@ -103,10 +104,10 @@ def test_physics_floor_full_paper_run():
 
 @pytest.mark.parametrize("name", sorted(shipped_scenarios()))
 def test_every_shipped_scenario_runs_safely_for_a_few_seconds(name):
-    s = with_overrides(load_scenario(name), run={"duration": 3.0, "video": False})
+    s = with_overrides(load_scenario(name), run={"duration": 8.0, "video": False})
     r = run_loop(s)
     m = summarize(r)
-    assert r.n == 300
+    assert r.n == 800
     assert np.all(np.isfinite(r.pose)) and np.all(np.isfinite(r.u))
     assert not m["fell"]
     if s.controller.limb_constraints:
