@@ -214,6 +214,8 @@ def run_loop(
         on_start(plant, reference, seg)
     n = int(round(duration / ts))
     rec = _allocate(n)
+    # The reference at every control tick, sampled once (the references are vectorised).
+    ref_poses = np.asarray(reference.sample(t0 + np.arange(n) * ts)[0], dtype=float)
     timing = {"mpc": 0.0, "plant": 0.0, "record": 0.0}
     period_i = -1
     u_r = np.zeros(3)
@@ -248,8 +250,7 @@ def run_loop(
                 upsilon = np.zeros(3)
                 gait.start_period(tp_start, tp_len, z)
             g, gd = gamma_fn(t)
-            z_ref, _ = reference.sample(np.asarray(t))
-            z_ref = np.asarray(z_ref, dtype=float)
+            z_ref = ref_poses[k]
             xi = z - z_ref
             xi[2] = wrap_angle(xi[2])
             w0 = time.perf_counter()
