@@ -15,6 +15,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+import numpy as np
+
 from controllers.exceptions import WelchError
 from controllers.feasible import FeasibleRegion
 from controllers.geometry import RobotGeometry
@@ -84,7 +86,7 @@ def compute_info(scenario: str | None = None) -> dict:
     geom = RobotGeometry.from_params()
     region = FeasibleRegion.compute(geom, LimbBounds.from_geometry(geom))
     seg = segment(reference, region.mean_stride)
-    return {
+    out = {
         "s_hor_max_m": geom.s_hor_max,
         "reference_stride_m": region.mean_stride,
         "sz_range_rad": [region.sz_range[0], region.sz_range[1]],
@@ -94,6 +96,21 @@ def compute_info(scenario: str | None = None) -> dict:
         "reference": label,
         "reference_duration_s": reference.t_end - reference.t_start,
     }
+    # What a run of the scenario uses: Eq. 16 with the controller's margins, and the
+    # periods moved onto the control-tick grid (welch_sim.runner.prepare).
+    from welch_sim.runner import prepare
+    from welch_sim.scenario import load_scenario
+
+    try:
+        p = prepare(load_scenario(scenario if scenario is not None else "paper"))
+    except WelchError:
+        return out
+    periods = np.diff(p["tick_times"])
+    out["run_reference_stride_m"] = p["stride_len"]
+    out["run_n_periods"] = int(len(periods))
+    out["run_period_min_s"] = float(periods.min())
+    out["run_period_max_s"] = float(periods.max())
+    return out
 
 
 def run_info(args: argparse.Namespace) -> int:
@@ -119,4 +136,10 @@ def run_info(args: argparse.Namespace) -> int:
         f"T_sp min / max                                 : {info['period_min_s']:.4f} / "
         f"{info['period_max_s']:.4f} s"
     )
+    if "run_reference_stride_m" in info:
+        print(
+            f"a run with the controller's margins            : stride "
+            f"{info['run_reference_stride_m']:.4f} m, {info['run_n_periods']} periods of "
+            f"{info['run_period_min_s']:.2f}-{info['run_period_max_s']:.2f} s (on the tick grid)"
+        )
     return 0

@@ -95,3 +95,12 @@ def test_bad_scenarios_exit_2_with_one_line(tmp_path, capsys, text, match):
 def test_missing_scenario(capsys):
     assert main(["info", "no_such_scenario"]) == 2
     assert "no such scenario" in capsys.readouterr().err
+
+
+def test_run_figures_include_the_controllers_margins(capsys):
+    info = run_json(capsys, "paper")
+    # The MPC's stretch/yaw margins shrink the feasible region, so Eq. 16's mean too.
+    assert info["run_reference_stride_m"] < info["reference_stride_m"]
+    # Periods on the 10 ms grid: whole numbers of ticks.
+    for key in ("run_period_min_s", "run_period_max_s"):
+        assert abs(info[key] / 0.01 - round(info[key] / 0.01)) < 1e-6
