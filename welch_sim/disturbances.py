@@ -203,8 +203,6 @@ def install_physical(plant, d: Disturbances, events: list) -> None:
         plant.disturbance_hooks.append(cup_failure)
     if d.slip_patch is not None:
         center, size, mu = d.slip_patch
-        import mujoco
-
         cup_geoms = []
         for b in plant.cup_bodies:
             gids = [g for g in range(m.ngeom) if m.geom_bodyid[g] == b and m.geom_contype[g]]
@@ -215,7 +213,6 @@ def install_physical(plant, d: Disturbances, events: list) -> None:
         hi = np.array(center) + half
         foot_sites = np.array([m.site(f"leg{j}_foot").id for j in range(1, 7)])
         st = {"inside": np.zeros(6, dtype=bool), "reported": False}
-        del mujoco
 
         def slip(p, t):
             pts = (data.site_xpos[foot_sites] - p.support_pos) @ p.support_rot

@@ -12,8 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tomllib
-from pathlib import Path
 
 import numpy as np
 
@@ -21,11 +19,9 @@ from controllers.exceptions import WelchError
 from controllers.feasible import FeasibleRegion
 from controllers.geometry import RobotGeometry
 from controllers.limb import LimbBounds
-from controllers.params import REPO_ROOT
 from controllers.planning import segment
 from controllers.references import reference_from_config
-
-SCENARIO_DIR = REPO_ROOT / "scenarios"
+from welch_sim.scenario import read_toml, resolve_scenario_path
 
 
 def add_info_parser(subparsers) -> argparse.ArgumentParser:
@@ -49,28 +45,11 @@ def add_info_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _scenario_path(arg: str) -> Path:
-    path = Path(arg)
-    if path.is_file():
-        return path
-    named = SCENARIO_DIR / f"{arg}.toml"
-    if path.suffix == "" and named.is_file():
-        return named
-    known = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
-    raise WelchError(f"{arg}: no such scenario file (names in scenarios/: {', '.join(known)})")
-
-
 def _reference_table(arg: str | None):
     if arg is None:
         return {"type": "paper"}, None, "Eq. 21 (paper)"
-    path = _scenario_path(arg)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise WelchError(f"{path}: cannot be read ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise WelchError(f"{path}: invalid TOML ({exc})") from None
-    table = data.get("reference")
+    path = resolve_scenario_path(arg)
+    table = read_toml(path).get("reference")
     if table is None:
         raise WelchError(f"{path}: key 'reference' is missing (a [reference] table is required)")
     return table, path, str(path)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from controllers.stride import wrap_angle
+from welch_sim.plant import limit_excess
 
 
 def position_error(result) -> np.ndarray:
@@ -124,8 +125,5 @@ def _at(t, x, when):
 def _excess_by_joint(result) -> dict:
     if result.n == 0:
         return {}
-    geom = result.geom
-    lo, hi = np.asarray(geom.joint_lower), np.asarray(geom.joint_upper)
-    q = result.q.reshape(-1, 4)
-    exc = np.maximum(np.maximum(lo - q, q - hi), 0.0).max(axis=0)
+    exc = limit_excess(result.q, result.geom).reshape(-1, 4).max(axis=0)
     return {f"q{k + 1}": float(exc[k]) for k in range(4)}

@@ -20,7 +20,7 @@ import dataclasses
 import numpy as np
 
 from controllers.geometry import RobotGeometry
-from controllers.ik import clamp_to_limits
+from controllers.ik import clamp_to_limits, joint_range_excess
 from controllers.stride import nominal_model, wrap_angle
 
 
@@ -46,8 +46,7 @@ LIMIT_TOLERANCE = 1e-3  # [rad] a measured joint counts as violating beyond this
 
 def limit_excess(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
     """Per-joint excess over the joint range [rad] (0 inside), any leading shape."""
-    lo, hi = geom.q_lower, geom.q_upper
-    return np.maximum(np.maximum(lo - q, q - hi), 0.0)
+    return np.abs(joint_range_excess(q, geom))
 
 
 def horizontal_stretch(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
@@ -81,7 +80,10 @@ class KinematicPlant:
         self.z = np.zeros(3)
         self.plan_deviation = 0.0  # [m | rad] largest |gait plan - integrated pose|
 
-    def reset(self, pose) -> None:
+    def reset(self, pose, settle: float = 0.0) -> None:
+        """Start at ``pose``; ``settle`` is accepted for the plants' common interface (the
+        kinematic body has nothing to settle)."""
+        del settle
         self.z = np.asarray(pose, dtype=float).copy()
 
     def pose(self) -> np.ndarray:
@@ -131,23 +133,13 @@ class KinematicPlant:
         )
 
 
-def _quat_to_mat(q):
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def _mat_to_quat(m):
+def _rotation(quat) -> np.ndarray:
+    """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z)."""
     import mujoco
 
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.asarray(m, dtype=float).reshape(9))
-    return q
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, np.asarray(quat, dtype=float))
+    return rot.reshape(3, 3)
 
 
 class PhysicsPlant:
@@ -166,35 +158,28 @@ class PhysicsPlant:
     ):
         import mujoco
 
-        from welch_sim.model import load_scene
+        from welch_sim import model as welch_model
 
         self.mj = mujoco
         self.geom = geom
         self.ts = ts
         self.scene = scene
-        self.model = load_scene(scene, params=params)
+        self.model = welch_model.load_scene(scene, params=params)
         self.model.opt.timestep = timestep
         self.data = mujoco.MjData(self.model)
         self.nsub = int(round(ts / timestep))
         self._qbuf = np.zeros((self.nsub, 6, 4))  # measured joints of the current tick
         m = self.model
-        names = [[f"leg{j}_q{k}" for k in range(1, 5)] for j in range(1, 7)]
-        self.qadr = np.array([[m.joint(n).qposadr[0] for n in row] for row in names])
-        self.dadr = np.array([[m.joint(n).dofadr[0] for n in row] for row in names])
-        self.act_q = np.array([[m.actuator(n).id for n in row] for row in names])
-        self.act_s = np.array([m.actuator(f"leg{j}_suction").id for j in range(1, 7)])
-        self.base = m.body("base").id
-        self.root_q = m.joint("root").qposadr[0]
-        self.root_v = m.joint("root").dofadr[0]
-        self.cup_bodies = np.array([m.body(f"leg{j}_cup").id for j in range(1, 7)])
-        sid = m.site("support").id
-        mujoco.mj_kinematics(m, self.data)
-        self.support_pos = self.data.site_xpos[sid].copy()
-        self.support_rot = self.data.site_xmat[sid].reshape(3, 3).copy()
+        self.qadr = np.asarray(welch_model.joint_qpos_adr(m)).reshape(6, 4)
+        self.act_q = np.asarray(welch_model.position_actuator_ids(m)).reshape(6, 4)
+        self.act_s = np.asarray(welch_model.suction_actuator_ids(m))
+        self.base = welch_model.base_body_id(m)
+        self.root_q = welch_model.root_qpos_adr(m)
+        self.cup_bodies = np.asarray(welch_model.cup_body_ids(m))
+        self.support_pos, self.support_rot = welch_model.support_frame(m)
+        self._base_qpos = welch_model.base_qpos_from_plane_pose
         self._theta_prev = 0.0
         self.t_sim = 0.0
-        self._lo = geom.q_lower
-        self._hi = geom.q_upper
         self.disturbance_hooks = []  # callables (plant, t) run before every physics step
         self._attached = np.zeros(6, dtype=bool)  # cup in contact during this stance
         # Whether the gait gets the measured surface (body height and attitude over the
@@ -202,15 +187,6 @@ class PhysicsPlant:
         self.surface_feedback = bool(surface_feedback)
 
     # ---- frames ------------------------------------------------------------------
-    def plane_to_world(self, pose, height=None):
-        """World position and rotation of the base for a plane pose (x, y, theta)."""
-        h = self.geom.height if height is None else height
-        x, y, th = pose
-        pos = self.support_pos + self.support_rot @ np.array([x, y, h])
-        c, s = np.cos(th), np.sin(th)
-        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        return pos, self.support_rot @ rz
-
     def plane_point_to_world(self, xy, height=0.0):
         p = np.asarray(xy, dtype=float)
         local = np.concatenate([p[..., :2], np.full(p.shape[:-1] + (1,), height)], axis=-1)
@@ -223,9 +199,8 @@ class PhysicsPlant:
         key = m.keyframe("home").id if m.nkey else None
         if key is not None:
             self.mj.mj_resetDataKeyframe(m, d, key)
-        pos, rot = self.plane_to_world(pose)
-        d.qpos[self.root_q : self.root_q + 3] = pos
-        d.qpos[self.root_q + 3 : self.root_q + 7] = _mat_to_quat(rot)
+        x, y, th = (float(v) for v in pose)
+        d.qpos[self.root_q : self.root_q + 7] = self._base_qpos(m, x, y, th, self.geom.height)
         d.qpos[self.qadr.ravel()] = 0.0
         d.qvel[:] = 0.0
         d.ctrl[self.act_q.ravel()] = 0.0
@@ -242,7 +217,7 @@ class PhysicsPlant:
         """Measured body pose in plane coordinates; theta unwrapped continuously."""
         d = self.data
         p = d.qpos[self.root_q : self.root_q + 3]
-        rot = _quat_to_mat(d.qpos[self.root_q + 3 : self.root_q + 7])
+        rot = _rotation(d.qpos[self.root_q + 3 : self.root_q + 7])
         local = self.support_rot.T @ (p - self.support_pos)
         xaxis = self.support_rot.T @ rot[:, 0]
         th = np.arctan2(xaxis[1], xaxis[0])
@@ -257,7 +232,7 @@ class PhysicsPlant:
 
     def tilt(self) -> float:
         """Angle between the body normal and the surface normal [rad]."""
-        rot = _quat_to_mat(self.data.qpos[self.root_q + 3 : self.root_q + 7])
+        rot = _rotation(self.data.qpos[self.root_q + 3 : self.root_q + 7])
         c = float(np.clip(rot[:, 2] @ self.support_rot[:, 2], -1.0, 1.0))
         return float(np.arccos(c))
 
@@ -269,7 +244,7 @@ class PhysicsPlant:
         give a real robot. The argument ``surface_in_body`` of
         :meth:`controllers.gait.TripodGait.step`.
         """
-        rot = _quat_to_mat(self.data.qpos[self.root_q + 3 : self.root_q + 7])
+        rot = _rotation(self.data.qpos[self.root_q + 3 : self.root_q + 7])
         return rot.T @ self.support_rot[:, 2], self.height()
 
     def joint_positions(self) -> np.ndarray:
@@ -312,7 +287,7 @@ class PhysicsPlant:
                 qbuf[s + 1 :] = qbuf[s]
                 break
         # The limit and stretch checks of every physics step, evaluated once per tick.
-        exc = np.maximum(np.maximum(self._lo - qbuf, qbuf - self._hi), 0.0)
+        exc = limit_excess(qbuf, self.geom)
         viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))
         max_exc = float(exc.max())
         max_stretch = float(horizontal_stretch(qbuf, self.geom).max())

@@ -198,10 +198,7 @@ def run_loop(
     if plant_factory is None:
         plant_factory = default_plant_factory
     plant = plant_factory(s, geom, params)
-    plant.reset(
-        np.asarray(s.initial.pose, dtype=float),
-        **({"settle": s.physics.settle} if plant.mode == "physics" else {}),
-    )
+    plant.reset(np.asarray(s.initial.pose, dtype=float), settle=s.physics.settle)
     dist = parse_disturbances(s.disturbance, s.source)
     events: list = []
     noise = None

@@ -306,18 +306,22 @@ def resolve_scenario_path(name_or_path: str) -> Path:
     )
 
 
-def load_scenario(name_or_path: str) -> Scenario:
-    """Read and validate a scenario by shipped name or TOML path."""
-    path = resolve_scenario_path(name_or_path)
+def read_toml(path: Path) -> dict:
+    """Parse a TOML file; one-line :class:`ScenarioError` naming the file on failure."""
     try:
-        text = path.read_text()
+        text = Path(path).read_text()
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot be read ({exc.strerror})") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
-    return scenario_from_dict(data, source=str(path), base_dir=path.parent)
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """Read and validate a scenario by shipped name or TOML path."""
+    path = resolve_scenario_path(name_or_path)
+    return scenario_from_dict(read_toml(path), source=str(path), base_dir=path.parent)
 
 
 def with_overrides(s: Scenario, source: str = "<override>", **changes: dict[str, Any]) -> Scenario:

@@ -84,7 +84,6 @@ import shutil
 import sys
 import tempfile
 import time
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -92,7 +91,7 @@ import numpy as np
 
 from welch_sim import scenario as scn
 from welch_sim.exceptions import ScenarioError
-from welch_sim.scenario import Scenario, load_scenario, with_overrides
+from welch_sim.scenario import Scenario, load_scenario, read_toml, with_overrides
 
 DEFAULT_METRIC = "rms_position_error_m"
 SWEEP_DIR = scn.SCENARIO_DIR / "sweeps"
@@ -370,13 +369,7 @@ def load_sweep(path: str | Path) -> Sweep:
         p = SWEEP_DIR / f"{p}.toml"
     if not p.is_file():
         raise ScenarioError(f"{p}: sweep file not found")
-    try:
-        data = tomllib.loads(p.read_text())
-    except OSError as exc:
-        raise ScenarioError(f"{p}: cannot be read ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{p}: invalid TOML: {exc}") from None
-    return sweep_from_dict(data, source=str(p), base_dir=p.parent)
+    return sweep_from_dict(read_toml(p), source=str(p), base_dir=p.parent)
 
 
 def apply_params(base: Scenario, params: dict) -> Scenario:

@@ -94,7 +94,7 @@ def test_bad_scenarios_exit_2_with_one_line(tmp_path, capsys, text, match):
 
 def test_missing_scenario(capsys):
     assert main(["info", "no_such_scenario"]) == 2
-    assert "no such scenario" in capsys.readouterr().err
+    assert "unknown scenario" in capsys.readouterr().err
 
 
 def test_run_figures_include_the_controllers_margins(capsys):
