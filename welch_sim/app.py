@@ -162,7 +162,7 @@ def run_scenario(
     from welch_sim.runner import prepare, run_loop
 
     out = Path(out)
-    prepare(s)  # bad input is reported before anything is written
+    prepared = prepare(s)  # bad input is reported before anything is written
     tmp = outputs.prepare_output_dir(out, force=force)
     try:
         video = {}
@@ -204,7 +204,12 @@ def run_scenario(
         progress = Progress(duration or 50.0, enabled=not quiet and sys.stderr.isatty())
         try:
             result = run_loop(
-                s, progress=progress, controller=controller, on_start=on_start, on_tick=on_tick
+                s,
+                progress=progress,
+                controller=controller,
+                on_start=on_start,
+                on_tick=on_tick,
+                prepared=prepared,
             )
         finally:
             progress.close()

@@ -179,7 +179,13 @@ def prepare(s: Scenario) -> dict:
 
 
 def run_loop(
-    s: Scenario, plant_factory=None, progress=None, controller=None, on_start=None, on_tick=None
+    s: Scenario,
+    plant_factory=None,
+    progress=None,
+    controller=None,
+    on_start=None,
+    on_tick=None,
+    prepared: dict | None = None,
 ) -> RunResult:
     """Run scenario ``s`` and return its :class:`RunResult` (no files written).
 
@@ -187,9 +193,10 @@ def run_loop(
     replaces the MPC (fault injection in tests). KeyboardInterrupt stops the loop and
     returns what was recorded, marked ``interrupted``. ``on_start(plant, reference,
     segmentation)`` runs once after the reset; ``on_tick(plant, t)`` after every tick
-    (video capture).
+    (video capture). ``prepared`` is :func:`prepare`'s result when the caller already
+    checked the scenario with it (it holds the run's gait, so use it for one run only).
     """
-    p = prepare(s)
+    p = prepared if prepared is not None else prepare(s)
     geom, params, reference = p["geom"], p["params"], p["reference"]
     duration, t0, region, stride_len = p["duration"], p["t0"], p["region"], p["stride_len"]
     gait, seg, n_periods, tick_times = p["gait"], p["seg"], p["n_periods"], p["tick_times"]
