@@ -89,6 +89,7 @@ class ContactParams:
     torsional_friction: float  # [m]
     rolling_friction: float  # [m]
     timeconst: float  # [s] time constant of the cup contacts (MuJoCo solref), >= 2 timesteps
+    condim: int  # MuJoCo contact dimensionality of the cups: 1, 3, 4 or 6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,6 +134,8 @@ _NON_NEGATIVE = {
     "contact.rolling_friction",
     "sim.noslip_iterations",
 }
+# Keys with a fixed set of allowed values.
+_CHOICES = {"contact.condim": (1, 3, 4, 6)}
 # Keys that are free in sign.
 _ANY_SIGN = {"geometry.leg1_azimuth"}
 
@@ -195,6 +198,9 @@ def params_from_dict(data: dict, source: str = "<dict>") -> WelchParams:
             else:
                 integer = field.type in ("int", int)
                 v = _check_number(source, key, raw, integer=integer)
+                if key in _CHOICES and v not in _CHOICES[key]:
+                    allowed = ", ".join(str(c) for c in _CHOICES[key])
+                    raise _fail(source, key, f"must be one of {allowed}, got {raw!r}")
                 values[fname] = int(v) if integer else float(v)
         sections[name] = cls(**values)
     extra = sorted(set(data) - set(_SECTIONS))

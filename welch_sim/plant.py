@@ -142,6 +142,14 @@ def _rotation(quat) -> np.ndarray:
     return rot.reshape(3, 3)
 
 
+def _as_slice(ix: np.ndarray):
+    """Flat indices ``ix`` as a slice when they are a contiguous range (else as they are)."""
+    flat = np.asarray(ix).ravel()
+    if flat.size and np.array_equal(flat, np.arange(flat[0], flat[0] + flat.size)):
+        return slice(int(flat[0]), int(flat[0]) + flat.size)
+    return flat
+
+
 class PhysicsPlant:
     """The multibody WelCH in MuJoCo, driven through its position and adhesion actuators."""
 
@@ -169,6 +177,10 @@ class PhysicsPlant:
         self.data = mujoco.MjData(self.model)
         self.nsub = int(round(ts / timestep))
         self._qbuf = np.zeros((self.nsub, 6, 4))  # measured joints of the current tick
+        self._qbuf_flat = self._qbuf.reshape(self.nsub, 24)  # a view of it
+        self._ramp = (np.arange(1, self.nsub + 1) / self.nsub)[:, None, None]
+        self._cmd_prev = None  # the gait's command at the end of the last tick ...
+        self._cmd_t = 0.0  # ... and its time
         m = self.model
         self.qadr = np.asarray(welch_model.joint_qpos_adr(m)).reshape(6, 4)
         self.act_q = np.asarray(welch_model.position_actuator_ids(m)).reshape(6, 4)
@@ -176,6 +188,9 @@ class PhysicsPlant:
         self.base = welch_model.base_body_id(m)
         self.root_q = welch_model.root_qpos_adr(m)
         self.cup_bodies = np.asarray(welch_model.cup_body_ids(m))
+        # Contiguous address ranges as slices (the hot loop then copies, not gathers).
+        self._act_q_ix = _as_slice(self.act_q)
+        self._qadr_ix = _as_slice(self.qadr)
         self.support_pos, self.support_rot = welch_model.support_frame(m)
         self._base_qpos = welch_model.base_qpos_from_plane_pose
         self._theta_prev = 0.0
@@ -205,6 +220,7 @@ class PhysicsPlant:
         d.qvel[:] = 0.0
         d.ctrl[self.act_q.ravel()] = 0.0
         d.ctrl[self.act_s] = 1.0
+        self._cmd_prev = None
         self._theta_prev = float(pose[2])
         self.mj.mj_forward(m, d)
         n = int(round(settle / m.opt.timestep))
@@ -262,39 +278,54 @@ class PhysicsPlant:
         return touching
 
     def advance(self, t, u, gait, gamma_fn=None) -> TickRecord:
-        """One control period: ``nsub`` physics steps, gait targets at every step."""
+        """One control period: ``nsub`` physics steps with the joint targets on a ramp.
+
+        The gait is asked once per tick, for the targets at the end of the tick
+        ``t + ts`` (with the surface measured now); the position servos get the straight
+        line from the targets at ``t`` (the previous tick's end) to those, one point per
+        physics step, ending on ``gait(t + ts)`` (a first-order hold: the same targets
+        as asking the gait at every step, up to ``O(ts^2)`` of their curvature, at a
+        fifth of the cost). The cup commands are the gait's at ``t``, held over the
+        tick, so the suction switches on the tick grid. The measured joints of every
+        physics step are checked against their ranges.
+        """
         m, d = self.model, self.data
         h = m.opt.timestep
-        clamps = 0
-        unreachable = 0
+        nsub = self.nsub
+        prev = self._cmd_prev
+        if prev is None or abs(self._cmd_t - t) > 1e-9:  # first tick, or a jump in time
+            prev = self._command(gait, t, u)
+        cmd = self._command(gait, t + self.ts, u)
+        q0, nclamp0 = clamp_to_limits(prev.q, self.geom)
+        qc, nclamp = clamp_to_limits(cmd.q, self.geom)
+        clamps = int(nclamp)
+        unreachable = int(np.count_nonzero(~cmd.ik.reachable))
+        suction = prev.suction
+        d.ctrl[self.act_s] = suction
+        ramp = (q0 + self._ramp * (qc - q0)).reshape(nsub, -1)  # (nsub, 24)
+        act_q, qadr, hooks = self._act_q_ix, self._qadr_ix, self.disturbance_hooks
+        flat = self._qbuf_flat
+        step = self.mj.mj_step
+        for s in range(nsub):
+            d.ctrl[act_q] = ramp[s]
+            for hook in hooks:
+                hook(self, t + s * h)
+            step(m, d)
+            flat[s] = d.qpos[qadr]  # measured joints after every physics step
         qbuf = self._qbuf
-        for s in range(self.nsub):
-            ts = t + s * h
-            if self.surface_feedback:
-                cmd = gait.step(ts, u, surface_in_body=self.surface_in_body())
-            else:
-                cmd = gait.step(ts, u)
-            qc, nclamp = clamp_to_limits(cmd.q, self.geom)
-            clamps += int(nclamp)
-            unreachable += int(np.count_nonzero(~cmd.ik.reachable))
-            d.ctrl[self.act_q] = qc
-            d.ctrl[self.act_s] = cmd.suction
-            for hook in self.disturbance_hooks:
-                hook(self, ts)
-            self.mj.mj_step(m, d)
-            qbuf[s] = d.qpos[self.qadr]  # measured joints after every physics step
-            if not np.isfinite(d.qpos).all():  # diverged: the runner stops on diverged()
-                qbuf[s + 1 :] = qbuf[s]
-                break
+        if not np.isfinite(qbuf).all():  # diverged: the runner stops on diverged()
+            bad = int(np.argmax(~np.isfinite(qbuf).all(axis=(1, 2))))
+            qbuf[bad:] = qbuf[bad - 1] if bad else 0.0
+        self._cmd_prev, self._cmd_t = cmd, t + self.ts
         # The limit and stretch checks of every physics step, evaluated once per tick.
         exc = limit_excess(qbuf, self.geom)
         viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))
         max_exc = float(exc.max())
         max_stretch = float(horizontal_stretch(qbuf, self.geom).max())
-        self.t_sim = t + self.nsub * h
+        self.t_sim = t + nsub * h
         # A detachment: a stance cup (suction on) that touched the surface during this
         # stance phase and has lost contact (counted once per event).
-        on = (cmd.suction > 0.5) & (cmd.phase == 0)
+        on = (suction > 0.5) & (prev.phase == 0)
         contacts = self.cup_contacts()
         lost = on & self._attached & ~contacts
         self._attached = np.where(on, self._attached | contacts, False) & ~lost
@@ -302,8 +333,8 @@ class PhysicsPlant:
             q_measured=d.qpos[self.qadr].copy(),
             q_command=qc,
             q_request=cmd.q,
-            suction=cmd.suction,
-            phase=cmd.phase,
+            suction=suction,
+            phase=prev.phase,
             violations=viol,
             max_excess=max_exc,
             clamps=clamps,
@@ -311,6 +342,11 @@ class PhysicsPlant:
             unreachable=unreachable,
             detached=int(np.count_nonzero(lost)),
         )
+
+    def _command(self, gait, t, u):
+        if self.surface_feedback:
+            return gait.step(t, u, surface_in_body=self.surface_in_body())
+        return gait.step(t, u)
 
     def diverged(self) -> bool:
         return not bool(np.all(np.isfinite(self.data.qpos)))

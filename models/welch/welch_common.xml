@@ -33,7 +33,7 @@
       <default class="collision">
         <geom group="3" contype="1" conaffinity="0" density="0"/>
         <default class="cup">
-          <geom type="mesh" condim="6" priority="1" friction="0.8 0.02 0.0001" solref="0.01 1" margin="0" gap="0.002"/>
+          <geom type="mesh" condim="3" priority="1" friction="0.8 0.02 0.0001" solref="0.01 1" margin="0" gap="0.002"/>
         </default>
       </default>
       <default class="suction">

@@ -101,3 +101,28 @@ def test_unreadable_file_is_reported(tmp_path):
     bad.write_text("[geometry\n")
     with pytest.raises(ParameterError, match="invalid TOML"):
         load_params(bad)
+
+
+@pytest.mark.parametrize("value", [2, 5, 0, 3.0])
+def test_contact_condim_outside_mujocos_choices_is_rejected(raw, value):
+    bad = copy.deepcopy(raw)
+    bad["contact"]["condim"] = value
+    with pytest.raises(ParameterError) as exc:
+        params_from_dict(bad, source="p.toml")
+    msg = str(exc.value)
+    assert msg.startswith("p.toml: key 'contact.condim'") and "\n" not in msg
+    assert "1, 3, 4, 6" in msg or "integer" in msg or "> 0" in msg
+
+
+def test_contact_condim_reaches_the_cup_geoms(raw):
+    import mujoco
+
+    from welch_sim.model import load_scene
+
+    for condim in (3, 6):
+        changed = copy.deepcopy(raw)
+        changed["contact"]["condim"] = condim
+        m = load_scene("floor", params=params_from_dict(changed, source="p.toml"))
+        cups = [m.geom(f"leg{j}_cup_collision").id for j in range(1, 7)]
+        assert set(m.geom_condim[cups].tolist()) == {condim}
+        assert m.geom_condim[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")] == 3

@@ -112,7 +112,7 @@ def _robot_common(params: WelchParams, links: list[Link]) -> Element:
     cup.add(
         "geom",
         ("type", "mesh"),
-        ("condim", 6),
+        ("condim", ct.condim),
         ("priority", 1),
         ("friction", (ct.friction, ct.torsional_friction, ct.rolling_friction)),
         ("solref", (ct.timeconst, 1.0)),

@@ -181,7 +181,10 @@ def readme_text(params: WelchParams) -> str:
         f"| suction reach | {c.adhesion_distance} m | the cup only grips within this distance "
         "of the surface |",
         f"| friction | {ct.friction} sliding, {ct.torsional_friction} m torsional, "
-        f"{ct.rolling_friction} m rolling | rubber on glass |",
+        f"{ct.rolling_friction} m rolling | rubber on glass (torsional and rolling act "
+        "with condim 4 / 6 only) |",
+        f"| cup contact dimensionality | condim {ct.condim} | four contact points over "
+        "the cup face resist twist and tipping through their normal and sliding forces |",
         f"| cup contact stiffness | solref ({ct.timeconst} s, 1) | the rubber lip "
         "compresses well below a millimetre under full suction |",
         f"| timestep, integrator | {s.timestep} s, implicitfast | stable with stiff "
@@ -192,7 +195,8 @@ def readme_text(params: WelchParams) -> str:
         "",
         "## Contacts and suction",
         "",
-        "Only the cups (mesh frustum, condim 6, priority 1 so their friction applies) and the "
+        f"Only the cups (mesh frustum, condim {ct.condim}, priority 1 so their friction "
+        "applies) and the "
         "body shell (cylinder) collide, and only with the scene; the links are visual only. "
         "Each adhesion actuator `leg{j}_suction` acts on body `leg{j}_cup` alone, with "
         "total force `ctrl x gain`, spread over that cup's contacts. MuJoCo (3.9 and later; "
