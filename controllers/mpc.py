@@ -111,6 +111,7 @@ _FAIL_STATUS = {
     int(osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED): "fallback_time_limit",
     int(osqp.SolverStatus.OSQP_NON_CVX): "fallback_non_convex",
 }
+_OSQP_INFTY = 1e30  # OSQP's infinity (the wrapper clips bounds to it the same way)
 _REFINE_TOL = 1e-9  # [m | rad] row tolerance for accepting the active-set refinement
 _ACTIVE_SET_ROUNDS = 4  # working-set corrections of the KKT refinement
 _BISECTION_POINTS = 16  # points per bisection round
@@ -203,6 +204,62 @@ class MpcResult:
     qp_iters: int = 0  # ADMM iterations summed over the SQP iterations
     line_search_alpha: float = 1.0  # fraction of the last SQP increment applied
     delta_horizon: np.ndarray | None = None  # (N_c, 3) all increments of the solution
+
+
+class _LeanOSQP(osqp.OSQP):
+    """``osqp.OSQP`` whose ``update`` and ``solve`` go straight to the compiled solver.
+
+    The wrapper's own ``update``/``solve`` spend about 40 us of Python per call on what
+    this controller does not use (caches for OSQP's derivative API, a namespace with
+    every field of the info); the data, the solver and the result are the same. Falls
+    back to the wrapper when the compiled object (``OSQP._solver`` in osqp 1.x) does
+    not have the calls used here. The derivative API is not available on this class.
+    """
+
+    _lean = None  # the compiled solver once set up (None: use the wrapper)
+
+    def setup(self, *args, **kwargs):
+        super().setup(*args, **kwargs)
+        ext = getattr(self, "_solver", None)
+        needed = ("update_data_vec", "update_data_mat", "solve", "info", "solution")
+        if ext is not None and all(hasattr(ext, name) for name in needed):
+            self._lean = ext
+
+    def _ext(self):
+        return self._lean
+
+    def update(self, **kwargs):
+        ext = self._ext()
+        if ext is None or set(kwargs) - {"q", "l", "u", "Px", "Ax"}:
+            return super().update(**kwargs)
+        q, lo, hi = kwargs.get("q"), kwargs.get("l"), kwargs.get("u")
+        if lo is not None:
+            lo = np.maximum(lo, -_OSQP_INFTY)
+        if hi is not None:
+            hi = np.minimum(hi, _OSQP_INFTY)
+        if q is not None or lo is not None or hi is not None:
+            ext.update_data_vec(q=q, l=lo, u=hi)
+        px, ax = kwargs.get("Px"), kwargs.get("Ax")
+        if px is not None or ax is not None:
+            ext.update_data_mat(P_x=px, P_i=None, A_x=ax, A_i=None)
+        return None
+
+    def solve(self, raise_error=False):
+        ext = self._ext()
+        if ext is None or raise_error:
+            return super().solve(raise_error=raise_error)
+        ext.solve()
+        info, sol = ext.info, ext.solution
+        return _QpResult(x=sol.x, y=sol.y, info=info)
+
+
+@dataclasses.dataclass(frozen=True)
+class _QpResult:
+    """What :meth:`_LeanOSQP.solve` returns: the fields of OSQP's result used here."""
+
+    x: np.ndarray
+    y: np.ndarray
+    info: object  # OSQP's info (status_val, status, iter, ...)
 
 
 def _vec3(v) -> np.ndarray:
@@ -373,7 +430,7 @@ class StrideMpc:
         self._p_inv = None  # P^-1 of the current step (Schur-complement KKT solves)
         self._x_unc = np.zeros(n)  # unconstrained minimiser -P^-1 q of the current step
         self._dual_tol = 0.0
-        self._solver = osqp.OSQP()
+        self._solver = _LeanOSQP()
         self._solver.setup(
             P=p_csc,
             q=np.zeros(n),
@@ -536,25 +593,21 @@ class StrideMpc:
             # previous QP's active set (exact if that set is still optimal), else OSQP.
             x_new, work = self._kkt(*work) if work is not None else (None, None)
             if x_new is None:
-                if it == 0:  # the first QP of a step always goes to OSQP, with P and q
-                    self._solver.update(
-                        q=q, l=self._l, u=self._u, Px=px, Ax=self._A.ravel(order="F")
-                    )
-                else:
-                    self._solver.update(l=self._l, u=self._u, Ax=self._A.ravel(order="F"))
-                res = self._solver.solve(raise_error=False)
-                qp_iters += int(res.info.iter)
-                status = int(res.info.status_val)
+                # The first QP of a step always goes to OSQP, with P and q.
+                status, n_iter, sol_x, sol_y, status_name = (
+                    self._osqp(q, px) if it == 0 else self._osqp()
+                )
+                qp_iters += n_iter
                 if status not in _SOLVED:
-                    name = _FAIL_STATUS.get(status, f"fallback_osqp_{res.info.status}")
+                    name = _FAIL_STATUS.get(status, f"fallback_osqp_{status_name}")
                     return self._fallback(name, u_ref, ups_prev, t0, it + 1, qp_iters)
-                x_new = np.array(res.x, dtype=float)
+                x_new = np.array(sol_x, dtype=float)
                 if not np.isfinite(x_new).all():
                     return self._fallback(
                         "fallback_nonfinite", u_ref, ups_prev, t0, it + 1, qp_iters
                     )
                 if c.refine_active_set:
-                    guess = self._active_set(x_new, np.asarray(res.y, dtype=float))
+                    guess = self._active_set(x_new, np.asarray(sol_y, dtype=float))
                     x_exact, work = self._kkt(*guess)
                     if x_exact is not None:
                         x_new = x_exact
@@ -562,7 +615,13 @@ class StrideMpc:
             if not limb_on:  # a plain QP: one iteration is exact
                 x, converged = x_new, True
                 break
-            if x_ok and float(abs(x_new - x).max()) <= c.sqp_tol:
+            # No limb row in the exact active set of the QP: x_new minimises the cost
+            # under the other (linear) rows alone, so if it also meets the nonlinear
+            # limb constraints it solves the whole problem (module docstring).
+            limb_free = work is not None and not (
+                work[0][self._r_limb].any() or work[1][self._r_limb].any()
+            )
+            if limb_free or (x_ok and float(abs(x_new - x).max()) <= c.sqp_tol):
                 # Converged if the newest iterate passes the nonlinear check on every
                 # constrained move; otherwise the linearisation is not accurate yet.
                 g_new = self._limb.values(self._moves(base, x_new))
@@ -615,6 +674,20 @@ class StrideMpc:
             line_search_alpha=alpha,
             delta_horizon=x.reshape(c.n_c, _NU).copy(),
         )
+
+    def _osqp(self, q=None, px=None):
+        """Load the current QP into OSQP (``q`` and ``P`` only when given) and solve it.
+
+        Returns:
+            ``(status_val, iterations, x, y, status)``.
+        """
+        kw = {"l": self._l, "u": self._u, "Ax": self._A.ravel(order="F")}
+        if q is not None:
+            kw.update(q=q, Px=px)
+        self._solver.update(**kw)
+        res = self._solver.solve(raise_error=False)
+        info = res.info
+        return int(info.status_val), int(info.iter), res.x, res.y, info.status
 
     def _moves(self, base, x):
         """The constrained moves ``u_n = u_r + upsilon_{k-1} + sum_{i<=n} Delta upsilon_i``."""

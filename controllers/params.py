@@ -97,6 +97,7 @@ class SimParams:
     timestep: float  # [s]
     noslip_iterations: int  # [-]
     impratio: float  # [-] ratio of frictional to normal constraint impedance
+    cone: str  # MuJoCo friction cone: "pyramidal" or "elliptic"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,7 +136,7 @@ _NON_NEGATIVE = {
     "sim.noslip_iterations",
 }
 # Keys with a fixed set of allowed values.
-_CHOICES = {"contact.condim": (1, 3, 4, 6)}
+_CHOICES = {"contact.condim": (1, 3, 4, 6), "sim.cone": ("pyramidal", "elliptic")}
 # Keys that are free in sign.
 _ANY_SIGN = {"geometry.leg1_azimuth"}
 
@@ -195,6 +196,11 @@ def params_from_dict(data: dict, source: str = "<dict>") -> WelchParams:
                 if not lo < hi:
                     raise _fail(source, key, f"must have lower < upper, got {raw!r}")
                 values[fname] = (float(lo), float(hi))
+            elif field.type in ("str", str):
+                if raw not in _CHOICES[key]:
+                    allowed = ", ".join(repr(c) for c in _CHOICES[key])
+                    raise _fail(source, key, f"must be one of {allowed}, got {raw!r}")
+                values[fname] = raw
             else:
                 integer = field.type in ("int", int)
                 v = _check_number(source, key, raw, integer=integer)

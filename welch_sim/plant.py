@@ -180,6 +180,7 @@ class PhysicsPlant:
         self._qbuf_flat = self._qbuf.reshape(self.nsub, 24)  # a view of it
         self._ramp = (np.arange(1, self.nsub + 1) / self.nsub)[:, None, None]
         self._cmd_prev = None  # the gait's command at the end of the last tick ...
+        self._q_prev = None  # ... its joint targets after the safety clamp ...
         self._cmd_t = 0.0  # ... and its time
         m = self.model
         self.qadr = np.asarray(welch_model.joint_qpos_adr(m)).reshape(6, 4)
@@ -188,6 +189,10 @@ class PhysicsPlant:
         self.base = welch_model.base_body_id(m)
         self.root_q = welch_model.root_qpos_adr(m)
         self.cup_bodies = np.asarray(welch_model.cup_body_ids(m))
+        # Leg index (0..5) of every geom on a cup body, 6 for all other geoms.
+        cup_of_body = np.full(m.nbody, 6)
+        cup_of_body[self.cup_bodies] = np.arange(6)
+        self._geom_cup = cup_of_body[m.geom_bodyid]
         # Contiguous address ranges as slices (the hot loop then copies, not gathers).
         self._act_q_ix = _as_slice(self.act_q)
         self._qadr_ix = _as_slice(self.qadr)
@@ -269,13 +274,13 @@ class PhysicsPlant:
     def cup_contacts(self) -> np.ndarray:
         """Whether each cup body touches anything (bool (6,))."""
         d = self.data
-        touching = np.zeros(6, dtype=bool)
-        if d.ncon:
-            b1 = self.model.geom_bodyid[d.contact.geom1[: d.ncon]]
-            b2 = self.model.geom_bodyid[d.contact.geom2[: d.ncon]]
-            for j, b in enumerate(self.cup_bodies):
-                touching[j] = bool(np.any(b1 == b) or np.any(b2 == b))
-        return touching
+        touching = np.zeros(7, dtype=bool)  # slot 6 collects the non-cup geoms
+        n = d.ncon
+        if n:
+            con = d.contact
+            touching[self._geom_cup[con.geom1[:n]]] = True
+            touching[self._geom_cup[con.geom2[:n]]] = True
+        return touching[:6]
 
     def advance(self, t, u, gait, gamma_fn=None) -> TickRecord:
         """One control period: ``nsub`` physics steps with the joint targets on a ramp.
@@ -292,11 +297,11 @@ class PhysicsPlant:
         m, d = self.model, self.data
         h = m.opt.timestep
         nsub = self.nsub
-        prev = self._cmd_prev
+        prev, q0 = self._cmd_prev, self._q_prev
         if prev is None or abs(self._cmd_t - t) > 1e-9:  # first tick, or a jump in time
             prev = self._command(gait, t, u)
+            q0 = clamp_to_limits(prev.q, self.geom)[0]
         cmd = self._command(gait, t + self.ts, u)
-        q0, nclamp0 = clamp_to_limits(prev.q, self.geom)
         qc, nclamp = clamp_to_limits(cmd.q, self.geom)
         clamps = int(nclamp)
         unreachable = int(np.count_nonzero(~cmd.ik.reachable))
@@ -316,7 +321,7 @@ class PhysicsPlant:
         if not np.isfinite(qbuf).all():  # diverged: the runner stops on diverged()
             bad = int(np.argmax(~np.isfinite(qbuf).all(axis=(1, 2))))
             qbuf[bad:] = qbuf[bad - 1] if bad else 0.0
-        self._cmd_prev, self._cmd_t = cmd, t + self.ts
+        self._cmd_prev, self._q_prev, self._cmd_t = cmd, qc, t + self.ts
         # The limit and stretch checks of every physics step, evaluated once per tick.
         exc = limit_excess(qbuf, self.geom)
         viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))

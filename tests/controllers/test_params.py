@@ -126,3 +126,29 @@ def test_contact_condim_reaches_the_cup_geoms(raw):
         cups = [m.geom(f"leg{j}_cup_collision").id for j in range(1, 7)]
         assert set(m.geom_condim[cups].tolist()) == {condim}
         assert m.geom_condim[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")] == 3
+
+
+@pytest.mark.parametrize("value", ["conical", 1, ""])
+def test_friction_cone_outside_mujocos_choices_is_rejected(raw, value):
+    bad = copy.deepcopy(raw)
+    bad["sim"]["cone"] = value
+    with pytest.raises(ParameterError) as exc:
+        params_from_dict(bad, source="p.toml")
+    msg = str(exc.value)
+    assert msg.startswith("p.toml: key 'sim.cone' must be one of 'pyramidal', 'elliptic'")
+    assert "\n" not in msg
+
+
+def test_friction_cone_reaches_the_model(raw):
+    import mujoco
+
+    from welch_sim.model import load_scene
+
+    for name, value in (
+        ("pyramidal", mujoco.mjtCone.mjCONE_PYRAMIDAL),
+        ("elliptic", mujoco.mjtCone.mjCONE_ELLIPTIC),
+    ):
+        changed = copy.deepcopy(raw)
+        changed["sim"]["cone"] = name
+        m = load_scene("wall", params=params_from_dict(changed, source="p.toml"))
+        assert m.opt.cone == value

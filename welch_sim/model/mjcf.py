@@ -71,7 +71,7 @@ def _robot_common(params: WelchParams, links: list[Link]) -> Element:
         "option",
         ("timestep", sim.timestep),
         ("integrator", "implicitfast"),
-        ("cone", "elliptic"),
+        ("cone", sim.cone),
         ("impratio", sim.impratio),
         ("noslip_iterations", sim.noslip_iterations),
     )

@@ -189,7 +189,7 @@ def readme_text(params: WelchParams) -> str:
         "compresses well below a millimetre under full suction |",
         f"| timestep, integrator | {s.timestep} s, implicitfast | stable with stiff "
         "position servos |",
-        f"| friction cone, impratio, noslip | elliptic, {s.impratio}, {s.noslip_iterations} "
+        f"| friction cone, impratio, noslip | {s.cone}, {s.impratio}, {s.noslip_iterations} "
         "iterations | MuJoCo's soft friction otherwise creeps under a static load on the "
         "wall |",
         "",
