@@ -148,3 +148,63 @@ def _horizon_indices(n_p: int, n_c: int):
     steps.flags.writeable = False
     idx.flags.writeable = False
     return steps, idx
+
+
+class NilpotentCost:
+    """The QP terms of Eq. 14 in closed form when ``N = G - I`` has ``N^2 = 0``.
+
+    With ``G^p = I + p N`` and ``S_p H = p K1 + c_p K2`` (``K1 = H``, ``K2 = N H``,
+    ``c_p = p (p - 1) / 2``), block (p; n) of H~ is ``a K1 + c(a) K2`` with
+    ``a = max(p - n + 1, 0)``, and the free response is
+    ``e0_p = xi + p (N xi + K1 upsilon) + c_p K2 upsilon``. Hence, with ``Q`` the
+    diagonal weight of one step,
+
+        H~^T Q~ H~ = sum_{k, l in {1, 2}} S_kl (x) K_k^T Q K_l,
+        (H~^T Q~ e0)_n = K1^T Q (A0_n xi + A1_n v1 + A2_n v2) + K2^T Q (C0_n xi + ...),
+
+    ``v1 = N xi + K1 upsilon``, ``v2 = K2 upsilon``, where the S, A and C are sums over
+    the horizon of products of the scalar sequences above; they depend only on N_p and
+    N_c and are computed once. A step then costs a few 3x3 products instead of the
+    (3 N_p x 3 N_c) matrices of :func:`condense` (same values, tested against it).
+    """
+
+    def __init__(self, n_p: int, n_c: int, q_weight):
+        p = np.arange(1, n_p + 1, dtype=float)[:, None]  # (N_p, 1)
+        n = np.arange(1, n_c + 1, dtype=float)[None, :]  # (1, N_c)
+        a = np.maximum(p - n + 1.0, 0.0)  # (N_p, N_c)
+        c = 0.5 * a * (a - 1.0)
+        coef = np.stack([a, c])  # (2, N_p, N_c): the weights of K1 and K2
+        # s[k, l, n1, n2] = sum_p coef[k, p, n1] coef[l, p, n2], as (4, N_c^2)
+        s4 = np.einsum("kpi,lpj->klij", coef, coef).reshape(4, n_c * n_c)
+        self._s4t = np.ascontiguousarray(s4.T)  # (N_c^2, 4)
+        cp = 0.5 * p * (p - 1.0)
+        seq = np.stack([np.ones_like(p[:, 0]), p[:, 0], cp[:, 0]])  # (3, N_p): xi, v1, v2
+        # w[k, n, r] = sum_p coef[k, p, n] seq[r, p], as (2 N_c, 3)
+        self._w = np.einsum("kpn,rp->knr", coef, seq).reshape(2 * n_c, 3)
+        self._q = np.asarray(q_weight, dtype=float).reshape(-1, 1)
+        self._n = 3 * n_c
+        self._nc = n_c
+        self._kc = np.empty((3, 6))  # [K1 K2]
+
+    def terms(self, G, H, xi, upsilon_prev):
+        """``(H~^T Q~ H~, H~^T Q~ e0)`` for (G, H), or ``None`` when ``(G - I)^2 != 0``."""
+        G = np.asarray(G, dtype=float)
+        H = np.asarray(H, dtype=float)
+        N = G - _eye(3)
+        if (N @ N).any():
+            return None
+        nc = self._nc
+        kc = self._kc
+        kc[:, :3] = H
+        kc[:, 3:] = N @ H
+        qkc = self._q * kc  # Q [K1 K2]
+        t = kc.T @ qkc  # blocks K_k^T Q K_l, (6, 6)
+        t4 = t.reshape(2, 3, 2, 3).transpose(0, 2, 1, 3).reshape(4, 9)
+        hqh = (self._s4t @ t4).reshape(nc, nc, 3, 3).transpose(0, 2, 1, 3).reshape(self._n, self._n)
+        v = np.empty((3, 3))
+        v[0] = xi
+        v[1] = N @ xi + H @ upsilon_prev
+        v[2] = kc[:, 3:] @ upsilon_prev
+        y = (self._w @ v).reshape(2, nc, 3)  # sum_p coef_k(p, n) e0_p
+        hqe = (y[0] @ qkc[:, :3] + y[1] @ qkc[:, 3:]).reshape(self._n)
+        return hqh, hqe

@@ -33,13 +33,17 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
   (zero after :meth:`StrideMpc.reset` or a fallback), solve the QP, re-linearise at the
   new iterate, and so on. Converged when the step ``||x^{j+1} - x^j||_inf <= sqp_tol``
   (1e-4) from an iterate x^j whose constrained moves all satisfy the nonlinear limb
-  constraints, and x^{j+1} passes that check too; x^{j+1} is returned. Otherwise the
-  loop stops after ``sqp_max_iter`` QPs. P and q change once per step; between SQP
+  constraints, and x^{j+1} passes that check too; x^{j+1} is returned. Also converged
+  after any QP whose exact active set holds no limb row, if x^{j+1} passes the check:
+  x^{j+1} then minimises the (convex) cost under the linear rows alone, a relaxation of
+  the problem, and is feasible for the problem itself, so it is its solution. That
+  ends most steps after one QP (the limb constraints are inactive most of the time).
+  Otherwise the loop stops after ``sqp_max_iter`` QPs. P and q change once per step; between SQP
   iterations only l, u and the limb rows of A change. The convergence is linear with a
   small rate (the QP Hessian leaves out the curvature of the limb functions): the
-  second QP's step is typically ~1/30 of the first, so two QPs per step are the rule
-  and the returned stride is within ~1e-6 of the SQP fixed point (the benchmark
-  compares it with SLSQP).
+  second QP's step is typically ~1/30 of the first, so with a limb constraint active
+  two QPs per step are the rule and the returned stride is within ~1e-6 of the SQP
+  fixed point (the benchmark compares it with SLSQP).
 * The first QP of every step is solved by OSQP (``osqp_eps_abs = osqp_eps_rel = 1e-4``,
   warm-started) and then refined exactly: starting from the active set OSQP reports,
   a few rounds of a primal-dual active-set method on the equality-constrained QP (one
@@ -93,7 +97,7 @@ import osqp
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
-from controllers.condensed import CondensedPrediction, condense, discretise
+from controllers.condensed import CondensedPrediction, NilpotentCost, condense, discretise
 from controllers.exceptions import SolverError
 from controllers.geometry import RobotGeometry
 from controllers.limb import LimbBounds, limb_constraints
@@ -383,6 +387,7 @@ class StrideMpc:
         self._q_diag = np.tile(np.asarray(c.q_weight, dtype=float), c.n_p)
         self._q_col = self._q_diag[:, None].copy()
         self._r2_mat = np.diag(2.0 * np.tile(np.asarray(c.r_weight, dtype=float), n_c))
+        self._nil_cost = NilpotentCost(c.n_p, n_c, c.q_weight)
         self._ups_min = np.tile(np.asarray(c.upsilon_min, dtype=float), n_c)
         self._ups_max = np.tile(np.asarray(c.upsilon_max, dtype=float), n_c)
         self._del_min = np.tile(np.asarray(c.delta_min, dtype=float), n_c)
@@ -555,8 +560,15 @@ class StrideMpc:
 
     def _solve(self, xi, z_ref, u_ref, gamma, gamma_dot, ups_prev, t0) -> MpcResult:
         c = self.config
-        pred = self.prediction(z_ref, u_ref, gamma, gamma_dot)
-        p, q, _ = self._cost_terms(pred, xi, ups_prev, with_const=False)
+        a, b = error_model(z_ref, u_ref, gamma, gamma_dot)
+        g_mat, h_mat = discretise(a, b, c.ts)
+        closed = self._nil_cost.terms(g_mat, h_mat, xi, ups_prev)
+        if closed is not None:  # Eq. 4's (G - I)^2 = 0: the closed form
+            p = 2.0 * closed[0] + self._r2_mat
+            q = 2.0 * closed[1]
+        else:
+            pred = condense(g_mat, h_mat, c.n_p, c.n_c)
+            p, q, _ = self._cost_terms(pred, xi, ups_prev, with_const=False)
         if not math.isfinite(float(p.sum() + q.sum())):  # NaN or inf anywhere in P, q
             return self._fallback("fallback_nonfinite", u_ref, ups_prev, t0, 0, 0)
         ups_tiled = ups_prev[self._tile_nu]

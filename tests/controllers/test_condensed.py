@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from controllers.condensed import condense, discretise, matrix_powers
+from controllers.condensed import NilpotentCost, condense, discretise, matrix_powers
 from controllers.stride import error_model
 
 
@@ -80,3 +80,31 @@ def test_matrix_powers(n):
     for k in range(n + 1):
         ref = np.linalg.matrix_power(G, k)
         assert np.allclose(pw[k], ref, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize(("n_p", "n_c"), [(30, 2), (1, 1), (7, 7), (12, 1), (100, 10)])
+def test_nilpotent_cost_equals_the_rollout_cost(n_p, n_c):
+    """NilpotentCost's Hessian and gradient terms of Eq. 14 from step-by-step rollouts:
+    the prediction is affine in delta, e(delta) = e0 + M delta, with columns of M and
+    e0 from rollouts, so H~^T Q~ H~ = M^T Q M and H~^T Q~ e0 = M^T Q e0."""
+    rng = np.random.default_rng(n_p + 7 * n_c)
+    q_w = np.array([10.0, 20.0, 5.0])
+    cost = NilpotentCost(n_p, n_c, q_w)
+    qd = np.tile(q_w, n_p)
+    for _ in range(3):
+        z_r, u_r = rng.normal(size=3), rng.normal(size=3)
+        G, H = discretise(*error_model(z_r, u_r, rng.uniform(), rng.uniform(0.5, 2)), 0.01)
+        xi, ups = rng.normal(size=3), rng.normal(size=3)
+        e0 = rollout(G, H, xi, ups, np.zeros(3 * n_c), n_p)
+        M = np.stack(
+            [rollout(G, H, np.zeros(3), np.zeros(3), d, n_p) for d in np.eye(3 * n_c)], axis=1
+        )
+        hqh, hqe = cost.terms(G, H, xi, ups)
+        ref_hqh, ref_hqe = M.T @ (qd[:, None] * M), M.T @ (qd * e0)
+        assert np.max(np.abs(hqh - ref_hqh)) <= 1e-10 * np.max(np.abs(ref_hqh))
+        assert np.max(np.abs(hqe - ref_hqe)) <= 1e-10 * max(1.0, np.max(np.abs(ref_hqe)))
+
+
+def test_nilpotent_cost_declines_a_general_model():
+    G = np.eye(3) + 0.1 * np.random.default_rng(0).normal(size=(3, 3))
+    assert NilpotentCost(10, 2, [1.0, 1.0, 1.0]).terms(G, np.eye(3), np.ones(3), np.ones(3)) is None

@@ -95,6 +95,8 @@ def test_unconstrained_solution_equals_closed_form(limb_on):
     assert np.max(np.abs(res.delta_horizon.ravel() - x_star)) <= 1e-6
     assert np.allclose(res.u, args[2] + args[5] + x_star[:3], atol=1e-6)
     assert not res.active.any()
+    # No limb row active: the first QP's solution is the answer (module docstring).
+    assert res.sqp_iters == 1 and (res.converged or not limb_on)
 
 
 def test_qp_cost_matches_independent_cost():
@@ -285,6 +287,19 @@ def closed_loop(mpc, n_steps, z0=(0.0, -0.6, 0.3), period=1.0):
         z = z + mpc.config.ts * nominal_model(z, res.u, gamma, gamma_dot)
         out.append(res)
     return out
+
+
+def test_lean_osqp_calls_give_the_wrappers_results():
+    """The compiled-solver path of the controller's OSQP equals the public wrapper's."""
+    lean, public = StrideMpc(GEOM), StrideMpc(GEOM)
+    assert lean._solver._lean is not None  # the fast path is really in use
+    public._solver._lean = None  # osqp.OSQP.update / solve
+    a, b = closed_loop(lean, 150), closed_loop(public, 150)
+    assert sum(r.active.any() for r in a) > 0
+    for ra, rb in zip(a, b, strict=True):
+        assert ra.status == rb.status and ra.sqp_iters == rb.sqp_iters
+        assert ra.qp_iters == rb.qp_iters
+        assert np.array_equal(ra.u, rb.u)
 
 
 def test_closed_loop_strides_always_feasible_and_finite():
