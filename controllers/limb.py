@@ -185,61 +185,60 @@ class PeriodLimbKernel:
         else:
             target = np.full(6, 1.0)
             end_foot = np.zeros(6, dtype=bool)
-        self._fixed = fixed
-        self._tau = target - g  # [-] Gamma ahead of now, per leg
-        self._tau_end = 1.0 - g
-        self._end = end_foot
-        self._g = g
-        self._b = np.asarray(state.body, dtype=float).reshape(3)
-        self._f = np.asarray(state.footholds, dtype=float).reshape(6, 2)
-        self._p0 = geom.nominal_foot_in_body[:, :2]
-        self._hip = geom.hip_in_body[:, :2]
-        self._alpha = geom.alpha
-        nominal = self._p0 - self._hip
-        self._d_fixed = nominal
-        self._bc = self._b[0] + 1j * self._b[1]
-        self._fc = self._f[:, 0] + 1j * self._f[:, 1]
-        self._p0c = self._p0[:, 0] + 1j * self._p0[:, 1]
-        self._hipc = self._hip[:, 0] + 1j * self._hip[:, 1]
-        self._d_fixed_c = nominal[:, 0] + 1j * nominal[:, 1]
+        # Horizontal vectors as complex numbers (a rotation by a is a product by e^{ia}).
+        # With v = S_l e^{i phi} the body translation per unit Gamma, ``tau`` the Gamma
+        # ahead of now at each leg's instant and ``te = 1 - Gamma`` the one to the end,
+        # the foot-to-hip vector of a leg, turned by -alpha (so that q1 = arg), is
+        #   d = e^{-i tau S_z} (A0 + A1 v + B0 e^{i te S_z}) - H0
+        # with per-leg constants: a latched foothold f has A0 = e^{-i(alpha + b_theta)}
+        # (f - b), A1 = -tau e^{-i(alpha + b_theta)}, B0 = 0; an end foothold (p0 at
+        # B(1)) A0 = 0, A1 = (te - tau) e^{-i(alpha + b_theta)}, B0 = e^{-i alpha} p0; a
+        # fixed row (nominal) tau = A1 = B0 = 0 and A0 - H0 its constant vector.
+        b = np.asarray(state.body, dtype=float).reshape(3)
+        f = np.asarray(state.footholds, dtype=float).reshape(6, 2)
+        p0 = geom.nominal_foot_in_body[:, :2]
+        hip = geom.hip_in_body[:, :2]
+        bc = b[0] + 1j * b[1]
+        fc = f[:, 0] + 1j * f[:, 1]
+        p0c = p0[:, 0] + 1j * p0[:, 1]
+        hipc = hip[:, 0] + 1j * hip[:, 1]
+        ea = np.exp(-1j * np.asarray(geom.alpha, dtype=float))
+        eab = ea * np.exp(-1j * b[2])
+        tau = np.where(fixed, 0.0, target - g)  # [-] Gamma ahead of now, per leg
+        te = 1.0 - g
+        a0 = np.where(end_foot, 0.0, eab * (fc - bc))
+        a1 = np.where(end_foot, (te - tau) * eab, -tau * eab)
+        b0 = np.where(end_foot, ea * p0c, 0.0)
+        a0 = np.where(fixed, ea * p0c, a0)
+        a1 = np.where(fixed, 0.0, a1)
+        self._tau, self._te, self._g, self._bt = tau, te, g, float(b[2])
+        self._a0, self._a1, self._b0, self._h0 = a0, a1, b0, ea * hipc
 
     def _eval(self, u, jac: bool):
-        # Horizontal vectors as complex numbers: a rotation by a is a product by e^{ia}.
         u = np.asarray(u, dtype=float)
         one = u.ndim == 1
         u = u.reshape(-1, 3)
-        s_l, psi, s_z = u[:, 0:1], u[:, 1:2], u[:, 2:3]  # (N, 1)
-        g = self._g
-        e_phi = np.exp(1j * (psi + self._b[2] - g * s_z))
-        v = s_l * e_phi  # body translation per unit Gamma, (N, 1)
-        tau = self._tau  # (6,)
-        m = self._bc + tau * v  # body position at the instant of each leg's row, (N, 6)
-        m_t = self._b[2] + tau * s_z  # its heading
-        te = self._tau_end
-        rp = np.exp(1j * (self._b[2] + te * s_z)) * self._p0c  # Rot(E_theta) p0, (N, 6)
-        f = np.where(self._end, self._bc + te * v + rp, self._fc)
-        rot_m = np.exp(-1j * m_t)
-        w = rot_m * (f - m)
-        d = np.where(self._fixed, self._d_fixed_c, w - self._hipc)
+        s_l, s_z = u[:, 0:1], u[:, 2:3]  # (N, 1)
+        e_phi = np.exp(1j * (u[:, 1:2] + (self._bt - self._g * s_z)))
+        v = s_l * e_phi
+        e_te = np.exp(1j * self._te * s_z)
+        e_tau = np.exp(-1j * self._tau * s_z)  # (N, 6)
+        inner = self._a0 + self._a1 * v + self._b0 * e_te
+        d = e_tau * inner - self._h0
         ls = np.abs(d)
-        q1 = np.angle(d) - self._alpha
-        q1 = (q1 + np.pi) % (2.0 * np.pi) - np.pi
-        out = np.concatenate([ls, q1], axis=1)
+        out = np.concatenate([ls, np.angle(d)], axis=1)
         if not jac:
             return out[0] if one else out
         n = u.shape[0]
-        dv = np.empty((n, 1, 3), dtype=complex)  # dv/du
-        dv[:, 0, 0] = e_phi[:, 0]
-        dv[:, 0, 1] = 1j * v[:, 0]
-        dv[:, 0, 2] = -1j * g * v[:, 0]
-        t3 = tau[None, :, None]
-        dm = t3 * dv  # (N, 6, 3)
-        df = np.where(self._end[None, :, None], te * dv, 0.0)
-        df[..., 2] += np.where(self._end, te * 1j * rp, 0.0)
-        dw = rot_m[..., None] * (df - dm)
-        dw[..., 2] -= 1j * w * tau
-        dw = np.where(self._fixed[None, :, None], 0.0, dw)
-        c = d.conj()[..., None] * dw
+        dd = np.empty((n, 6, 3), dtype=complex)  # dd/du
+        a1e = e_tau * self._a1
+        dd[..., 0] = a1e * e_phi
+        dd[..., 1] = 1j * a1e * v
+        dd[..., 2] = 1j * (
+            e_tau * (self._te * self._b0 * e_te - self._g * self._a1 * v)
+            - self._tau * (d + self._h0)
+        )
+        c = d.conj()[..., None] * dd
         jacm = np.concatenate([c.real / ls[..., None], c.imag / (ls * ls)[..., None]], axis=1)
         if one:
             return out[0], jacm[0]

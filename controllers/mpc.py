@@ -59,9 +59,11 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
   below) towards it, and the largest feasible fraction found by a vectorised bisection
   (resolution 16^-4) is applied; status stays ``"solved"`` (``line_search_alpha < 1``
   says so) unless that fraction is 0 (``"fallback_line_search"``).
-* The 12 limb functions and their Jacobian are evaluated by :class:`_LimbKernel`, a
-  leaner formulation of :func:`controllers.limb.limb_constraints` that the constructor
-  checks against it (and replaces by it when they disagree).
+* The 12 limb functions and their Jacobian are evaluated by
+  :class:`controllers.limb.PeriodLimbKernel` at a period start with every foot at p0,
+  which is exactly Eq. 8-11 (the constructor checks it against
+  :func:`controllers.limb.limb_constraints` and uses that function when they disagree);
+  ``step(..., limb=)`` passes the kernel of where the gait really stands.
 
 Fallback policy (never raises, never returns NaN). Triggered by: non-finite inputs
 (``"fallback_nonfinite"``), an OSQP status other than solved / solved_inaccurate
@@ -100,7 +102,7 @@ from scipy.linalg import lapack
 from controllers.condensed import CondensedPrediction, NilpotentCost, condense, discretise
 from controllers.exceptions import SolverError
 from controllers.geometry import RobotGeometry
-from controllers.limb import LimbBounds, limb_constraints
+from controllers.limb import LimbBounds, PeriodLimbKernel, PeriodState, limb_constraints
 from controllers.stride import error_model
 
 _NU = 3  # inputs (S_l, Psi, S_z)
@@ -274,73 +276,22 @@ def _vec3(v) -> np.ndarray:
         return np.full(3, np.nan)
 
 
-class _LimbKernel:
-    """Lean evaluation of :func:`controllers.limb.limb_constraints` for the hot path.
-
-    Same functions (Eq. 6-11 at the semi-period, default tripod roles), written with
-    horizontal vectors as complex numbers: ``d = p0 e^{i lambda S_z/2} + lambda (S_l/2)
-    e^{i beta} - p_hip`` is the foot-to-hip vector (Eq. 8-9), ``L_s = |d|``,
-    ``q1 = arg d - alpha``, and with ``w = conj(d) dd/du``: ``dL_s/du = Re w / L_s``,
-    ``dq1/du = Im w / L_s^2``. About 3x faster than the module on the few strides of
-    one SQP iteration. :meth:`matches` compares it with :func:`limb_constraints`
-    itself; the controller uses it only when they agree, otherwise it calls
-    :mod:`controllers.limb` directly.
-    """
-
-    def __init__(self, geom: RobotGeometry):
-        self.geom = geom
-        p0 = geom.nominal_foot_in_body
-        hip = geom.hip_in_body
-        self._hl = 0.5 * np.asarray(geom.tripod_sign, dtype=float)  # lambda / 2
-        self._p0 = p0[:, 0] + 1j * p0[:, 1]
-        self._hip = hip[:, 0] + 1j * hip[:, 1]
-        self._alpha = np.asarray(geom.alpha, dtype=float)
-
-    def _terms(self, u):
-        u = np.asarray(u, dtype=float).reshape(-1, 3)
-        r = self._p0 * np.exp(1j * (self._hl * u[:, 2:3]))  # Rot(lambda S_z / 2) p0
-        a = self._hl * np.exp(1j * (u[:, 1:2] - 0.5 * u[:, 2:3]))  # d p_f / d S_l
-        t = u[:, 0:1] * a  # lambda (S_l / 2) e^{i beta}
-        return r, a, t, r + t - self._hip
-
-    def _finish(self, d):
-        ls = np.abs(d)
-        q1 = np.arctan2(d.imag, d.real) - self._alpha
-        return np.concatenate([ls, (q1 + np.pi) % (2.0 * np.pi) - np.pi], axis=1), ls
-
-    def values(self, u) -> np.ndarray:
-        """g(u) = [L_s,1..6, q1,1..6], shape (N, 12) (or (12,) for one stride)."""
-        g = self._finish(self._terms(u)[3])[0]
-        return g[0] if np.ndim(u) == 1 else g
-
-    def with_jacobian(self, u):
-        """``(g (N, 12), dg/du (N, 12, 3))``."""
-        r, a, t, d = self._terms(u)
-        g, ls = self._finish(d)
-        dd = np.empty(d.shape + (3,), dtype=complex)  # d d / d (S_l, Psi, S_z)
-        dd[..., 0] = a
-        dd[..., 1] = 1j * t
-        dd[..., 2] = 1j * (self._hl * r - 0.5 * t)
-        w = d.conj()[..., None] * dd
-        jac = np.concatenate([w.real / ls[..., None], w.imag / (ls * ls)[..., None]], axis=1)
-        return g, jac
-
-    def matches(self, n: int = 64, tol: float = 1e-12) -> bool:
-        """Agreement with :func:`limb_constraints` on ``n`` fixed pseudo-random strides."""
-        rng = np.random.default_rng(0)
-        u = rng.uniform([-0.4, -np.pi, -0.8], [0.4, np.pi, 0.8], size=(n, 3))
-        g_ref, j_ref = limb_constraints(u, self.geom)
-        g, jac = self.with_jacobian(u)
-        dq = (g[:, 6:] - g_ref[:, 6:] + np.pi) % (2.0 * np.pi) - np.pi
-        return bool(
-            np.max(np.abs(g[:, :6] - g_ref[:, :6])) <= tol
-            and np.max(np.abs(dq)) <= tol
-            and np.max(np.abs(jac - j_ref)) <= tol * 1e3
-        )
+def _matches_limb_module(kernel, geom: RobotGeometry, n: int = 64, tol: float = 1e-12) -> bool:
+    """``kernel`` agrees with :func:`limb_constraints` on ``n`` fixed pseudo-random strides."""
+    rng = np.random.default_rng(0)
+    u = rng.uniform([-0.4, -np.pi, -0.8], [0.4, np.pi, 0.8], size=(n, 3))
+    g_ref, j_ref = limb_constraints(u, geom)
+    g, jac = kernel.with_jacobian(u)
+    dq = (g[:, 6:] - g_ref[:, 6:] + np.pi) % (2.0 * np.pi) - np.pi
+    return bool(
+        np.max(np.abs(g[:, :6] - g_ref[:, :6])) <= tol
+        and np.max(np.abs(dq)) <= tol
+        and np.max(np.abs(jac - j_ref)) <= tol * 1e3
+    )
 
 
 class _LimbReference:
-    """:mod:`controllers.limb` behind the interface of :class:`_LimbKernel`."""
+    """:func:`controllers.limb.limb_constraints` behind the kernels' interface."""
 
     def __init__(self, geom: RobotGeometry):
         self.geom = geom
@@ -369,8 +320,10 @@ class StrideMpc:
         self.limb_bounds = LimbBounds.from_geometry(
             geom, stretch_max=geom.s_hor_max - c.stretch_margin, yaw_margin=c.yaw_margin
         )
-        kernel = _LimbKernel(geom)
-        self._limb = kernel if kernel.matches() else _LimbReference(geom)
+        # Eq. 8-11 at the semi-period: the period kernel at a period start (the paper's
+        # assumption) is exactly these functions; checked here against limb.py itself.
+        kernel = PeriodLimbKernel(geom, PeriodState.period_start(geom))
+        self._limb = kernel if _matches_limb_module(kernel, geom) else _LimbReference(geom)
         g0 = limb_constraints(np.zeros(3), geom, jacobian=False)
         if not np.all((g0 >= self.limb_bounds.lower) & (g0 <= self.limb_bounds.upper)):
             raise SolverError(

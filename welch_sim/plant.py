@@ -67,16 +67,15 @@ class KinematicPlant:
 
     The joint angles are the gait's IK, not clamped, so a limb constraint that is not
     met shows as a joint outside its range. The gait plans its body with the same
-    Eq. 3 along the applied strides; the plant integrates Eq. 3 on its own (RK4) and
+    Eq. 3 along the applied strides; the plant integrates Eq. 3 on its own (exactly) and
     records how far the two ever part (``plan_deviation``, expected ~1e-12 m).
     """
 
     mode = "kinematic"
 
-    def __init__(self, geom: RobotGeometry, ts: float, substeps: int = 1):
+    def __init__(self, geom: RobotGeometry, ts: float):
         self.geom = geom
         self.ts = ts
-        self.substeps = substeps
         self.z = np.zeros(3)
         self.plan_deviation = 0.0  # [m | rad] largest |gait plan - integrated pose|
 
@@ -90,11 +89,14 @@ class KinematicPlant:
         return self.z.copy()
 
     def advance(self, t, u, gait, gamma_fn) -> TickRecord:
-        """Integrate Eq. 3 over one control period (RK4 on ``substeps`` sub-steps).
+        """Integrate Eq. 3 over one control period, exactly.
 
-        With u constant over the tick the solution of Eq. 3 is a straight line at
-        constant velocity, on which every RK4 stage lands exactly, so one sub-step is
-        exact (up to a period end inside the tick, which the tick grid rules out).
+        With u constant over the tick and Gamma_B linear in time (its rate constant
+        inside a stride period, and the tick grid keeps period ends on ticks), Eq. 3's
+        right-hand side ``Gd S_l [cos, sin](Theta - Gamma S_z + Psi), Gd S_z`` is
+        constant along the solution (``Theta - Gamma S_z`` does not change), so the
+        pose moves on a straight line at that velocity: one evaluation of Eq. 3 gives
+        the exact step (checked against a numerical ODE solution in the tests).
         """
         cmd = gait.step(t, u)
         dev = float(np.max(np.abs(cmd.body_pose - self.z)))
@@ -102,20 +104,8 @@ class KinematicPlant:
         q = cmd.q
         exc = limit_excess(q, self.geom)
         viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))
-        h = self.ts / self.substeps
-        z = self.z
-        for s in range(self.substeps):
-            ta = t + s * h
-
-            def f(zz, tt):
-                g, gd = gamma_fn(tt)
-                return nominal_model(zz, u, g, gd)
-
-            k1 = f(z, ta)
-            k2 = f(z + 0.5 * h * k1, ta + 0.5 * h)
-            k3 = f(z + 0.5 * h * k2, ta + 0.5 * h)
-            k4 = f(z + h * k3, ta + h)
-            z = z + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        g, gd = gamma_fn(t)
+        z = self.z + self.ts * nominal_model(self.z, u, g, gd)
         self.z = z
         _, clamps = clamp_to_limits(q, self.geom)
         return TickRecord(
@@ -308,6 +298,7 @@ class PhysicsPlant:
         suction = prev.suction
         d.ctrl[self.act_s] = suction
         ramp = (q0 + self._ramp * (qc - q0)).reshape(nsub, -1)  # (nsub, 24)
+        ramp[-1] = qc.ravel()  # exactly the gait's targets at the tick end
         act_q, qadr, hooks = self._act_q_ix, self._qadr_ix, self.disturbance_hooks
         flat = self._qbuf_flat
         step = self.mj.mj_step

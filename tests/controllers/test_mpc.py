@@ -9,8 +9,8 @@ from scipy.optimize import minimize
 
 from controllers.exceptions import SolverError
 from controllers.geometry import RobotGeometry
-from controllers.limb import limb_constraints
-from controllers.mpc import MpcConfig, MpcResult, StrideMpc, _LimbKernel
+from controllers.limb import PeriodLimbKernel, limb_constraints
+from controllers.mpc import MpcConfig, MpcResult, StrideMpc
 from controllers.stride import error_model, nominal_model, wrap_angle
 
 GEOM = RobotGeometry.from_params()
@@ -335,7 +335,8 @@ def test_reset_forgets_warm_start():
 
 # ---- pieces -------------------------------------------------------------------------------
 def test_limb_kernel_equals_limb_module():
-    kernel = _LimbKernel(GEOM)
+    kernel = StrideMpc(GEOM)._limb
+    assert isinstance(kernel, PeriodLimbKernel)
     u = np.random.default_rng(11).uniform([-0.35, -3.0, -0.9], [0.35, 3.0, 0.9], size=(200, 3))
     g_ref, j_ref = limb_constraints(u, GEOM)
     g, jac = kernel.with_jacobian(u)
@@ -346,9 +347,9 @@ def test_limb_kernel_equals_limb_module():
 
 
 def test_controller_uses_limb_module_when_kernel_disagrees(monkeypatch):
-    monkeypatch.setattr(_LimbKernel, "matches", lambda self, *a, **k: False)
+    monkeypatch.setattr("controllers.mpc._matches_limb_module", lambda *a, **k: False)
     mpc = StrideMpc(GEOM)
-    assert not isinstance(mpc._limb, _LimbKernel)
+    assert not isinstance(mpc._limb, PeriodLimbKernel)
     for r in closed_loop(mpc, 30):
         assert r.status == "solved"
         assert_feasible(mpc, r.u)

@@ -1,0 +1,86 @@
+"""The plants' integration of one control period, against independent computations."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from controllers.gait import TripodGait
+from controllers.geometry import RobotGeometry
+from controllers.ik import clamp_to_limits
+from controllers.stride import gamma_b
+from welch_sim.plant import KinematicPlant, PhysicsPlant
+
+GEOM = RobotGeometry.from_params()
+TS = 0.01
+
+
+def test_kinematic_plant_step_equals_an_ode_solution_of_eq3():
+    """Eq. 3 (restated here) integrated by an adaptive solver with the stride held over
+    every tick, against the plant's one-evaluation step, over two stride periods with a
+    stride that changes at every tick."""
+    rng = np.random.default_rng(4)
+    z0 = np.array([0.3, -0.2, 0.4])
+    plant, gait = KinematicPlant(GEOM, TS), TripodGait(GEOM)
+    plant.reset(z0)
+    z_ode = z0.copy()
+    t = 0.0
+    for period in (0.8, 0.62):
+        t0 = t
+        gait.start_period(t0, period, plant.pose())
+        n = int(round(period / TS))
+        for _ in range(n):
+            u = np.array([0.15, 0.3, 0.1]) + rng.normal(scale=[0.02, 0.1, 0.05])
+
+            def eq3(tt, z, u=u, t0=t0, period=period):
+                g, gd = (tt - t0) / period, 1.0 / period
+                a = z[2] - g * u[2] + u[1]
+                return [gd * u[0] * math.cos(a), gd * u[0] * math.sin(a), gd * u[2]]
+
+            sol = solve_ivp(eq3, (t, t + TS), z_ode, rtol=1e-12, atol=1e-14)
+            z_ode = sol.y[:, -1]
+            plant.advance(t, u, gait, lambda tt, t0=t0, p=period: gamma_b(tt - t0, p))
+            t += TS
+            assert np.max(np.abs(plant.pose() - z_ode)) < 1e-10
+    assert np.linalg.norm(plant.pose()[:2] - z0[:2]) > 0.1  # it really walked
+
+
+def test_physics_plant_ramps_to_the_gaits_targets_of_every_physics_step():
+    """The servos get the straight line from the gait's targets at t to those at t + ts.
+
+    Expectation: the gait asked at every physics step instant (a copy of it, so the
+    plant's own gait is untouched) — what a plant calling the gait at every step would
+    send. The ramp ends exactly on the gait's targets at the tick end and stays within
+    the interpolation error of a swing (ts^2 q'' / 8, well below 2 mrad) elsewhere.
+    Without the surface feedback, whose update at a tick start is blended in over the
+    tick by the ramp (and would be a step for a gait asked at every physics step).
+    """
+    plant = PhysicsPlant(GEOM, TS, "floor", surface_feedback=False)
+    plant.reset(np.zeros(3), settle=0.2)
+    gait = TripodGait(GEOM)
+    period = 0.8
+    gait.start_period(0.0, period, np.zeros(3))
+    sent = []
+    plant.disturbance_hooks.append(
+        lambda p, t: sent.append(p.data.ctrl[p.act_q.ravel()].reshape(6, 4).copy())
+    )
+    u = np.array([0.15, 0.2, 0.05])
+    h = plant.model.opt.timestep
+    worst = 0.0
+    for k in range(int(round(period / TS))):
+        t = k * TS
+        twin = copy.deepcopy(gait)
+        sent.clear()
+        tick = plant.advance(t, u, gait)
+        assert len(sent) == plant.nsub
+        for s, q in enumerate(sent):
+            want = clamp_to_limits(twin.step(t + (s + 1) * h, u).q, GEOM)[0]
+            err = float(np.max(np.abs(q - want)))
+            if s == plant.nsub - 1:
+                assert err < 1e-12
+            worst = max(worst, err)
+        assert np.array_equal(sent[-1], tick.q_command)
+    assert 1e-6 < worst < 2e-3  # the swing legs move between the ticks
