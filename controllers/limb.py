@@ -22,6 +22,7 @@ of the period (tripod A = legs 1, 3, 5; :data:`controllers.geometry.TRIPOD_A`).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -149,6 +150,33 @@ class PeriodState:
         )
 
 
+_LEG_CONSTANTS: dict = {}  # id(geom) -> (geom, constants) for PeriodLimbKernel
+
+
+def _leg_constants(geom: RobotGeometry) -> dict:
+    """Per-geometry constants of :class:`PeriodLimbKernel` (computed once per geometry)."""
+    hit = _LEG_CONSTANTS.get(id(geom))
+    if hit is not None and hit[0] is geom:
+        return hit[1]
+    a = np.zeros(6, dtype=bool)
+    a[list(TRIPOD_A_IDX)] = True
+    p0 = geom.nominal_foot_in_body[:, :2]
+    hip = geom.hip_in_body[:, :2]
+    ea = np.exp(-1j * np.asarray(geom.alpha, dtype=float))
+    k = {
+        "a": a,
+        "none": np.zeros(6, dtype=bool),
+        "ones": np.ones(6),
+        "ea": ea,
+        "ea_p0": ea * (p0[:, 0] + 1j * p0[:, 1]),
+        "ea_hip": ea * (hip[:, 0] + 1j * hip[:, 1]),
+    }
+    if len(_LEG_CONSTANTS) > 16:
+        _LEG_CONSTANTS.clear()
+    _LEG_CONSTANTS[id(geom)] = (geom, k)
+    return k
+
+
 class PeriodLimbKernel:
     """The 12 limb functions on the configurations still ahead in the period.
 
@@ -172,19 +200,18 @@ class PeriodLimbKernel:
     def __init__(self, geom: RobotGeometry, state: PeriodState):
         self.geom = geom
         self.state = state
-        a = np.zeros(6, dtype=bool)
-        a[list(TRIPOD_A_IDX)] = True
+        k = _leg_constants(geom)
+        a = k["a"]
         g = float(state.gamma)
-        fixed = ~a if not state.first_half else np.zeros(6, dtype=bool)
         if state.first_half:
+            fixed, end_foot = k["none"], a
             target = np.where(a, max(g, 0.5), 0.5)
-            end_foot = a.copy()
         elif not state.a_landed:
+            fixed, end_foot = ~a, a
             target = np.where(a, max(g, 0.5), 1.0)
-            end_foot = a.copy()
         else:
-            target = np.full(6, 1.0)
-            end_foot = np.zeros(6, dtype=bool)
+            fixed, end_foot = ~a, k["none"]
+            target = k["ones"]
         # Horizontal vectors as complex numbers (a rotation by a is a product by e^{ia}).
         # With v = S_l e^{i phi} the body translation per unit Gamma, ``tau`` the Gamma
         # ahead of now at each leg's instant and ``te = 1 - Gamma`` the one to the end,
@@ -196,23 +223,19 @@ class PeriodLimbKernel:
         # fixed row (nominal) tau = A1 = B0 = 0 and A0 - H0 its constant vector.
         b = np.asarray(state.body, dtype=float).reshape(3)
         f = np.asarray(state.footholds, dtype=float).reshape(6, 2)
-        p0 = geom.nominal_foot_in_body[:, :2]
-        hip = geom.hip_in_body[:, :2]
-        bc = b[0] + 1j * b[1]
-        fc = f[:, 0] + 1j * f[:, 1]
-        p0c = p0[:, 0] + 1j * p0[:, 1]
-        hipc = hip[:, 0] + 1j * hip[:, 1]
-        ea = np.exp(-1j * np.asarray(geom.alpha, dtype=float))
-        eab = ea * np.exp(-1j * b[2])
+        ea, eap0 = k["ea"], k["ea_p0"]
+        eab = ea * complex(math.cos(b[2]), -math.sin(b[2]))
         tau = np.where(fixed, 0.0, target - g)  # [-] Gamma ahead of now, per leg
         te = 1.0 - g
-        a0 = np.where(end_foot, 0.0, eab * (fc - bc))
-        a1 = np.where(end_foot, (te - tau) * eab, -tau * eab)
-        b0 = np.where(end_foot, ea * p0c, 0.0)
-        a0 = np.where(fixed, ea * p0c, a0)
+        fc = f[:, 0] + 1j * f[:, 1]
+        a0 = np.where(end_foot, 0.0, eab * (fc - complex(b[0], b[1])))
+        a1 = np.where(end_foot, te - tau, -tau) * eab
+        b0 = np.where(end_foot, eap0, 0.0)
+        a0 = np.where(fixed, eap0, a0)
         a1 = np.where(fixed, 0.0, a1)
+        hipc = k["ea_hip"]
         self._tau, self._te, self._g, self._bt = tau, te, g, float(b[2])
-        self._a0, self._a1, self._b0, self._h0 = a0, a1, b0, ea * hipc
+        self._a0, self._a1, self._b0, self._h0 = a0, a1, b0, hipc
 
     def _eval(self, u, jac: bool):
         u = np.asarray(u, dtype=float)

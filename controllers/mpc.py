@@ -44,7 +44,7 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
   second QP's step is typically ~1/30 of the first, so with a limb constraint active
   two QPs per step are the rule and the returned stride is within ~1e-6 of the SQP
   fixed point (the benchmark compares it with SLSQP).
-* The first QP of every step is solved by OSQP (``osqp_eps_abs = osqp_eps_rel = 1e-4``,
+* The first QP of every step is solved by OSQP (``osqp_eps_abs = osqp_eps_rel = 1e-3``,
   warm-started) and then refined exactly: starting from the active set OSQP reports,
   a few rounds of a primal-dual active-set method on the equality-constrained QP (one
   Schur-complement solve on P^-1 each) give a point that is used only if it is the
@@ -150,8 +150,8 @@ class MpcConfig:
     sqp_max_iter: int = 5  # [-] QPs per step at most
     sqp_tol: float = 1e-4  # [m | rad] stop when ||x^{j+1} - x^j||_inf <= sqp_tol
     refine_active_set: bool = True  # exact KKT solve on OSQP's active set
-    osqp_eps_abs: float = 1e-4  # [-] OSQP absolute tolerance (the KKT refinement is exact)
-    osqp_eps_rel: float = 1e-4  # [-] OSQP relative tolerance
+    osqp_eps_abs: float = 1e-3  # [-] OSQP absolute tolerance (the KKT refinement is exact)
+    osqp_eps_rel: float = 1e-3  # [-] OSQP relative tolerance
     osqp_max_iter: int = 1000  # [-] ADMM iterations per QP
     osqp_check_termination: int = 5  # [-] ADMM iterations between termination checks
     osqp_scaling: int = 10  # [-] Ruiz equilibration iterations

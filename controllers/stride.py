@@ -15,6 +15,8 @@ what the MPC's model (Eq. 3-4) assumes. The swing feet get the smooth profile
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -103,6 +105,26 @@ def error_model(z_r, u_r, gamma, gamma_dot):
     """
     z_r = np.asarray(z_r, dtype=float)
     u_r = np.asarray(u_r, dtype=float)
+    if (
+        z_r.shape == (3,)
+        and u_r.shape == (3,)
+        and isinstance(gamma, float)
+        and isinstance(gamma_dot, float)
+    ):  # one instant (the MPC's step): scalar maths, same expressions
+        s_l, s_z, gd, g = float(u_r[0]), float(u_r[2]), gamma_dot, gamma
+        v = float(z_r[2]) - g * s_z + float(u_r[1])
+        sv, cv = math.sin(v), math.cos(v)
+        a = np.zeros((3, 3))
+        a[0, 2] = -sv * gd * s_l
+        a[1, 2] = cv * gd * s_l
+        b = np.array(
+            [
+                [cv * gd, -sv * gd * s_l, sv * gd * s_l * g],
+                [sv * gd, cv * gd * s_l, -cv * gd * s_l * g],
+                [0.0, 0.0, gd],
+            ]
+        )
+        return a, b
     g = np.asarray(gamma, dtype=float)
     gd = np.asarray(gamma_dot, dtype=float)
     s_l = u_r[..., 0]

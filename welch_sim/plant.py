@@ -16,6 +16,7 @@ same references apply on both (see ``models/welch/README.md``).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -169,6 +170,8 @@ class PhysicsPlant:
         self._qbuf = np.zeros((self.nsub, 6, 4))  # measured joints of the current tick
         self._qbuf_flat = self._qbuf.reshape(self.nsub, 24)  # a view of it
         self._ramp = (np.arange(1, self.nsub + 1) / self.nsub)[:, None, None]
+        self._frame_key = None  # root coordinates of the cached base frame
+        self._frame_cache = None
         self._cmd_prev = None  # the gait's command at the end of the last tick ...
         self._q_prev = None  # ... its joint targets after the safety clamp ...
         self._cmd_t = 0.0  # ... and its time
@@ -224,28 +227,36 @@ class PhysicsPlant:
         d.time = 0.0
         self.t_sim = 0.0
 
+    def _frame(self):
+        """``(R_sb, p_s)``: the base's rotation and position in the support frame.
+
+        Computed once per base state (the cache is keyed on the 7 root coordinates
+        themselves), shared by the pose, height, tilt and surface measurements of a tick.
+        """
+        q = self.data.qpos[self.root_q : self.root_q + 7]
+        key = q.tobytes()
+        if self._frame_key != key:
+            rot = _rotation(q[3:7])
+            sr = self.support_rot
+            self._frame_cache = (sr.T @ rot, sr.T @ (q[:3] - self.support_pos))
+            self._frame_key = key
+        return self._frame_cache
+
     def pose(self) -> np.ndarray:
         """Measured body pose in plane coordinates; theta unwrapped continuously."""
-        d = self.data
-        p = d.qpos[self.root_q : self.root_q + 3]
-        rot = _rotation(d.qpos[self.root_q + 3 : self.root_q + 7])
-        local = self.support_rot.T @ (p - self.support_pos)
-        xaxis = self.support_rot.T @ rot[:, 0]
-        th = np.arctan2(xaxis[1], xaxis[0])
+        rot, local = self._frame()
+        th = math.atan2(rot[1, 0], rot[0, 0])
         th = self._theta_prev + wrap_angle(th - self._theta_prev)
         self._theta_prev = float(th)
         return np.array([local[0], local[1], th])
 
     def height(self) -> float:
         """Base height above the support surface [m]."""
-        p = self.data.qpos[self.root_q : self.root_q + 3]
-        return float((self.support_rot.T @ (p - self.support_pos))[2])
+        return float(self._frame()[1][2])
 
     def tilt(self) -> float:
         """Angle between the body normal and the surface normal [rad]."""
-        rot = _rotation(self.data.qpos[self.root_q + 3 : self.root_q + 7])
-        c = float(np.clip(rot[:, 2] @ self.support_rot[:, 2], -1.0, 1.0))
-        return float(np.arccos(c))
+        return float(math.acos(min(max(float(self._frame()[0][2, 2]), -1.0), 1.0)))
 
     def surface_in_body(self):
         """Measured support surface seen from the body: ``(normal in body, height)``.
@@ -255,8 +266,8 @@ class PhysicsPlant:
         give a real robot. The argument ``surface_in_body`` of
         :meth:`controllers.gait.TripodGait.step`.
         """
-        rot = _rotation(self.data.qpos[self.root_q + 3 : self.root_q + 7])
-        return rot.T @ self.support_rot[:, 2], self.height()
+        rot, local = self._frame()
+        return rot[2].copy(), float(local[2])
 
     def joint_positions(self) -> np.ndarray:
         return self.data.qpos[self.qadr]
