@@ -136,6 +136,10 @@ def swing_profile(s):
         ``(gamma_f, lift)``: ``s - sin(2 pi s)/(2 pi)`` and ``(1 - cos(2 pi s))/2``, both
         in [0, 1] with zero derivative at s = 0 and s = 1.
     """
+    if isinstance(s, float):  # one instant (the gait's step): the same with math
+        s = min(max(s, 0.0), 1.0)
+        w = 2.0 * math.pi * s
+        return s - math.sin(w) / (2.0 * math.pi), 0.5 * (1.0 - math.cos(w))
     s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
     w = 2.0 * np.pi * s
     return s - np.sin(w) / (2.0 * np.pi), 0.5 * (1.0 - np.cos(w))
@@ -471,12 +475,19 @@ class TripodGait:
         """
         n = np.asarray(surface[0], dtype=float).reshape(3)
         h = float(surface[1])
-        if not (np.all(np.isfinite(n)) and math.isfinite(h) and n[2] > 0.5):
+        nx, ny, nz = float(n[0]), float(n[1]), float(n[2])
+        if not (
+            math.isfinite(nx)
+            and math.isfinite(ny)
+            and math.isfinite(nz)
+            and math.isfinite(h)
+            and nz > 0.5
+        ):
             raise GaitError(
                 "controllers/gait.py: surface_in_body needs a finite unit normal with n_z > 0.5"
                 f" and a finite height, got n = {n.tolist()!r}, h = {h!r}"
             )
-        z_m = -(h + n[0] * foot_body[:, 0] + n[1] * foot_body[:, 1]) / n[2]
+        z_m = -(h + nx * foot_body[:, 0] + ny * foot_body[:, 1]) / nz
         shift = z_m + self.geom.height
         half = 0.5 * self._period
         s = min(max((tau % half) / half, 0.0), 1.0) if tau < self._period else 1.0
@@ -511,8 +522,13 @@ class TripodGait:
         """Touch-down targets of tripod k in the body frame: its end footholds seen from
         the planned body at touch-down (T/2 for A, T for B), (3, 2)."""
         idx = self._tripods[k]
-        end = _place(self._predict(u, 1.0), self._p0[idx])
-        return _express(self._predict(u, 0.5 * (k + 1)), end)
+        e = self._predict(u, 1.0)
+        m = self._predict(u, 0.5 * (k + 1))
+        # The end pose seen from the touch-down pose, then p0 placed in it: one transform.
+        c, s = math.cos(m[2]), math.sin(m[2])
+        dx, dy = e[0] - m[0], e[1] - m[1]
+        rel = (c * dx + s * dy, -s * dx + c * dy, e[2] - m[2])
+        return _place(rel, self._p0[idx])
 
     def _suction(self, tau) -> np.ndarray:
         """Cup commands at ``tau`` after the period start (module docstring)."""

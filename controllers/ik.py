@@ -89,7 +89,7 @@ def leg_ik(foot_in_body, geom: RobotGeometry) -> IkResult:
         raise KinematicsError(
             f"controllers/ik.py: foot_in_body has shape {p.shape}, allowed (..., 6, 3)"
         )
-    if not np.all(np.isfinite(p)):
+    if not np.isfinite(p).all():
         raise KinematicsError("controllers/ik.py: foot_in_body holds non-finite values")
     l1, l2, l3, l4 = geom.l1, geom.l2, geom.l3, geom.l4
     hip = geom.hip_in_body
@@ -109,9 +109,10 @@ def leg_ik(foot_in_body, geom: RobotGeometry) -> IkResult:
     c3 = np.sqrt(1.0 - s3 * s3)
     q2 = _wrap(np.arctan2(az, ax) - np.arctan2(-l3 * c3, l2 + l3 * s3))
     q4 = -(q2 + q3)
-    q = np.stack([q1, q2, q3, q4], axis=-1)
+    q = np.empty(q1.shape + (4,))
+    q[..., 0], q[..., 1], q[..., 2], q[..., 3] = q1, q2, q3, q4
     excess = joint_range_excess(q, geom)
-    in_range = np.all(excess == 0.0, axis=-1)
+    in_range = ~excess.any(axis=-1)
     return IkResult(
         q=q,
         reachable=reachable,

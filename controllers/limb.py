@@ -248,11 +248,12 @@ class PeriodLimbKernel:
         e_tau = np.exp(-1j * self._tau * s_z)  # (N, 6)
         inner = self._a0 + self._a1 * v + self._b0 * e_te
         d = e_tau * inner - self._h0
-        ls = np.abs(d)
-        out = np.concatenate([ls, np.angle(d)], axis=1)
+        n = u.shape[0]
+        out = np.empty((n, 12))
+        ls = np.abs(d, out=out[:, :6])
+        np.arctan2(d.imag, d.real, out=out[:, 6:])
         if not jac:
             return out[0] if one else out
-        n = u.shape[0]
         dd = np.empty((n, 6, 3), dtype=complex)  # dd/du
         a1e = e_tau * self._a1
         dd[..., 0] = a1e * e_phi
@@ -262,7 +263,9 @@ class PeriodLimbKernel:
             - self._tau * (d + self._h0)
         )
         c = d.conj()[..., None] * dd
-        jacm = np.concatenate([c.real / ls[..., None], c.imag / (ls * ls)[..., None]], axis=1)
+        jacm = np.empty((n, 12, 3))
+        np.divide(c.real, ls[..., None], out=jacm[:, :6])
+        np.divide(c.imag, (ls * ls)[..., None], out=jacm[:, 6:])
         if one:
             return out[0], jacm[0]
         return out, jacm

@@ -89,6 +89,17 @@ def nominal_model(z, u, gamma, gamma_dot):
     """
     z = np.asarray(z, dtype=float)
     u = np.asarray(u, dtype=float)
+    if (
+        z.shape == (3,)
+        and u.shape == (3,)
+        and isinstance(gamma, float)
+        and isinstance(gamma_dot, float)
+    ):  # one instant (the kinematic plant's step): scalar maths, same expressions
+        s_l, s_z = float(u[0]), float(u[2])
+        v = float(z[2]) - gamma * s_z + float(u[1])
+        return np.array(
+            [gamma_dot * s_l * math.cos(v), gamma_dot * s_l * math.sin(v), gamma_dot * s_z]
+        )
     g = np.asarray(gamma, dtype=float)
     gd = np.asarray(gamma_dot, dtype=float)
     v = z[..., 2] - g * u[..., 2] + u[..., 1]

@@ -16,6 +16,7 @@ Decisions (see README):
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 
 import numpy as np
@@ -236,13 +237,17 @@ def run_loop(
         for k in range(n):
             t = t0 + k * ts
             z_true = plant.pose()
-            if not np.all(np.isfinite(z_true)):
+            if not (
+                math.isfinite(z_true[0]) and math.isfinite(z_true[1]) and math.isfinite(z_true[2])
+            ):
                 diverged = fell = True
                 events.append((t, "simulation diverged (non-finite pose)"))
                 break
             z = noise(z_true) if noise is not None else z_true  # what the controller sees
-            i = int(np.searchsorted(tick_times, t + 0.5 * ts, side="right") - 1)
-            i = min(max(i, 0), n_periods - 1)
+            # The period of this tick (periods only move forward: no search needed).
+            i = max(period_i, 0)
+            while i < n_periods - 1 and tick_times[i + 1] <= t + 0.5 * ts:
+                i += 1
             if i != period_i:
                 period_i = i
                 tp_start = float(tick_times[i])

@@ -60,9 +60,18 @@ def test_error_model_is_vectorised():
     g, gd = rng.uniform(size=(4, 5)), rng.uniform(size=(4, 5))
     A, B = error_model(z, u, g, gd)
     assert A.shape == B.shape == (4, 5, 3, 3)
-    A1, B1 = error_model(z[2, 3], u[2, 3], g[2, 3], gd[2, 3])
-    np.testing.assert_allclose(A[2, 3], A1)
-    np.testing.assert_allclose(B[2, 3], B1)
+    A1, B1 = error_model(z[2, 3], u[2, 3], float(g[2, 3]), float(gd[2, 3]))  # scalar path
+    np.testing.assert_allclose(A[2, 3], A1, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(B[2, 3], B1, rtol=1e-14, atol=1e-15)
+    F = nominal_model(z, u, g, gd)
+    assert F.shape == (4, 5, 3)
+    F1 = nominal_model(z[2, 3], u[2, 3], float(g[2, 3]), float(gd[2, 3]))  # scalar path
+    np.testing.assert_allclose(F[2, 3], F1, rtol=1e-14, atol=1e-15)
+    # and against Eq. 3 written out
+    zz, uu, gg, gg_d = z[1, 4], u[1, 4], float(g[1, 4]), float(gd[1, 4])
+    a = zz[2] - gg * uu[2] + uu[1]
+    eq3 = [gg_d * uu[0] * math.cos(a), gg_d * uu[0] * math.sin(a), gg_d * uu[2]]
+    np.testing.assert_allclose(nominal_model(zz, uu, gg, gg_d), eq3, rtol=1e-14, atol=1e-15)
 
 
 def test_gamma_b_ends_and_rate():
