@@ -38,6 +38,10 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
   x^{j+1} then minimises the (convex) cost under the linear rows alone, a relaxation of
   the problem, and is feasible for the problem itself, so it is its solution. That
   ends most steps after one QP (the limb constraints are inactive most of the time).
+  When the previous step ended so, the step starts with that relaxation itself (the
+  limb rows left out, no linearisation): its optimum, if it meets the nonlinear limb
+  constraints, is the solution by the same argument; if not, the SQP above starts
+  from x^0 as usual (one QP more).
   Otherwise the loop stops after ``sqp_max_iter`` QPs. P and q change once per step; between SQP
   iterations only l, u and the limb rows of A change. The convergence is linear with a
   small rate (the QP Hessian leaves out the curvature of the limb functions): the
@@ -413,6 +417,7 @@ class StrideMpc:
     def reset(self) -> None:
         """Forget the SQP warm start (the previous solution)."""
         self._x_warm = np.zeros(self._n)
+        self._relax_next = False  # start the next step with the relaxation (no limb rows)
         self._solver.warm_start(x=np.zeros(self._n), y=np.zeros(self._m))
 
     @property
@@ -541,7 +546,14 @@ class StrideMpc:
         g_x = None  # limb functions of the applied move of x
         x_ok = False  # every constrained move of x satisfies the nonlinear limb constraints
         safe_x = None  # latest iterate whose applied move does
-        if limb_on:
+        # The relaxation first (limb rows left out) when the last step ended with no limb
+        # row active: if its optimum meets the limb constraints it is the solution, and
+        # the linearisation is not needed (module docstring).
+        relaxed = limb_on and self._relax_next
+        if relaxed:
+            self._l[self._r_limb] = -_OSQP_INFTY
+            self._u[self._r_limb] = _OSQP_INFTY
+        elif limb_on:
             g = self._linearise(base, x)
             if g is None:
                 return self._fallback("fallback_nonfinite", u_ref, ups_prev, t0, 0, 0)
@@ -550,6 +562,7 @@ class StrideMpc:
             x_ok = bool(ok.all())
             safe_x = x if ok[0] else None
         work = None  # active set (lower, upper) of the last QP, when solved exactly
+        limb_free = False  # the last QP's exact active set holds no limb row
         qp_iters = 0
         converged = False
         it = 0
@@ -580,6 +593,22 @@ class StrideMpc:
             if not limb_on:  # a plain QP: one iteration is exact
                 x, converged = x_new, True
                 break
+            if relaxed:
+                relaxed = False
+                g_new = self._limb.values(self._moves(base, x_new))
+                if self._feasible(g_new).all():
+                    x, g_x, converged, limb_free = x_new, g_new[0], True, True
+                    break
+                # The relaxation's optimum violates a limb constraint: SQP from x^0.
+                work = None
+                g = self._linearise(base, x)
+                if g is None:
+                    return self._fallback("fallback_nonfinite", u_ref, ups_prev, t0, it, qp_iters)
+                g_x = g[0]
+                ok = self._feasible(g)
+                x_ok = bool(ok.all())
+                safe_x = x if ok[0] else None
+                continue
             # No limb row in the exact active set of the QP: x_new minimises the cost
             # under the other (linear) rows alone, so if it also meets the nonlinear
             # limb constraints it solves the whole problem (module docstring).
@@ -619,6 +648,7 @@ class StrideMpc:
             x = x.copy()
             x[:_NU] = u - base
             g_x = self._limb.values(u)
+        self._relax_next = bool(limb_on and converged and limb_free)
         if fallback:
             self.reset()
         else:

@@ -302,6 +302,34 @@ def test_lean_osqp_calls_give_the_wrappers_results():
         assert np.array_equal(ra.u, rb.u)
 
 
+class _NoRelaxation(StrideMpc):
+    """The controller without the relaxation-first QP (always linearise at x^0)."""
+
+    def step(self, *args, **kwargs):
+        self._relax_next = False
+        return super().step(*args, **kwargs)
+
+
+def test_relaxation_first_gives_the_sqp_solution():
+    """Steps that start from the relaxation (no limb rows) end where the SQP does."""
+    fast, full = StrideMpc(GEOM), _NoRelaxation(GEOM)
+    linearised = {"fast": 0, "full": 0}
+    for name, mpc in (("fast", fast), ("full", full)):
+        inner = mpc._linearise
+
+        def counted(*a, name=name, inner=inner):
+            linearised[name] += 1
+            return inner(*a)
+
+        mpc._linearise = counted
+    a, b = closed_loop(fast, 300), closed_loop(full, 300)
+    for ra, rb in zip(a, b, strict=True):
+        assert ra.status == rb.status == "solved"
+        assert np.max(np.abs(ra.u - rb.u)) <= 1e-9
+    assert sum(r.active.any() for r in a) > 0  # the limb constraints were exercised
+    assert linearised["fast"] < linearised["full"] - 30  # and the relaxation was used
+
+
 def test_closed_loop_strides_always_feasible_and_finite():
     mpc = StrideMpc(GEOM)
     results = closed_loop(mpc, 300)
