@@ -17,10 +17,12 @@ kinematic plant's RK4); ``setup`` is ``wall_s`` minus the loop. The timers cost
 about 0.1 us per call.
 
 ``mj_step_variants`` times ``mj_step`` from one mid-walk state (3 s into ``paper``)
-with the model's solver options as shipped and with some changed (no noslip pass,
-pyramidal friction cones): what a change of those options would save per step. The
-changed options alter the contact dynamics, so they are measurements for a decision,
-not settings to take over without re-checking the physics tests.
+with the model's solver options as shipped (pyramidal cones, cups at condim 3, noslip)
+and with some changed (no noslip pass, elliptic cones, the cups at condim 6 with
+elliptic cones as the model had before, the joints' dry friction off): what a change
+of those options would cost or save per step. The changed options alter the contact
+dynamics, so they are measurements for a decision, not settings to take over without
+re-checking the physics tests.
 
 Then one cProfile of ``paper_kinematic`` (50 s) and of a 10 s physics run (the profiler
 slows Python code about 2x, so only the ranking and the shares matter), the top
@@ -187,21 +189,43 @@ def mj_step_variants(phys, steps=200):
 
     run_loop(with_overrides(phys, run={"duration": 3.0}), plant_factory=factory)
     m, d0 = held["plant"].model, held["plant"].data
-    shipped = {"noslip_iterations": m.opt.noslip_iterations, "cone": int(m.opt.cone)}
+    cups = [m.geom(f"leg{j}_cup_collision").id for j in range(1, 7)]
+    shipped = {
+        "noslip_iterations": int(m.opt.noslip_iterations),
+        "cone": int(m.opt.cone),
+        "cup_condim": int(m.geom_condim[cups[0]]),
+        "disableflags": int(m.opt.disableflags),
+    }
+
+    def opt(**kw):
+        def apply(mm):
+            for k, v in kw.items():
+                setattr(mm.opt, k, v)
+
+        return apply
+
+    def cup_condim(n):
+        def apply(mm):
+            mm.geom_condim[cups] = n
+
+        return apply
+
     variants = {
-        "as_shipped": {},
-        "noslip_iterations_0": {"noslip_iterations": 0},
-        "pyramidal_cone": {"cone": int(mujoco.mjtCone.mjCONE_PYRAMIDAL)},
-        "noslip_0_and_pyramidal": {
-            "noslip_iterations": 0,
-            "cone": int(mujoco.mjtCone.mjCONE_PYRAMIDAL),
-        },
+        "as_shipped": lambda mm: None,
+        "noslip_iterations_0": opt(noslip_iterations=0),
+        "elliptic_cone": opt(cone=int(mujoco.mjtCone.mjCONE_ELLIPTIC)),
+        "cup_condim_6_elliptic": lambda mm: (
+            cup_condim(6)(mm),
+            opt(cone=int(mujoco.mjtCone.mjCONE_ELLIPTIC))(mm),
+        ),
+        "joint_frictionloss_off": opt(
+            disableflags=shipped["disableflags"] | int(mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS)
+        ),
     }
     out = {"shipped_options": shipped, "contacts_at_state": int(d0.ncon)}
-    d = mujoco.MjData(m)
-    for name, opts in variants.items():
-        for k, v in opts.items():
-            setattr(m.opt, k, v)
+    for name, change in variants.items():
+        change(m)
+        d = mujoco.MjData(m)
         best = float("inf")
         for _ in range(3):
             mujoco.mj_copyData(d, m, d0)
@@ -209,8 +233,10 @@ def mj_step_variants(phys, steps=200):
             mujoco.mj_step(m, d, nstep=steps)
             best = min(best, (time.perf_counter() - t0) / steps * 1e3)
         out[name] = {"ms_per_step": best, "solver_iterations_last": int(d.solver_niter[0])}
-        for k, v in shipped.items():
-            setattr(m.opt, k, v)
+        m.opt.noslip_iterations = shipped["noslip_iterations"]
+        m.opt.cone = shipped["cone"]
+        m.opt.disableflags = shipped["disableflags"]
+        m.geom_condim[cups] = shipped["cup_condim"]
     return out
 
 

@@ -55,17 +55,18 @@ def test_wall_climb_full_run():
     assert m["rms_position_error_m"] <= 0.05
 
 
-def test_cup_failure_on_the_wall_the_other_stance_cups_hold():
+@pytest.mark.parametrize("leg", [1, 2, 3, 4, 5, 6])
+def test_cup_failure_on_the_wall_the_other_stance_cups_hold(leg):
     """One cup loses its suction for a whole stance phase: its two partners hold.
 
-    Leg 1 (tripod A, on the horizontal axis of the wall). Losing leg 2 or leg 4 of
-    tripod B is not survived cleanly yet (the README's known limits give the numbers).
+    Every leg, the upper ones included (legs 2 and 3, at azimuth 60 and 120 degrees:
+    above the body's centre while it faces along the wall).
     """
     s = with_overrides(
         load_scenario("wall_climb"),
         run={"duration": 6.0, "settle_time": 0.0},
         initial={"pose": (0.0, 1.5, 0.0)},  # on the reference (Eq. 21 at t = 0)
-        disturbance={"cup_failure": {"t": 2.0, "leg": 1}},
+        disturbance={"cup_failure": {"t": 2.0, "leg": leg}},
     )
     r = run_loop(s)
     m = summarize(r)
