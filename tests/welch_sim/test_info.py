@@ -25,8 +25,10 @@ def run_json(capsys, *args):
     return json.loads(capsys.readouterr().out)
 
 
-def test_paper_reference_figures(capsys):
-    info = run_json(capsys)
+@pytest.mark.parametrize("args", [(), ("paper",)], ids=["default", "named"])
+def test_paper_reference_figures(capsys, args):
+    """The default scenario and ``info paper``: figures from Table 1 and Eq. 21 directly."""
+    info = run_json(capsys, *args)
     assert KEYS <= set(info)
     g = RobotGeometry.from_params()
     closed = g.l1 + math.sqrt(g.l2**2 + 2 * g.l2 * g.l3 * math.sin(g.joint_upper[2]))
@@ -69,11 +71,6 @@ def test_scenario_file_with_a_line_reference(tmp_path, capsys):
     assert info["n_periods"] == n_full + 1
     assert info["period_max_s"] == pytest.approx(L / 0.2, abs=1e-8)
     assert info["period_min_s"] == pytest.approx(10.0 - n_full * L / 0.2, abs=1e-8)
-
-
-def test_named_scenario(capsys):
-    info = run_json(capsys, "paper")
-    assert info["n_periods"] == run_json(capsys)["n_periods"]
 
 
 @pytest.mark.parametrize(
