@@ -172,6 +172,11 @@ class PhysicsPlant:
         self._ramp = (np.arange(1, self.nsub + 1) / self.nsub)[:, None, None]
         self._frame_key = None  # root coordinates of the cached base frame
         self._frame_cache = None
+        mj_warn = mujoco.mjtWarning
+        self._bad_state = np.array(
+            [mj_warn.mjWARN_BADQPOS, mj_warn.mjWARN_BADQVEL, mj_warn.mjWARN_BADQACC], dtype=int
+        )
+        self._diverged = False
         self._cmd_prev = None  # the gait's command at the end of the last tick ...
         self._q_prev = None  # ... its joint targets after the safety clamp ...
         self._cmd_t = 0.0  # ... and its time
@@ -224,6 +229,7 @@ class PhysicsPlant:
         n = int(round(settle / m.opt.timestep))
         if n:
             self.mj.mj_step(m, d, nstep=n)
+        self._diverged = bool(d.warning.number[self._bad_state].any())
         d.time = 0.0
         self.t_sim = 0.0
 
@@ -313,16 +319,18 @@ class PhysicsPlant:
         act_q, qadr, hooks = self._act_q_ix, self._qadr_ix, self.disturbance_hooks
         flat = self._qbuf_flat
         step = self.mj.mj_step
+        warn = d.warning.number
         for s in range(nsub):
             d.ctrl[act_q] = ramp[s]
             for hook in hooks:
                 hook(self, t + s * h)
             step(m, d)
             flat[s] = d.qpos[qadr]  # measured joints after every physics step
+            if warn[self._bad_state].any():  # diverged: MuJoCo reset the state
+                self._diverged = True
+                flat[s:] = flat[s - 1] if s else flat[s]
+                break
         qbuf = self._qbuf
-        if not np.isfinite(qbuf).all():  # diverged: the runner stops on diverged()
-            bad = int(np.argmax(~np.isfinite(qbuf).all(axis=(1, 2))))
-            qbuf[bad:] = qbuf[bad - 1] if bad else 0.0
         self._cmd_prev, self._q_prev, self._cmd_t = cmd, qc, t + self.ts
         # The limit and stretch checks of every physics step, evaluated once per tick.
         exc = limit_excess(qbuf, self.geom)
@@ -356,4 +364,11 @@ class PhysicsPlant:
         return gait.step(t, u)
 
     def diverged(self) -> bool:
-        return not bool(np.all(np.isfinite(self.data.qpos)))
+        """The simulation became unstable.
+
+        MuJoCo does not leave NaN in the state: on a non-finite or huge position,
+        velocity or acceleration it warns, resets the state to the model's default and
+        carries on, which would silently put the robot back at its home pose. Its
+        warning counters (``mjWARN_BADQPOS / BADQVEL / BADQACC``) tell it apart.
+        """
+        return self._diverged or not bool(np.all(np.isfinite(self.data.qpos)))

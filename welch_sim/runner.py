@@ -279,7 +279,7 @@ def run_loop(
             if plant.mode == "physics":
                 if plant.diverged():
                     diverged = fell = True
-                    events.append((t, "simulation diverged (non-finite state)"))
+                    events.append((t, "simulation diverged (non-finite or unstable state)"))
                     k += 1
                     break
                 if _has_fallen(plant, s):

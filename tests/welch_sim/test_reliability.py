@@ -112,17 +112,47 @@ def test_non_finite_simulator_pose_stops_the_run_cleanly(tmp_path):
     assert np.all(np.isfinite(r.pose))
 
 
+def test_unstable_physics_stops_the_run_instead_of_restarting_from_home():
+    """A velocity MuJoCo rejects (it then resets the state to the model's default and
+    carries on) is reported as a divergence, not walked on from the home pose."""
+    s = with_overrides(load_scenario("paper"), run={"duration": 3.0, "video": False})
+
+    def factory(sc, geom, params):
+        plant = default_plant_factory(sc, geom, params)
+
+        def kick(p, t):
+            if abs(t - 1.0) < 1e-9:
+                p.data.qvel[0] = 1e12  # what an exploding integrator produces
+
+        plant.disturbance_hooks.append(kick)
+        return plant
+
+    r = run_loop(s, plant_factory=factory)
+    assert r.diverged and r.fell
+    assert 95 <= r.n <= 105  # stopped in the tick of the kick, rows so far kept
+    assert any("diverged" in text for _, text in r.events)
+    assert np.all(np.isfinite(r.pose))
+
+
 # ---- Ctrl-C --------------------------------------------------------------------------
 def test_sigint_writes_partial_outputs_and_exits_130(tmp_path):
     out = tmp_path / "run"
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    # The paper's run with a 0.5 ms physics step (20 per tick): long enough (~20 s)
+    # that the interrupt below lands inside the control loop on any machine.
+    scenario = tmp_path / "slow_paper.toml"
+    scenario.write_text(
+        'name = "slow_paper"\n[run]\nmode = "physics"\nduration = 50.0\n'
+        '[reference]\ntype = "paper"\n[initial]\npose = [0.0, -1.0, 0.0]\n'
+        "[physics]\ntimestep = 0.0005\n"
+    )
     proc = subprocess.Popen(
         [
             sys.executable,
             "-m",
             "welch_sim.cli",
             "run",
-            "paper",
+            str(scenario),
             "--no-video",
             "--no-plots",
             "--quiet",
