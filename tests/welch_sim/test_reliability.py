@@ -163,6 +163,9 @@ def test_sigint_writes_partial_outputs_and_exits_130(tmp_path):
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        # A foreground run as a user starts it: Ctrl-C delivered (a test runner started
+        # in the background has SIGINT ignored, which its children would inherit).
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     # Interrupt once the run is under way: its temporary output directory exists.
     deadline = time.monotonic() + 120.0
