@@ -13,7 +13,7 @@ kernel of the period and ``StrideMpc.step``) and ``record`` come from the runner
 ``RunResult.timing``; inside its ``plant`` stage, ``gait_ik`` is ``TripodGait.step``
 (the gait and the closed-form IK), ``physics_step`` is ``mujoco.mj_step`` and
 ``plant_other`` the rest (the safety clamp, limit and stretch checks, contacts, the
-kinematic plant's RK4); ``setup`` is ``wall_s`` minus the loop. The timers cost
+kinematic plant's Eq. 3 step); ``setup`` is ``wall_s`` minus the loop. The timers cost
 about 0.1 us per call.
 
 ``mj_step_variants`` times ``mj_step`` from one mid-walk state (3 s into ``paper``)

@@ -201,7 +201,7 @@ class PhysicsPlant:
         self.disturbance_hooks = []  # callables (plant, t) run before every physics step
         self._attached = np.zeros(6, dtype=bool)  # cup in contact during this stance
         # Whether the gait gets the measured surface (body height and attitude over the
-        # support plane) at every physics step, so swing feet land on the real surface.
+        # support plane) at every tick, so swing feet land on the real surface.
         self.surface_feedback = bool(surface_feedback)
 
     # ---- frames ------------------------------------------------------------------

@@ -9,8 +9,9 @@ Decisions (see README):
 * The stride correction upsilon_{k-1} is reset to zero at the start of every stride
   period. The replanned reference stride of Eq. 20 already starts from the measured
   pose; carrying the previous period's correction over would count it twice.
-* The MPC runs every ``ts``; the physics plant calls the gait at every physics step
-  inside a control period with the same stride.
+* The MPC runs every ``ts``; the physics plant asks the gait once per control period
+  (for its end, with the same stride) and ramps the servo targets over the physics
+  steps inside it (:meth:`welch_sim.plant.PhysicsPlant.advance`).
 """
 
 from __future__ import annotations

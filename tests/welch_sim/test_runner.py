@@ -69,7 +69,8 @@ def test_replanned_reference_strides_track_better_than_common(kinematic_runs):
 
 
 def test_kinematic_plant_and_gait_plan_agree():
-    """The plant integrates Eq. 3 by RK4; the gait plans by exact straight lines."""
+    """The plant steps Eq. 3 on its own (one evaluation per tick); the gait plans by
+    straight lines along the applied strides: the two agree."""
     s = with_overrides(load_scenario("paper_kinematic"), run={"duration": 6.0})
     plants = {}
 
