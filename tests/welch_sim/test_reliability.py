@@ -112,9 +112,10 @@ def test_non_finite_simulator_pose_stops_the_run_cleanly(tmp_path):
     assert np.all(np.isfinite(r.pose))
 
 
-def test_unstable_physics_stops_the_run_instead_of_restarting_from_home():
+def test_unstable_physics_stops_the_run_instead_of_restarting_from_home(tmp_path, monkeypatch):
     """A velocity MuJoCo rejects (it then resets the state to the model's default and
     carries on) is reported as a divergence, not walked on from the home pose."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs its warning to MUJOCO_LOG.TXT here
     s = with_overrides(load_scenario("paper"), run={"duration": 3.0, "video": False})
 
     def factory(sc, geom, params):
