@@ -40,16 +40,20 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
   ends most steps after one QP (the limb constraints are inactive most of the time).
   When the previous step ended so, the step starts with that relaxation itself (the
   limb rows left out, no linearisation): its optimum, if it meets the nonlinear limb
-  constraints, is the solution by the same argument; if not, the SQP above starts
-  from x^0 as usual (one QP more).
+  constraints, is the solution by the same argument (only when the active-set
+  refinement made it exact); if not, the SQP above starts from x^0 as usual. The
+  relaxation counts as one of the ``sqp_max_iter`` QPs and is skipped when
+  ``sqp_max_iter`` is 1.
   Otherwise the loop stops after ``sqp_max_iter`` QPs. P and q change once per step; between SQP
   iterations only l, u and the limb rows of A change. The convergence is linear with a
   small rate (the QP Hessian leaves out the curvature of the limb functions): the
   second QP's step is typically ~1/30 of the first, so with a limb constraint active
   two QPs per step are the rule and the returned stride is within ~1e-6 of the SQP
   fixed point (the benchmark compares it with SLSQP).
-* The first QP of every step is solved by OSQP (``osqp_eps_abs = osqp_eps_rel = 1e-3``,
-  warm-started) and then refined exactly: starting from the active set OSQP reports,
+* The first QP of every step is solved by OSQP (``osqp_eps_abs = osqp_eps_rel = 1e-4``,
+  warm-started, at most 4000 ADMM iterations: a few QPs in the first seconds of the
+  paper runs, with strides at their bounds, need more than 1000) and then refined
+  exactly: starting from the active set OSQP reports,
   a few rounds of a primal-dual active-set method on the equality-constrained QP (one
   Schur-complement solve on P^-1 each) give a point that is used only if it is the
   exact QP optimum (every row within 1e-9, multipliers of the right sign). This is the
@@ -154,9 +158,9 @@ class MpcConfig:
     sqp_max_iter: int = 5  # [-] QPs per step at most
     sqp_tol: float = 1e-4  # [m | rad] stop when ||x^{j+1} - x^j||_inf <= sqp_tol
     refine_active_set: bool = True  # exact KKT solve on OSQP's active set
-    osqp_eps_abs: float = 1e-3  # [-] OSQP absolute tolerance (the KKT refinement is exact)
-    osqp_eps_rel: float = 1e-3  # [-] OSQP relative tolerance
-    osqp_max_iter: int = 1000  # [-] ADMM iterations per QP
+    osqp_eps_abs: float = 1e-4  # [-] OSQP absolute tolerance (the KKT refinement is exact)
+    osqp_eps_rel: float = 1e-4  # [-] OSQP relative tolerance
+    osqp_max_iter: int = 4000  # [-] ADMM iterations per QP
     osqp_check_termination: int = 5  # [-] ADMM iterations between termination checks
     osqp_scaling: int = 10  # [-] Ruiz equilibration iterations
     osqp_rho: float = 0.1  # [-] initial ADMM step size
@@ -549,7 +553,7 @@ class StrideMpc:
         # The relaxation first (limb rows left out) when the last step ended with no limb
         # row active: if its optimum meets the limb constraints it is the solution, and
         # the linearisation is not needed (module docstring).
-        relaxed = limb_on and self._relax_next
+        relaxed = limb_on and self._relax_next and c.sqp_max_iter >= 2
         if relaxed:
             self._l[self._r_limb] = -_OSQP_INFTY
             self._u[self._r_limb] = _OSQP_INFTY
@@ -595,10 +599,13 @@ class StrideMpc:
                 break
             if relaxed:
                 relaxed = False
-                g_new = self._limb.values(self._moves(base, x_new))
-                if self._feasible(g_new).all():
-                    x, g_x, converged, limb_free = x_new, g_new[0], True, True
-                    break
+                # Accepted only as the exact optimum of the relaxation (the refinement
+                # succeeded) that meets the nonlinear limb constraints.
+                if work is not None:
+                    g_new = self._limb.values(self._moves(base, x_new))
+                    if self._feasible(g_new).all():
+                        x, g_x, converged, limb_free = x_new, g_new[0], True, True
+                        break
                 # The relaxation's optimum violates a limb constraint: SQP from x^0.
                 work = None
                 g = self._linearise(base, x)

@@ -330,6 +330,53 @@ def test_relaxation_first_gives_the_sqp_solution():
     assert linearised["fast"] < linearised["full"] - 30  # and the relaxation was used
 
 
+def _relaxed_optimum(mpc, args, ups_prev):
+    """The QP of Eq. 14 with the upsilon and Delta upsilon rows only, solved tightly by a
+    separate OSQP set-up (the limb rows left out)."""
+    import scipy.sparse as sp
+
+    c = mpc.config
+    P, q, _ = mpc.qp_cost(*args)
+    n = 3 * c.n_c
+    A = np.vstack([np.kron(np.tril(np.ones((c.n_c, c.n_c))), np.eye(3)), np.eye(n)])
+    lo = np.r_[
+        np.tile(c.upsilon_min, c.n_c) - np.tile(ups_prev, c.n_c), np.tile(c.delta_min, c.n_c)
+    ]
+    hi = np.r_[
+        np.tile(c.upsilon_max, c.n_c) - np.tile(ups_prev, c.n_c), np.tile(c.delta_max, c.n_c)
+    ]
+    solver = osqp.OSQP()
+    solver.setup(P=sp.csc_matrix(np.triu(P)), q=q, A=sp.csc_matrix(A), l=lo, u=hi,
+                 eps_abs=1e-12, eps_rel=1e-12, max_iter=200000, verbose=False)  # fmt: skip
+    return solver.solve(raise_error=False).x
+
+
+def test_steps_with_no_active_limb_row_return_the_relaxed_optimum():
+    """Where the relaxation's optimum meets the limb constraints it is the answer, to
+    within the active-set refinement's accuracy (not OSQP's 1e-4)."""
+    mpc = StrideMpc(GEOM)
+    u_ref, z, ups = np.array([0.3, 0.2, 0.3]), np.array([0.1, 0.5, -0.8]), np.zeros(3)
+    compared = 0
+    for k in range(60):
+        gamma, gamma_dot = (k % 100) / 100, 1.0
+        z_ref = np.array([u_ref[0] * gamma, 0.0, 0.0])
+        xi = z - z_ref
+        xi[2] = wrap_angle(xi[2])
+        args = (xi, z_ref, u_ref, gamma, gamma_dot, ups)
+        res = mpc.step(*args)
+        x = _relaxed_optimum(mpc, args, ups)
+        u_star = u_ref + ups + x[:3]
+        moves = u_ref + ups + np.cumsum(x.reshape(-1, 3), axis=0)
+        g = limb_values(moves)
+        inside = (g <= mpc.limb_bounds.upper - 1e-6) & (g >= mpc.limb_bounds.lower + 1e-6)
+        if res.status == "solved" and inside.all():
+            assert np.max(np.abs(res.u - u_star)) <= 1e-7, k
+            compared += 1
+        ups = res.upsilon
+        z = z + mpc.config.ts * nominal_model(z, res.u, gamma, gamma_dot)
+    assert compared > 20
+
+
 def test_closed_loop_strides_always_feasible_and_finite():
     mpc = StrideMpc(GEOM)
     results = closed_loop(mpc, 300)
