@@ -341,6 +341,32 @@ class TripodGait:
             self._plan_pose = self._predict(self._u_last, gamma)
             self._plan_gamma = float(gamma)
 
+    def commit(self, t, u) -> None:
+        """Make ``u`` the stride in force from ``t`` on, without computing targets.
+
+        What :meth:`step` does first for the planned body: the plan moves to ``t`` with
+        the stride in force so far (tripods switching at T/2 and T on the way), then
+        ``u`` takes over. A caller that asks for a later instant next (the physics plant
+        asks for the end of the tick) calls this at the tick start, so that the plan
+        moves over the tick with the tick's stride.
+        """
+        if self._footholds is None:
+            raise GaitError("controllers/gait.py: commit called before start_period")
+        u = np.asarray(u, dtype=float).reshape(3)
+        tau = float(t) - self._t0
+        g, _ = gamma_b(tau, self._period)
+        if self._fresh:
+            self._u_last = u
+            self._fresh = False
+        self._switch_tripods(tau)
+        self._advance_plan(float(g))
+        self._u_last = u
+
+    @property
+    def period_start(self) -> float:
+        """Start time t0 of the current stride period [s]."""
+        return self._t0
+
     def planned_body_pose(self, t, u) -> np.ndarray:
         """Planned body pose at time ``t``: Eq. 3 integrated exactly along the strides of
         the calls so far, continued with stride ``u`` from the last call; for a stride

@@ -179,7 +179,8 @@ class PhysicsPlant:
         self._diverged = False
         self._cmd_prev = None  # the gait's command at the end of the last tick ...
         self._q_prev = None  # ... its joint targets after the safety clamp ...
-        self._cmd_t = 0.0  # ... and its time
+        self._cmd_t = 0.0  # ... its time ...
+        self._cmd_period = None  # ... and the start of the stride period it belongs to
         m = self.model
         self.qadr = np.asarray(welch_model.joint_qpos_adr(m)).reshape(6, 4)
         self.act_q = np.asarray(welch_model.position_actuator_ids(m)).reshape(6, 4)
@@ -292,22 +293,33 @@ class PhysicsPlant:
     def advance(self, t, u, gait, gamma_fn=None) -> TickRecord:
         """One control period: ``nsub`` physics steps with the joint targets on a ramp.
 
-        The gait is asked once per tick, for the targets at the end of the tick
-        ``t + ts`` (with the surface measured now); the position servos get the straight
-        line from the targets at ``t`` (the previous tick's end) to those, one point per
-        physics step, ending on ``gait(t + ts)`` (a first-order hold: the same targets
-        as asking the gait at every step, up to ``O(ts^2)`` of their curvature, at a
-        fifth of the cost). The cup commands are the gait's at ``t``, held over the
-        tick, so the suction switches on the tick grid. The measured joints of every
-        physics step are checked against their ranges.
+        ``u`` becomes the gait's stride at ``t`` (:meth:`TripodGait.commit`, so the
+        planned body moves over the tick with the tick's stride), and the gait is asked
+        once, for the targets at the end of the tick ``t + ts`` (with the surface
+        measured now); the position servos get the straight line from the targets at
+        ``t`` (the previous tick's end; asked afresh at the start of a stride period) to
+        those, one point per physics step, ending on ``gait(t + ts)``: a first-order
+        hold. While the gait's targets are smooth this is asking the gait at the end of
+        every physics step up to ``O(ts^2)`` of their curvature, at a fifth of the cost;
+        where they jump (a touch-down between two ticks, a new surface measurement) the
+        ramp spreads the jump over the tick. The cup commands and the phases are the
+        gait's at ``t``, held over the tick, so the suction switches on the tick grid.
+        The measured joints of every physics step are checked against their ranges.
         """
         m, d = self.model, self.data
         h = m.opt.timestep
         nsub = self.nsub
         prev, q0 = self._cmd_prev, self._q_prev
-        if prev is None or abs(self._cmd_t - t) > 1e-9:  # first tick, or a jump in time
+        fresh = (
+            prev is None  # first tick
+            or abs(self._cmd_t - t) > 1e-9  # a jump in time
+            or gait.period_start != self._cmd_period  # a new stride period started at t
+        )
+        if fresh:  # the gait at t itself (which also makes u the stride from t on)
             prev = self._command(gait, t, u)
             q0 = clamp_to_limits(prev.q, self.geom)[0]
+        else:  # the targets at t are the last tick's; u is the stride from t on
+            gait.commit(t, u)
         cmd = self._command(gait, t + self.ts, u)
         qc, nclamp = clamp_to_limits(cmd.q, self.geom)
         clamps = int(nclamp)
@@ -332,6 +344,7 @@ class PhysicsPlant:
                 break
         qbuf = self._qbuf
         self._cmd_prev, self._q_prev, self._cmd_t = cmd, qc, t + self.ts
+        self._cmd_period = gait.period_start
         # The limit and stretch checks of every physics step, evaluated once per tick.
         exc = limit_excess(qbuf, self.geom)
         viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))

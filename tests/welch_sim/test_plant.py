@@ -84,3 +84,29 @@ def test_physics_plant_ramps_to_the_gaits_targets_of_every_physics_step():
             worst = max(worst, err)
         assert np.array_equal(sent[-1], tick.q_command)
     assert 1e-6 < worst < 2e-3  # the swing legs move between the ticks
+
+
+def test_physics_plant_moves_the_plan_with_the_stride_of_the_tick():
+    """Over tick k the gait's planned body moves with u_k (Eq. 3, restated here), as the
+    MPC's model assumes, also when the stride changes at every tick and across a new
+    stride period; the first tick of a period reports that period's phases."""
+    plant = PhysicsPlant(GEOM, TS, "floor")
+    plant.reset(np.zeros(3), settle=0.2)
+    gait = TripodGait(GEOM)
+    rng = np.random.default_rng(7)
+    t = 0.0
+    for period in (0.6, 0.7):
+        start = plant.pose() if t else np.zeros(3)
+        gait.start_period(t, period, start)
+        t0 = t
+        for k in range(int(round(period / TS))):
+            u = np.array([0.15, 0.2, 0.05]) + rng.normal(scale=[0.02, 0.05, 0.02])
+            b = gait.planned_body_pose(t, u)  # the plan at t (the last call was at t)
+            g, gd = (t - t0) / period, 1.0 / period
+            a = b[2] - g * u[2] + u[1]
+            want = b + TS * gd * np.array([u[0] * math.cos(a), u[0] * math.sin(a), u[2]])
+            tick = plant.advance(t, u, gait)
+            t += TS
+            assert np.max(np.abs(gait.planned_body_pose(t, u) - want)) < 1e-12
+            if k == 0:  # tripod A (legs 1, 3, 5) lifts off at the period start
+                assert tick.phase[[0, 2, 4]].tolist() == [1, 1, 1], tick.phase
