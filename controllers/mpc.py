@@ -239,11 +239,8 @@ class _LeanOSQP(osqp.OSQP):
         if ext is not None and all(hasattr(ext, name) for name in needed):
             self._lean = ext
 
-    def _ext(self):
-        return self._lean
-
     def update(self, **kwargs):
-        ext = self._ext()
+        ext = self._lean
         if ext is None or set(kwargs) - {"q", "l", "u", "Px", "Ax"}:
             return super().update(**kwargs)
         q, lo, hi = kwargs.get("q"), kwargs.get("l"), kwargs.get("u")
@@ -259,7 +256,7 @@ class _LeanOSQP(osqp.OSQP):
         return None
 
     def solve(self, raise_error=False):
-        ext = self._ext()
+        ext = self._lean
         if ext is None or raise_error:
             return super().solve(raise_error=raise_error)
         ext.solve()
@@ -558,13 +555,11 @@ class StrideMpc:
             self._l[self._r_limb] = -_OSQP_INFTY
             self._u[self._r_limb] = _OSQP_INFTY
         elif limb_on:
-            g = self._linearise(base, x)
-            if g is None:
+            state = self._linearised(base, x)
+            if state is None:
                 return self._fallback("fallback_nonfinite", u_ref, ups_prev, t0, 0, 0)
-            g_x = g[0]
-            ok = self._feasible(g)
-            x_ok = bool(ok.all())
-            safe_x = x if ok[0] else None
+            g_x, x_ok, applied_ok = state
+            safe_x = x if applied_ok else None
         work = None  # active set (lower, upper) of the last QP, when solved exactly
         limb_free = False  # the last QP's exact active set holds no limb row
         qp_iters = 0
@@ -597,28 +592,10 @@ class StrideMpc:
             if not limb_on:  # a plain QP: one iteration is exact
                 x, converged = x_new, True
                 break
-            if relaxed:
-                relaxed = False
-                # Accepted only as the exact optimum of the relaxation (the refinement
-                # succeeded) that meets the nonlinear limb constraints.
-                if work is not None:
-                    g_new = self._limb.values(self._moves(base, x_new))
-                    if self._feasible(g_new).all():
-                        x, g_x, converged, limb_free = x_new, g_new[0], True, True
-                        break
-                # The relaxation's optimum violates a limb constraint: SQP from x^0.
-                work = None
-                g = self._linearise(base, x)
-                if g is None:
-                    return self._fallback("fallback_nonfinite", u_ref, ups_prev, t0, it, qp_iters)
-                g_x = g[0]
-                ok = self._feasible(g)
-                x_ok = bool(ok.all())
-                safe_x = x if ok[0] else None
-                continue
             # No limb row in the exact active set of the QP: x_new minimises the cost
             # under the other (linear) rows alone, so if it also meets the nonlinear
-            # limb constraints it solves the whole problem (module docstring).
+            # limb constraints it solves the whole problem (module docstring). The
+            # relaxation's limb rows are unbounded, so this is its acceptance test too.
             limb_free = work is not None and not (
                 work[0][self._r_limb].any() or work[1][self._r_limb].any()
             )
@@ -629,14 +606,16 @@ class StrideMpc:
                 if self._feasible(g_new).all():
                     x, g_x, converged = x_new, g_new[0], True
                     break
-            x = x_new
-            g = self._linearise(base, x)
-            if g is None:
+            if relaxed:  # the relaxation's optimum is not the solution: SQP from x^0
+                relaxed = False
+                work = None
+            else:
+                x = x_new
+            state = self._linearised(base, x)
+            if state is None:
                 return self._fallback("fallback_nonfinite", u_ref, ups_prev, t0, it, qp_iters)
-            g_x = g[0]
-            ok = self._feasible(g)
-            x_ok = bool(ok.all())
-            if ok[0]:
+            g_x, x_ok, applied_ok = state
+            if applied_ok:
                 safe_x = x
             if it >= c.sqp_max_iter:
                 break
@@ -694,6 +673,19 @@ class StrideMpc:
     def _moves(self, base, x):
         """The constrained moves ``u_n = u_r + upsilon_{k-1} + sum_{i<=n} Delta upsilon_i``."""
         return base + x.reshape(self.config.n_c, _NU).cumsum(axis=0)[: self._n_moves]
+
+    def _linearised(self, base, x):
+        """:meth:`_linearise` at ``x`` and the nonlinear check of its moves.
+
+        Returns:
+            ``(g of the applied move, all moves feasible, applied move feasible)``, or
+            ``None`` if the limb functions are not finite.
+        """
+        g = self._linearise(base, x)
+        if g is None:
+            return None
+        ok = self._feasible(g)
+        return g[0], bool(ok.all()), bool(ok[0])
 
     def _linearise(self, base, x):
         """Limb functions at the moves of ``x``; writes their linearisation into A, l, u.
