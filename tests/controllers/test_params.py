@@ -103,15 +103,24 @@ def test_unreadable_file_is_reported(tmp_path):
         load_params(bad)
 
 
-@pytest.mark.parametrize("value", [2, 5, 0, 3.0])
-def test_contact_condim_outside_mujocos_choices_is_rejected(raw, value):
+@pytest.mark.parametrize(
+    ("section", "key", "value", "rule"),
+    [
+        ("contact", "condim", 2, "must be one of 1, 3, 4, 6, got 2"),
+        ("contact", "condim", 5, "must be one of 1, 3, 4, 6, got 5"),
+        ("contact", "condim", 0, "must be > 0, got 0"),
+        ("contact", "condim", 3.0, "must be an integer, got 3.0"),
+        ("sim", "cone", "conical", "must be one of 'pyramidal', 'elliptic', got 'conical'"),
+        ("sim", "cone", 1, "must be one of 'pyramidal', 'elliptic', got 1"),
+        ("sim", "cone", "", "must be one of 'pyramidal', 'elliptic', got ''"),
+    ],
+)
+def test_values_outside_mujocos_choices_are_rejected(raw, section, key, value, rule):
     bad = copy.deepcopy(raw)
-    bad["contact"]["condim"] = value
+    bad[section][key] = value
     with pytest.raises(ParameterError) as exc:
         params_from_dict(bad, source="p.toml")
-    msg = str(exc.value)
-    assert msg.startswith("p.toml: key 'contact.condim'") and "\n" not in msg
-    assert "1, 3, 4, 6" in msg or "integer" in msg or "> 0" in msg
+    assert str(exc.value) == f"p.toml: key '{section}.{key}' {rule}"
 
 
 def test_contact_condim_reaches_the_cup_geoms(raw):
@@ -126,17 +135,6 @@ def test_contact_condim_reaches_the_cup_geoms(raw):
         cups = [m.geom(f"leg{j}_cup_collision").id for j in range(1, 7)]
         assert set(m.geom_condim[cups].tolist()) == {condim}
         assert m.geom_condim[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")] == 3
-
-
-@pytest.mark.parametrize("value", ["conical", 1, ""])
-def test_friction_cone_outside_mujocos_choices_is_rejected(raw, value):
-    bad = copy.deepcopy(raw)
-    bad["sim"]["cone"] = value
-    with pytest.raises(ParameterError) as exc:
-        params_from_dict(bad, source="p.toml")
-    msg = str(exc.value)
-    assert msg.startswith("p.toml: key 'sim.cone' must be one of 'pyramidal', 'elliptic'")
-    assert "\n" not in msg
 
 
 def test_friction_cone_reaches_the_model(raw):

@@ -320,13 +320,7 @@ def _floor_scene(params: WelchParams) -> Element:
     _scene_common(root, (0.0, 0.0, 0.15), 1.0, 90.0, -25.0, ROBOT_FILE)
     world = root.add("worldbody")
     world.add("light", ("pos", "0 0 3"), ("dir", "0 0 -1"), ("directional", True))
-    world.add(
-        "geom",
-        ("name", "floor"),
-        ("type", "plane"),
-        ("size", "0 0 0.05"),
-        ("material", "groundplane"),
-    )
+    _floor(world)
     world.add(
         "site",
         ("name", "support"),
@@ -337,6 +331,17 @@ def _floor_scene(params: WelchParams) -> Element:
     )
     root.children.append(_home_key(params, (0.0, 0.0, h), (1.0, 0.0, 0.0, 0.0)))
     return root
+
+
+def _floor(world: Element) -> None:
+    """The ground plane of both scenes."""
+    world.add(
+        "geom",
+        ("name", "floor"),
+        ("type", "plane"),
+        ("size", "0 0 0.05"),
+        ("material", "groundplane"),
+    )
 
 
 def wall_home_base_pos(params: WelchParams) -> tuple[float, float, float]:
@@ -360,13 +365,7 @@ def _wall_scene(params: WelchParams) -> Element:
     _track_camera(world, (0.0, -com_height(params), WALL_ORIGIN_HEIGHT), TRACK_CAMERA_WALL)
     _placed_robot(world, base, WALL_QUAT)
     world.add("light", ("pos", "0 -4 6"), ("dir", "0 0.6 -0.8"), ("directional", True))
-    world.add(
-        "geom",
-        ("name", "floor"),
-        ("type", "plane"),
-        ("size", "0 0 0.05"),
-        ("material", "groundplane"),
-    )
+    _floor(world)
     x0, x1 = WALL_X_RANGE
     world.add(
         "geom",
