@@ -22,6 +22,7 @@ of the period (tripod A = legs 1, 3, 5; :data:`controllers.geometry.TRIPOD_A`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -150,14 +151,9 @@ class PeriodState:
         )
 
 
-_LEG_CONSTANTS: dict = {}  # id(geom) -> (geom, constants) for PeriodLimbKernel
-
-
+@functools.lru_cache(maxsize=16)
 def _leg_constants(geom: RobotGeometry) -> dict:
-    """Per-geometry constants of :class:`PeriodLimbKernel` (computed once per geometry)."""
-    hit = _LEG_CONSTANTS.get(id(geom))
-    if hit is not None and hit[0] is geom:
-        return hit[1]
+    """Per-geometry constants of :class:`PeriodLimbKernel` (read-only, computed once)."""
     a = np.zeros(6, dtype=bool)
     a[list(TRIPOD_A_IDX)] = True
     p0 = geom.nominal_foot_in_body[:, :2]
@@ -171,9 +167,8 @@ def _leg_constants(geom: RobotGeometry) -> dict:
         "ea_p0": ea * (p0[:, 0] + 1j * p0[:, 1]),
         "ea_hip": ea * (hip[:, 0] + 1j * hip[:, 1]),
     }
-    if len(_LEG_CONSTANTS) > 16:
-        _LEG_CONSTANTS.clear()
-    _LEG_CONSTANTS[id(geom)] = (geom, k)
+    for v in k.values():
+        v.flags.writeable = False
     return k
 
 
