@@ -354,11 +354,17 @@ class TripodGait:
             raise GaitError("controllers/gait.py: commit called before start_period")
         u = np.asarray(u, dtype=float).reshape(3)
         tau = float(t) - self._t0
-        g, _ = gamma_b(tau, self._period)
-        if self._fresh:
+        self._take_stride(tau, u, switch=True)
+
+    def _take_stride(self, tau, u, switch: bool) -> None:
+        """Move the plan to ``tau`` with the stride in force so far (switching tripods
+        on the way when ``switch``), then make ``u`` the stride in force."""
+        if self._fresh:  # the period's first stride counts from its start
             self._u_last = u
             self._fresh = False
-        self._switch_tripods(tau)
+        if switch:
+            self._switch_tripods(tau)
+        g, _ = gamma_b(tau, self._period)
         self._advance_plan(float(g))
         self._u_last = u
 
@@ -432,15 +438,8 @@ class TripodGait:
         T = self._period
         tau = float(t) - self._t0
         half = 0.5 * T
-        g, _ = gamma_b(tau, T)
-        if self._fresh:
-            self._u_last = u
-            self._fresh = False
         explicit = body_pose is not None
-        if not explicit or cfg.swing_frame == "world":
-            self._switch_tripods(tau)
-        self._advance_plan(float(g))
-        self._u_last = u
+        self._take_stride(tau, u, switch=not explicit or cfg.swing_frame == "world")
         body_plan = self._plan_pose.copy()
         body = np.asarray(body_pose, dtype=float).reshape(3).copy() if explicit else body_plan
         self._planned_ik = not explicit
