@@ -173,8 +173,8 @@ class PhysicsPlant:
         self._frame_key = None  # root coordinates of the cached base frame
         self._frame_cache = None
         mj_warn = mujoco.mjtWarning
-        self._bad_state = np.array(
-            [mj_warn.mjWARN_BADQPOS, mj_warn.mjWARN_BADQVEL, mj_warn.mjWARN_BADQACC], dtype=int
+        self._bad_state = _as_slice(
+            np.array([mj_warn.mjWARN_BADQPOS, mj_warn.mjWARN_BADQVEL, mj_warn.mjWARN_BADQACC])
         )
         self._diverged = False
         self._cmd_prev = None  # the gait's command at the end of the last tick ...
@@ -358,7 +358,7 @@ class PhysicsPlant:
         lost = on & self._attached & ~contacts
         self._attached = np.where(on, self._attached | contacts, False) & ~lost
         return TickRecord(
-            q_measured=d.qpos[self.qadr].copy(),
+            q_measured=qbuf[-1].copy(),
             q_command=qc,
             q_request=cmd.q,
             suction=suction,
