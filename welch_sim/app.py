@@ -28,8 +28,10 @@ def add_run_parser(sub) -> None:
         help="run a scenario headless and write CSV, summary, plots and video",
         description="Run a scenario (a TOML file or the name of a shipped one) and write "
         "timeseries.csv, periods.csv, summary.json, PNG plots and (physics mode) video.mp4 "
-        "into --out. Flags override the file. Exit codes: 0 success, 2 bad input, 3 the "
-        "robot fell, detached from the wall or violated a joint limit, 130 interrupted.",
+        "into --out. Flags override the file. Exit codes: 0 success, 2 bad input (also a "
+        "policy that cannot be loaded or fails on its first call), 3 the robot fell, "
+        "detached from the wall or violated a joint limit, or the policy failed later, "
+        "130 interrupted.",
     )
     p.add_argument("scenario", help="scenario TOML file or shipped scenario name (see 'list')")
     p.add_argument("--out", type=Path, help="output directory (default runs/<scenario>/)")
@@ -55,6 +57,18 @@ def add_run_parser(sub) -> None:
     )
     p.add_argument("--scene", choices=["floor", "wall"], help="physics scene")
     p.add_argument("--seed", type=int, help="random seed (noise, disturbances)")
+    p.add_argument(
+        "--policy",
+        metavar="MODULE:FACTORY",
+        help="run a user's controller instead of the paper's MPC: FACTORY() in MODULE (a "
+        "file MODULE.py beside the scenario, a path to a .py file, or a module on sys.path)",
+    )
+    p.add_argument(
+        "--level",
+        choices=["stride", "joint"],
+        help="what --policy returns: a stride (S_l, Psi, S_z) for the testbed's gait "
+        "(default) or the joint targets and suction (an Action)",
+    )
     g = p.add_mutually_exclusive_group()
     g.add_argument(
         "--video",
@@ -104,6 +118,10 @@ def apply_flags(s: Scenario, args) -> Scenario:
         ctrl["limb_constraints"] = False
     if args.reference_stride:
         ctrl["reference_stride"] = args.reference_stride
+    if getattr(args, "policy", None):
+        ctrl["policy"] = args.policy
+    if getattr(args, "level", None):
+        ctrl["level"] = args.level
     if args.initial_pose is not None:
         if not all(math.isfinite(v) for v in args.initial_pose):
             raise WelchSimError(
@@ -251,6 +269,8 @@ def unsafe_reasons(summary: dict) -> list[str]:
         )
     if summary.get("mode") == "physics" and summary.get("cup_detachments", 0) > 0:
         why.append(f"{summary['cup_detachments']} cup detachments during stance")
+    if summary.get("policy_error"):
+        why.append(f"the policy failed: {summary['policy_error']}")
     return why
 
 

@@ -84,8 +84,8 @@ def compute_info(scenario: str | None = None) -> dict:
         p = prepare(load_scenario(scenario if scenario is not None else "paper"))
     except WelchError:
         return out
-    periods = np.diff(p["tick_times"])
-    out["run_reference_stride_m"] = p["stride_len"]
+    periods = np.diff(p.task.period_times)
+    out["run_reference_stride_m"] = p.task.stride_length
     out["run_n_periods"] = int(len(periods))
     out["run_period_min_s"] = float(periods.min())
     out["run_period_max_s"] = float(periods.max())

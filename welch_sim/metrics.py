@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from controllers.stride import wrap_angle
-from welch_sim.plant import limit_excess
+from welch_sim.monitor import limit_excess
 
 
 def position_error(result) -> np.ndarray:
@@ -59,7 +59,8 @@ def summarize(result) -> dict:
         "mode": s.run.mode,
         "scene": s.run.scene,
         "reference_stride": s.controller.reference_stride,
-        "limb_constraints": s.controller.limb_constraints,
+        "limb_constraints": s.controller.mpc.limb_constraints,
+        "controller": result.controller,
         "duration_s": duration,
         "settle_time_s": settle,
         "rms_window_start_s": window_start,
@@ -78,8 +79,8 @@ def summarize(result) -> dict:
         "command_clamps": int(result.clamps.sum()),
         "cup_detachments": int(result.detached.sum()),
         "ik_unreachable": int(result.unreachable.sum()),
-        "mpc_ms_median": float(np.median(ms)) if len(ms) else None,
-        "mpc_ms_p99": float(np.percentile(ms, 99)) if len(ms) else None,
+        "mpc_ms_median": float(np.median(ms)) if len(ms) and np.all(np.isfinite(ms)) else None,
+        "mpc_ms_p99": float(np.percentile(ms, 99)) if len(ms) and np.all(np.isfinite(ms)) else None,
         "mpc_fallbacks": int(result.mpc_fallback.sum()),
         "n_periods": int(len(result.segmentation.periods)),
         "reference_stride_m": result.stride_length,
@@ -88,6 +89,7 @@ def summarize(result) -> dict:
         "fell": bool(result.fell),
         "diverged": bool(result.diverged),
         "interrupted": bool(result.interrupted),
+        "policy_error": result.policy_error,
         "events": [{"t": float(tt), "what": w} for tt, w in result.events],
         "disturbances": _disturbance_report(result, e),
         "timing_s": {k: float(v) for k, v in result.timing.items()},

@@ -1,12 +1,19 @@
 """Plants the closed loop drives: the paper's kinematic model and the MuJoCo robot.
 
-Both expose the same small interface so the controller runs unchanged on either:
+Both expose the same small interface, so any controller runs unchanged on either:
 
-* ``reset(pose)`` puts the robot at a plane pose (x, y, theta) in the home posture;
-* ``pose()`` is the measured body pose in the support-plane coordinates;
-* ``advance(t, u, gait) -> TickRecord`` runs one control period ``ts`` with stride u
-  (the gait turns it into joint targets and cup commands) and returns what happened
-  at every physics step inside it (limit checks on measured joints, clamps, ...).
+* ``reset(pose, settle)`` puts the robot at a plane pose (x, y, theta) in the home
+  posture;
+* ``sense() -> Measurement`` is what the robot measures now (true values: sensing noise
+  is added by the runner);
+* ``apply(t, action) -> PlantTick`` runs one control period ``ts`` with an
+  :class:`controllers.interface.Action` and returns the measured joints of every
+  physics step inside it, the targets sent and the clamps (the checks of
+  :class:`welch_sim.monitor.Monitor` are computed from it).
+
+The physics plant's safety layer clamps every joint target into its range before it
+reaches a servo (and counts the clamps); the kinematic model's joints *are* the targets,
+unclamped, so a controller that leaves the ranges shows as violations.
 
 Support-plane coordinates: on the floor the world's x, y and the yaw about +z; on the
 wall those of the scene's ``support`` site, whose y axis points up the wall, so the
@@ -21,75 +28,86 @@ import math
 import numpy as np
 
 from controllers.geometry import RobotGeometry
-from controllers.ik import clamp_to_limits, joint_range_excess
+from controllers.ik import clamp_to_limits
+from controllers.interface import Action, ControllerError
 from controllers.stride import nominal_model, wrap_angle
 
 
-@dataclasses.dataclass
-class TickRecord:
+@dataclasses.dataclass(frozen=True, eq=False)
+class Measurement:
+    """What the robot measures at one instant (true values)."""
+
+    pose: np.ndarray  # (3,) [m, m, rad] plane pose on the support, theta unwrapped
+    height: float  # [m] body origin above the support
+    normal: np.ndarray  # (3,) support normal in body coordinates
+    joints: np.ndarray  # (24,) [rad]
+    joint_velocities: np.ndarray  # (24,) [rad/s]
+    cups: np.ndarray  # (6,) 1.0 where the cup touches, else 0.0
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PlantTick:
     """What one control period did to the robot."""
 
-    q_measured: np.ndarray  # (6, 4) [rad] joints at the end of the tick (kinematic: the IK)
-    q_command: np.ndarray  # (6, 4) [rad] joint targets sent (after the safety clamp)
-    q_request: np.ndarray  # (6, 4) [rad] joint targets the gait asked for (before the clamp)
-    suction: np.ndarray  # (6,) cup commands in [0, 1]
-    phase: np.ndarray  # (6,) gait phase per leg
-    violations: int  # joint-steps outside their range by more than the tolerance
-    max_excess: float  # [rad] largest excess over a limit in this tick (0 if none)
-    clamps: int  # joint targets the safety layer clamped in this tick
-    max_stretch: float  # [m] largest horizontal foot-to-hip distance in this tick
-    unreachable: int  # leg targets beyond reach (IK flags) in this tick
-    detached: int  # stance cups (suction on) not touching the surface at the tick end
+    q_steps: np.ndarray  # (n_steps, 6, 4) [rad] measured joints after every physics step
+    q_command: np.ndarray  # (6, 4) [rad] joint targets sent at the tick end (after the clamp)
+    q_request: np.ndarray  # (6, 4) [rad] joint targets the controller asked for
+    suction: np.ndarray  # (6,) cup commands held over the tick
+    clamps: int  # joint targets the safety layer clamped (kinematic: would clamp)
+    contacts: np.ndarray | None  # (6,) bool cups touching at the tick end (None: no contacts)
 
-
-LIMIT_TOLERANCE = 1e-3  # [rad] a measured joint counts as violating beyond this
-
-
-def limit_excess(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
-    """Per-joint excess over the joint range [rad] (0 inside), any leading shape."""
-    return np.abs(joint_range_excess(q, geom))
-
-
-def horizontal_stretch(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
-    """Horizontal stretch L_s of every leg from joint angles [m].
-
-    The distance from the joint-1 axis to the ankle (joint 4) in the leg plane: the
-    foot-to-hip stretch of Eq. 9 with the cup perpendicular to the surface (foot under
-    the ankle), and independent of how the cup-pitch joint happens to sit.
-    """
-    q = np.asarray(q, dtype=float)
-    p2 = q[..., 1]
-    p3 = p2 + q[..., 2]
-    return np.abs(geom.l1 + geom.l2 * np.cos(p2) + geom.l3 * np.sin(p3))
+    @property
+    def q_measured(self) -> np.ndarray:
+        """(6, 4) [rad] joints at the end of the tick."""
+        return self.q_steps[-1]
 
 
 class KinematicPlant:
     """The paper's MATLAB-level simulation: the body follows Eq. 3 exactly.
 
-    The joint angles are the gait's IK, not clamped, so a limb constraint that is not
-    met shows as a joint outside its range. The gait plans its body with the same
-    Eq. 3 along the applied strides; the plant integrates Eq. 3 on its own (exactly) and
-    records how far the two ever part (``plan_deviation``, expected ~1e-12 m).
+    The joint angles are the action's targets, not clamped, so a limb constraint that
+    is not met shows as a joint outside its range. The body moves with the action's
+    stride (``Action.stride``), which is why this plant needs a stride-level
+    controller. It measures the nominal surface (height L3 + L4, flat), joint rates as
+    the difference of the last two ticks' joints over ts, and the cups as in contact
+    where they are commanded on.
     """
 
     mode = "kinematic"
+    targets_at = "start"  # the joints are the targets from the tick start
 
     def __init__(self, geom: RobotGeometry, ts: float):
         self.geom = geom
         self.ts = ts
         self.z = np.zeros(3)
-        self.plan_deviation = 0.0  # [m | rad] largest |gait plan - integrated pose|
+        self._q = np.zeros(24)
+        self._qd = np.zeros(24)
+        self._cups = np.ones(6)
+        self._normal = np.array([0.0, 0.0, 1.0])
 
     def reset(self, pose, settle: float = 0.0) -> None:
         """Start at ``pose``; ``settle`` is accepted for the plants' common interface (the
         kinematic body has nothing to settle)."""
         del settle
         self.z = np.asarray(pose, dtype=float).copy()
+        self._q = np.zeros(24)
+        self._qd = np.zeros(24)
+        self._cups = np.ones(6)
 
     def pose(self) -> np.ndarray:
         return self.z.copy()
 
-    def advance(self, t, u, gait, gamma_fn) -> TickRecord:
+    def sense(self) -> Measurement:
+        return Measurement(
+            pose=self.z.copy(),
+            height=self.geom.height,
+            normal=self._normal,
+            joints=self._q,
+            joint_velocities=self._qd,
+            cups=self._cups,
+        )
+
+    def apply(self, t: float, action: Action) -> PlantTick:
         """Integrate Eq. 3 over one control period, exactly.
 
         With u constant over the tick and Gamma_B linear in time (its rate constant
@@ -99,28 +117,27 @@ class KinematicPlant:
         pose moves on a straight line at that velocity: one evaluation of Eq. 3 gives
         the exact step (checked against a numerical ODE solution in the tests).
         """
-        cmd = gait.step(t, u)
-        dev = float(np.max(np.abs(cmd.body_pose - self.z)))
-        self.plan_deviation = max(self.plan_deviation, dev)
-        q = cmd.q
-        exc = limit_excess(q, self.geom)
-        viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))
-        g, gd = gamma_fn(t)
-        z = self.z + self.ts * nominal_model(self.z, u, g, gd)
-        self.z = z
+        del t
+        if action.stride is None:
+            raise ControllerError(
+                "the kinematic plant moves the body by Eq. 3 and needs the action's stride "
+                "(a stride-level controller); run joint-level controllers in physics mode"
+            )
+        q = action.q
+        u, g, gd = action.stride
+        self.z = self.z + self.ts * nominal_model(self.z, u, g, gd)
+        flat = q.reshape(24)
+        self._qd = (flat - self._q) / self.ts
+        self._q = flat.copy()
+        self._cups = (action.suction > 0.5).astype(float)
         _, clamps = clamp_to_limits(q, self.geom)
-        return TickRecord(
-            q_measured=q,
+        return PlantTick(
+            q_steps=q[None],
             q_command=q,
             q_request=q,
-            suction=cmd.suction,
-            phase=cmd.phase,
-            violations=viol,
-            max_excess=float(exc.max()),
+            suction=action.suction,
             clamps=int(clamps),
-            max_stretch=float(horizontal_stretch(q, self.geom).max()),
-            unreachable=int(np.count_nonzero(~cmd.ik.reachable)),
-            detached=0,
+            contacts=None,
         )
 
 
@@ -145,6 +162,7 @@ class PhysicsPlant:
     """The multibody WelCH in MuJoCo, driven through its position and adhesion actuators."""
 
     mode = "physics"
+    targets_at = "end"  # the servos reach the targets at the tick end (a ramp)
 
     def __init__(
         self,
@@ -153,7 +171,6 @@ class PhysicsPlant:
         scene: str,
         timestep: float = 0.002,
         params=None,
-        surface_feedback: bool = True,
     ):
         import mujoco
 
@@ -177,10 +194,7 @@ class PhysicsPlant:
             np.array([mj_warn.mjWARN_BADQPOS, mj_warn.mjWARN_BADQVEL, mj_warn.mjWARN_BADQACC])
         )
         self._diverged = False
-        self._cmd_prev = None  # the gait's command at the end of the last tick ...
-        self._q_prev = None  # ... its joint targets after the safety clamp ...
-        self._cmd_t = 0.0  # ... its time ...
-        self._cmd_period = None  # ... and the start of the stride period it belongs to
+        self._q_prev = np.zeros((6, 4))  # the joint targets sent last (after the clamp)
         m = self.model
         self.qadr = np.asarray(welch_model.joint_qpos_adr(m)).reshape(6, 4)
         self.act_q = np.asarray(welch_model.position_actuator_ids(m)).reshape(6, 4)
@@ -195,15 +209,12 @@ class PhysicsPlant:
         # Contiguous address ranges as slices (the hot loop then copies, not gathers).
         self._act_q_ix = _as_slice(self.act_q)
         self._qadr_ix = _as_slice(self.qadr)
+        self._dofadr_ix = _as_slice(np.asarray(welch_model.joint_dof_adr(m)))
         self.support_pos, self.support_rot = welch_model.support_frame(m)
         self._base_qpos = welch_model.base_qpos_from_plane_pose
         self._theta_prev = 0.0
         self.t_sim = 0.0
         self.disturbance_hooks = []  # callables (plant, t) run before every physics step
-        self._attached = np.zeros(6, dtype=bool)  # cup in contact during this stance
-        # Whether the gait gets the measured surface (body height and attitude over the
-        # support plane) at every tick, so swing feet land on the real surface.
-        self.surface_feedback = bool(surface_feedback)
 
     # ---- frames ------------------------------------------------------------------
     def plane_point_to_world(self, xy, height=0.0):
@@ -224,7 +235,7 @@ class PhysicsPlant:
         d.qvel[:] = 0.0
         d.ctrl[self.act_q.ravel()] = 0.0
         d.ctrl[self.act_s] = 1.0
-        self._cmd_prev = None
+        self._q_prev = np.zeros((6, 4))
         self._theta_prev = float(pose[2])
         self.mj.mj_forward(m, d)
         n = int(round(settle / m.opt.timestep))
@@ -290,44 +301,41 @@ class PhysicsPlant:
             touching[self._geom_cup[con.geom2[:n]]] = True
         return touching[:6]
 
-    def advance(self, t, u, gait, gamma_fn=None) -> TickRecord:
+    def sense(self) -> Measurement:
+        """Pose, surface, joints and cup contacts now (one frame computation)."""
+        normal, height = self.surface_in_body()
+        d = self.data
+        return Measurement(
+            pose=self.pose(),
+            height=height,
+            normal=normal,
+            joints=d.qpos[self._qadr_ix].copy(),
+            joint_velocities=d.qvel[self._dofadr_ix].copy(),
+            cups=self.cup_contacts().astype(float),
+        )
+
+    def apply(self, t: float, action: Action) -> PlantTick:
         """One control period: ``nsub`` physics steps with the joint targets on a ramp.
 
-        ``u`` becomes the gait's stride at ``t`` (:meth:`TripodGait.commit`, so the
-        planned body moves over the tick with the tick's stride), and the gait is asked
-        once, for the targets at the end of the tick ``t + ts`` (with the surface
-        measured now); the position servos get the straight line from the targets at
-        ``t`` (the previous tick's end; asked afresh at the start of a stride period) to
-        those, one point per physics step, ending on ``gait(t + ts)``: a first-order
-        hold. While the gait's targets are smooth this is asking the gait at the end of
-        every physics step up to ``O(ts^2)`` of their curvature, at a fifth of the cost;
-        where they jump (a touch-down between two ticks, a new surface measurement) the
-        ramp spreads the jump over the tick. The cup commands and the phases are the
-        gait's at ``t``, held over the tick, so the suction switches on the tick grid.
-        The measured joints of every physics step are checked against their ranges.
+        The safety layer clamps the action's targets into the joint ranges. The
+        position servos then get the straight line from the targets at ``t`` (the last
+        tick's, or the action's ``q_from`` when given: a restart of the hold) to the
+        action's targets, one point per physics step, ending exactly on them: a
+        first-order hold. The cup commands hold over the tick. The measured joints of
+        every physics step are kept for the monitor.
         """
         m, d = self.model, self.data
         h = m.opt.timestep
         nsub = self.nsub
-        prev, q0 = self._cmd_prev, self._q_prev
-        fresh = (
-            prev is None  # first tick
-            or abs(self._cmd_t - t) > 1e-9  # a jump in time
-            or gait.period_start != self._cmd_period  # a new stride period started at t
-        )
-        if fresh:  # the gait at t itself (which also makes u the stride from t on)
-            prev = self._command(gait, t, u)
-            q0 = clamp_to_limits(prev.q, self.geom)[0]
-        else:  # the targets at t are the last tick's; u is the stride from t on
-            gait.commit(t, u)
-        cmd = self._command(gait, t + self.ts, u)
-        qc, nclamp = clamp_to_limits(cmd.q, self.geom)
-        clamps = int(nclamp)
-        unreachable = int(np.count_nonzero(~cmd.ik.reachable))
-        suction = prev.suction
+        qc, nclamp = clamp_to_limits(action.q, self.geom)
+        if action.q_from is not None:
+            q0 = clamp_to_limits(action.q_from, self.geom)[0]
+        else:
+            q0 = self._q_prev
+        suction = action.suction
         d.ctrl[self.act_s] = suction
         ramp = (q0 + self._ramp * (qc - q0)).reshape(nsub, -1)  # (nsub, 24)
-        ramp[-1] = qc.ravel()  # exactly the gait's targets at the tick end
+        ramp[-1] = qc.ravel()  # exactly the targets at the tick end
         act_q, qadr, hooks = self._act_q_ix, self._qadr_ix, self.disturbance_hooks
         flat = self._qbuf_flat
         step = self.mj.mj_step
@@ -342,39 +350,16 @@ class PhysicsPlant:
                 self._diverged = True
                 flat[s:] = flat[s - 1] if s else flat[s]
                 break
-        qbuf = self._qbuf
-        self._cmd_prev, self._q_prev, self._cmd_t = cmd, qc, t + self.ts
-        self._cmd_period = gait.period_start
-        # The limit and stretch checks of every physics step, evaluated once per tick.
-        exc = limit_excess(qbuf, self.geom)
-        viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))
-        max_exc = float(exc.max())
-        max_stretch = float(horizontal_stretch(qbuf, self.geom).max())
+        self._q_prev = qc
         self.t_sim = t + nsub * h
-        # A detachment: a stance cup (suction on) that touched the surface during this
-        # stance phase and has lost contact (counted once per event).
-        on = (suction > 0.5) & (prev.phase == 0)
-        contacts = self.cup_contacts()
-        lost = on & self._attached & ~contacts
-        self._attached = np.where(on, self._attached | contacts, False) & ~lost
-        return TickRecord(
-            q_measured=qbuf[-1].copy(),
+        return PlantTick(
+            q_steps=self._qbuf,
             q_command=qc,
-            q_request=cmd.q,
+            q_request=action.q,
             suction=suction,
-            phase=prev.phase,
-            violations=viol,
-            max_excess=max_exc,
-            clamps=clamps,
-            max_stretch=max_stretch,
-            unreachable=unreachable,
-            detached=int(np.count_nonzero(lost)),
+            clamps=int(nclamp),
+            contacts=self.cup_contacts(),
         )
-
-    def _command(self, gait, t, u):
-        if self.surface_feedback:
-            return gait.step(t, u, surface_in_body=self.surface_in_body())
-        return gait.step(t, u)
 
     def diverged(self) -> bool:
         """The simulation became unstable.

@@ -1,17 +1,17 @@
 """The closed loop of Fig. 5 and the scenario runner that records its outputs.
 
-reference -> segmentation (Eq. 17-18) -> reference stride (Eq. 19 common or Eq. 20
-replanned) -> MPC (Eq. 13-15) -> u = u_r + upsilon* -> tripod gait -> IK -> joint
-targets + cup commands -> plant -> measured pose -> back.
+One tick, owned by :class:`controllers.interface.Controller`:
 
-Decisions (see README):
+    plant.sense() -> (+ sensing noise, + the task's reference and key point) observation
+    -> controller.act(observation) -> action -> plant.apply(t, action) (safety clamp,
+    physics steps) -> monitor.check (limits, stretch, detachments at every physics step)
+    -> record
 
-* The stride correction upsilon_{k-1} is reset to zero at the start of every stride
-  period. The replanned reference stride of Eq. 20 already starts from the measured
-  pose; carrying the previous period's correction over would count it twice.
-* The MPC runs every ``ts``; the physics plant asks the gait once per control period
-  (for its end, with the same stride) and ramps the servo targets over the physics
-  steps inside it (:meth:`welch_sim.plant.PhysicsPlant.advance`).
+The paper's controller (task periods, replanned strides, MPC, tripod gait, IK, suction
+schedule) is :func:`controllers.paper.paper_controller`; a scenario's ``[controller]
+policy`` replaces it by a user's (:mod:`welch_sim.plugins`). :class:`Session` is the
+loop's state, shared by :func:`run_loop` and the Gymnasium environments
+(:mod:`welch_sim.envs`), so both step the same simulation.
 """
 
 from __future__ import annotations
@@ -19,37 +19,89 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import traceback
 
 import numpy as np
 
-from controllers.exceptions import WelchError
 from controllers.feasible import FeasibleRegion
-from controllers.gait import GaitConfig, TripodGait
 from controllers.geometry import RobotGeometry
-from controllers.limb import LimbBounds, PeriodLimbKernel
-from controllers.mpc import MpcConfig, StrideMpc
+from controllers.interface import (
+    Action,
+    Controller,
+    ControllerError,
+    Observation,
+    Task,
+    checked_action,
+)
+from controllers.limb import LimbBounds
+from controllers.mpc import StrideMpc
+from controllers.paper import paper_controller
 from controllers.params import load_params
 from controllers.planning import Segmentation, segment
 from controllers.references import reference_from_config
-from controllers.stride import gamma_b, wrap_angle
 from welch_sim.disturbances import PoseNoise, install_physical, parse_disturbances
 from welch_sim.exceptions import ScenarioError
+from welch_sim.monitor import Monitor
+from welch_sim.plugins import PolicyError, make_plugin
 from welch_sim.scenario import Scenario
+
+# The fall thresholds (physics): the run stops as fallen when the body's origin is below
+# FALL_HEIGHT_FRACTION of its nominal height, more than FALL_HEIGHT_RISE above it, or
+# tilted by more than FALL_TILT from the support's normal.
+FALL_HEIGHT_FRACTION = 0.5  # [-] of the nominal height L3 + L4
+FALL_HEIGHT_RISE = 0.15  # [m]
+FALL_TILT = 0.6  # [rad]
+
+
+@dataclasses.dataclass(frozen=True)
+class RecordField:
+    """One recorded quantity: a row per control tick."""
+
+    name: str
+    shape: tuple  # per-row shape
+    dtype: type
+    diagnostic: str | None = None  # key of Action.diagnostics that fills it (else the loop)
+    default: object = 0  # value when a controller's diagnostics lack it
+
+
+#: Everything a run records per tick, in one list (the RunResult fields of the same names).
+RECORD_FIELDS = (
+    RecordField("t", (), float),  # [s]
+    RecordField("pose", (3,), float),  # measured (true) plane pose
+    RecordField("pose_ref", (3,), float),  # reference pose
+    RecordField("u", (3,), float, "u", math.nan),  # applied stride [m, rad, rad]
+    RecordField("u_ref", (3,), float, "u_ref", math.nan),  # reference stride of the period
+    RecordField("period", (), int),  # stride period of the task
+    RecordField("mpc_iters", (), int, "mpc_iters", 0),  # QPs of the MPC step
+    RecordField("mpc_status", (), object, "mpc_status", ""),  # "solved" | "fallback_..."
+    RecordField("mpc_ms", (), float, "mpc_ms", math.nan),  # [ms] wall time of the MPC step
+    RecordField("mpc_fallback", (), bool, "mpc_fallback", False),
+    RecordField("q", (6, 4), float),  # [rad] measured joints at the tick end
+    RecordField("q_cmd", (6, 4), float),  # [rad] joint targets sent (after the clamp)
+    RecordField("suction", (6,), float),  # cup commands
+    RecordField("violations", (), int),  # joint-steps over the limits inside the tick
+    RecordField("max_excess", (), float),  # [rad]
+    RecordField("clamps", (), int),  # targets the safety layer clamped
+    RecordField("stretch", (), float),  # [m] largest horizontal stretch
+    RecordField("detached", (), int),  # cup detachments
+    RecordField("unreachable", (), int, "ik_unreachable", 0),  # IK targets beyond reach
+)
+_DIAGNOSTIC_FIELDS = tuple(f for f in RECORD_FIELDS if f.diagnostic is not None)
 
 
 @dataclasses.dataclass
 class RunResult:
-    """Everything a run produced, as arrays (one row per control step)."""
+    """Everything a run produced, as arrays (one row per control step, RECORD_FIELDS)."""
 
     scenario: Scenario
     t: np.ndarray  # (n,) [s]
     pose: np.ndarray  # (n, 3) measured
     pose_ref: np.ndarray  # (n, 3)
-    u: np.ndarray  # (n, 3) applied stride
+    u: np.ndarray  # (n, 3) applied stride (NaN where a joint-level controller gave none)
     u_ref: np.ndarray  # (n, 3) reference stride of the current period
     period: np.ndarray  # (n,) int
     mpc_iters: np.ndarray  # (n,) int
-    mpc_status: list  # (n,) str
+    mpc_status: np.ndarray  # (n,) str
     mpc_ms: np.ndarray  # (n,)
     mpc_fallback: np.ndarray  # (n,) bool
     q: np.ndarray  # (n, 6, 4) measured joints
@@ -61,10 +113,10 @@ class RunResult:
     stretch: np.ndarray  # (n,) [m]
     detached: np.ndarray  # (n,)
     unreachable: np.ndarray  # (n,) leg targets beyond reach (IK flags) inside each tick
-    segmentation: object
+    segmentation: Segmentation
     geom: RobotGeometry  # the geometry (and joint ranges) of this run
     period_times: np.ndarray  # (n_periods + 1,) [s] period boundaries on the tick grid
-    region: object
+    region: FeasibleRegion
     stride_length: float
     wall_time_s: float
     fell: bool
@@ -74,6 +126,18 @@ class RunResult:
     events: list  # (t, text) disturbances and notes
     disturbances: object  # welch_sim.disturbances.Disturbances
     timing: dict  # seconds per stage
+    controller: str = "paper MPC"  # what controlled the run
+    policy_error: str | None = None  # a plug-in's failure that stopped the run
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Prepared:
+    """Everything a run needs before the robot moves (:func:`prepare`)."""
+
+    geom: RobotGeometry
+    params: object  # controllers.params.WelchParams
+    task: Task
+    region: FeasibleRegion
 
 
 def make_geometry(s: Scenario) -> tuple[RobotGeometry, object]:
@@ -81,53 +145,44 @@ def make_geometry(s: Scenario) -> tuple[RobotGeometry, object]:
     return RobotGeometry.from_params(params), params
 
 
-def make_controller(s: Scenario, geom: RobotGeometry) -> StrideMpc:
-    c = s.controller
-    cfg = MpcConfig(
-        ts=c.ts,
-        n_p=c.n_p,
-        n_c=c.n_c,
-        q_weight=tuple(c.q_weight),
-        r_weight=tuple(c.r_weight),
-        limb_constraints=c.limb_constraints,
-        stretch_margin=c.stretch_margin,
-        yaw_margin=c.yaw_margin,
-    )
-    return StrideMpc(geom, cfg)
+def make_mpc(s: Scenario, geom: RobotGeometry) -> StrideMpc:
+    """The scenario's MPC (for tests that inject faults into its solver)."""
+    return StrideMpc(geom, s.controller.mpc)
 
 
-def make_gait(s: Scenario, geom: RobotGeometry) -> TripodGait:
-    kw = {}
-    if s.gait.lift_height is not None:
-        kw["lift_height"] = s.gait.lift_height
-    for key in ("suction_lead", "suction_engage", "press_depth", "surface_legs"):
-        value = getattr(s.gait, key)
-        if value is not None:
-            kw[key] = value
-    try:
-        cfg = GaitConfig(**kw)
-    except WelchError as exc:
-        raise ScenarioError(f"{s.source}: [gait]: {exc}") from None
-    return TripodGait(geom, cfg)
+def make_controller(s: Scenario, geom: RobotGeometry, mpc: StrideMpc | None = None) -> Controller:
+    """The scenario's controller: a plug-in (``[controller] policy``) or the paper's."""
+    if s.plugin is not None:
+        if mpc is not None:
+            raise ScenarioError(f"{s.source}: controller.policy: a plug-in takes no MPC")
+        p = s.plugin
+        return make_plugin(p.policy, p.level, p.options, s.base_dir, geom, s.controller.gait)
+    return paper_controller(geom, s.controller, mpc=mpc)
+
+
+def controller_name(s: Scenario) -> str:
+    if s.plugin is not None:
+        return f"{s.plugin.level} policy {s.plugin.policy}"
+    return "paper MPC"
 
 
 def reference_stride_length(s: Scenario, geom: RobotGeometry):
     """Eq. 16 mean stride of the feasible region (the MPC's margins included)."""
     c = s.controller
     bounds = LimbBounds.from_geometry(
-        geom, stretch_max=geom.s_hor_max - c.stretch_margin, yaw_margin=c.yaw_margin
+        geom, stretch_max=geom.s_hor_max - c.mpc.stretch_margin, yaw_margin=c.mpc.yaw_margin
     )
     region = FeasibleRegion.compute(geom, bounds)
     length = c.reference_stride_m if c.reference_stride_m is not None else region.mean_stride
     return region, float(length)
 
 
-def prepare(s: Scenario) -> dict:
+def prepare(s: Scenario) -> Prepared:
     """Everything a run needs before the robot moves; raises on bad input.
 
-    Builds the geometry, the reference, the segmentation on the tick grid and the gait,
-    and checks them against the run, so that bad input is reported before any output
-    is written (:func:`welch_sim.app.run_scenario` calls it first).
+    Builds the geometry, the reference and its segmentation on the tick grid (the
+    :class:`Task`), and checks them against the run, so that bad input is reported
+    before any output is written (:func:`welch_sim.app.run_scenario` calls it first).
     """
     ts = s.controller.ts
     geom, params = make_geometry(s)
@@ -142,14 +197,13 @@ def prepare(s: Scenario) -> dict:
             f"{reference.t_end - t0:.3f} s, got {duration}"
         )
     region, stride_len = reference_stride_length(s, geom)
-    gait = make_gait(s, geom)
-    gait_min = 2.0 * gait.config.suction_engage + ts  # both tripods swing, cups overlap
+    engage = s.controller.gait.suction_engage
+    gait_min = 2.0 * engage + ts  # both tripods swing, cups overlap
     seg = merge_short_last_period(
         segment(reference, stride_len, dt=ts), max(MIN_PERIOD_S, gait_min)
     )
-    # Stride periods start and end on control ticks: the MPC and the plant act at ticks,
-    # so a period boundary between two ticks is moved to the nearest one (<= ts / 2).
-    n_periods = len(seg.periods)
+    # Stride periods start and end on control ticks: the controller and the plant act at
+    # ticks, so a period boundary between two ticks is moved to the nearest one (<= ts/2).
     tick_times = t0 + np.round((np.asarray(seg.times, dtype=float) - t0) / ts) * ts
     tick_times = np.maximum.accumulate(tick_times)
     for j in range(1, len(tick_times)):  # every period at least one tick long
@@ -165,19 +219,236 @@ def prepare(s: Scenario) -> dict:
         raise ScenarioError(
             f"{s.source}: run.duration: must be >= controller.ts = {ts} s, got {duration}"
         )
-    return {
-        "geom": geom,
-        "params": params,
-        "reference": reference,
-        "duration": duration,
-        "t0": t0,
-        "region": region,
-        "stride_len": stride_len,
-        "gait": gait,
-        "seg": seg,
-        "n_periods": n_periods,
-        "tick_times": tick_times,
-    }
+    targets_at = "start" if s.run.mode == "kinematic" else "end"
+    task = Task(
+        reference=reference,
+        segmentation=seg,
+        period_times=tick_times,
+        stride_length=stride_len,
+        ts=ts,
+        t0=t0,
+        duration=duration,
+        targets_at=targets_at,
+    )
+    if s.plugin is not None and s.plugin.level == "joint" and s.run.mode == "kinematic":
+        raise ScenarioError(
+            f"{s.source}: controller.level: a joint-level policy needs run.mode = "
+            '"physics" (the kinematic model moves the body by the stride of Eq. 3)'
+        )
+    return Prepared(geom=geom, params=params, task=task, region=region)
+
+
+class Session:
+    """One run's loop state: plant, controller, monitor, recorder, noise and the task.
+
+    :func:`run_loop` drives it with the scenario's controller; the Gymnasium
+    environments drive the same object with their user's actions, so an environment
+    and ``welch-sim run`` step the same simulation.
+
+    Args:
+        s: the scenario.
+        prepared: :func:`prepare`'s result when the caller already has it.
+        plant_factory: ``(scenario, geom, params) -> plant`` (default by ``run.mode``).
+        controller: the controller (default :func:`make_controller`).
+    """
+
+    def __init__(self, s: Scenario, prepared=None, plant_factory=None, controller=None):
+        self.s = s
+        p = prepared if prepared is not None else prepare(s)
+        self.prepared = p
+        self.geom = p.geom
+        factory = plant_factory if plant_factory is not None else default_plant_factory
+        self.plant = factory(s, p.geom, p.params)
+        task = p.task
+        if task.targets_at != self.plant.targets_at:
+            task = dataclasses.replace(task, targets_at=self.plant.targets_at)
+        self.task = task
+        if controller is None:
+            controller = make_controller(s, p.geom)
+            self.controller_name = controller_name(s)
+        else:
+            self.controller_name = getattr(controller, "name", type(controller).__name__)
+        self.controller = controller
+        self.monitor = Monitor(p.geom)
+        self.dist = parse_disturbances(s.disturbance, s.source)
+        self.events: list = []
+        self.noise = None
+        if self.dist.pose_noise is not None:
+            self.noise = PoseNoise(*self.dist.pose_noise, seed=s.run.seed)
+        n = task.n_ticks
+        self.n = n
+        self.rec = {
+            f.name: (
+                np.full(n, "", dtype=object)
+                if f.dtype is object
+                else np.zeros((n, *f.shape), dtype=f.dtype)
+            )
+            for f in RECORD_FIELDS
+        }
+        # The reference at every control tick, sampled once (the references are vectorised).
+        ref = task.reference
+        self.ref_poses = np.asarray(ref.sample(task.t0 + np.arange(n) * task.ts)[0], dtype=float)
+        self._key_points = np.asarray(task.segmentation.poses, dtype=float)
+        self.k = 0
+        self._period = -1
+        self._pose_true = None
+        self.fell = self.diverged = self.interrupted = False
+        self.policy_error: str | None = None
+        self.timing = {"sense": 0.0, "controller": 0.0, "plant": 0.0, "record": 0.0}
+        self.wall_time_s = 0.0
+
+    @property
+    def physics(self) -> bool:
+        return self.plant.mode == "physics"
+
+    @property
+    def t(self) -> float:
+        """[s] time of the next tick."""
+        return self.task.t0 + self.k * self.task.ts
+
+    def start(self) -> Observation | None:
+        """Reset the robot to the scenario's start (and install its disturbances); the
+        first observation (None if the simulation is already unusable)."""
+        s = self.s
+        self.plant.reset(np.asarray(s.initial.pose, dtype=float), settle=s.physics.settle)
+        self.monitor.reset()
+        if self.physics:
+            install_physical(self.plant, self.dist, self.events)
+        return self.observe()
+
+    def observe(self) -> Observation | None:
+        """What the controller sees at the next tick: the plant's measurement with the
+        sensing noise, the reference pose and the key point of the task's period."""
+        w0 = time.perf_counter()
+        t = self.t
+        m = self.plant.sense()
+        pose = m.pose
+        if not (math.isfinite(pose[0]) and math.isfinite(pose[1]) and math.isfinite(pose[2])):
+            self.diverged = self.fell = True
+            self.events.append((t, "simulation diverged (non-finite pose)"))
+            return None
+        self._pose_true = pose
+        z = self.noise(pose) if self.noise is not None else pose
+        task = self.task
+        i = task.period_at(t, self._period)
+        self._period = i
+        g, _ = task.gamma(t, i)
+        obs = Observation(
+            t=t,
+            pose=z,
+            reference=self.ref_poses[self.k],
+            key_point=self._key_points[i + 1],
+            period=i,
+            gamma=g,
+            height=m.height,
+            normal=m.normal,
+            joints=m.joints,
+            joint_velocities=m.joint_velocities,
+            cups=m.cups,
+        )
+        self.timing["sense"] += time.perf_counter() - w0
+        return obs
+
+    def reset_controller(self, obs: Observation) -> None:
+        """``controller.reset``; a failure is bad input (:class:`PolicyError`)."""
+        try:
+            self.controller.reset(obs, self.task)
+        except Exception as exc:  # noqa: BLE001 - a controller's failure, reported
+            raise PolicyError(f"{self.controller_name}: reset() failed: {_one_line(exc)}") from None
+
+    def act(self, obs: Observation) -> Action | None:
+        """The controller's action, checked (finite, right shapes).
+
+        A failure on the first tick is bad input (:class:`PolicyError`); later it stops
+        the run: ``policy_error`` is set and None returned.
+        """
+        w0 = time.perf_counter()
+        try:
+            action = checked_action(self.controller.act(obs), self.controller_name)
+        except Exception as exc:  # noqa: BLE001 - a controller's failure, reported
+            if isinstance(exc, ControllerError):
+                text = str(exc)
+            else:
+                text = f"{self.controller_name}: act() raised {_one_line(exc)}"
+                if self.k == 0:
+                    text += f" ({_where(exc)})"
+            if self.k == 0:
+                raise PolicyError(text) from None
+            return self.stop_on_policy_error(text)
+        self.timing["controller"] += time.perf_counter() - w0
+        return action
+
+    def stop_on_policy_error(self, text: str) -> None:
+        self.policy_error = text
+        self.events.append((self.t, f"policy error: {text}"))
+        return None
+
+    def apply(self, obs: Observation, action: Action) -> bool:
+        """Run one tick with ``action``, check and record it; whether the run goes on."""
+        w0 = time.perf_counter()
+        t, k = self.t, self.k
+        try:
+            tick = self.plant.apply(t, action)
+        except ControllerError as exc:  # an action this plant cannot apply
+            if k == 0:
+                raise PolicyError(f"{self.controller_name}: {exc}") from None
+            self.stop_on_policy_error(f"{self.controller_name}: {exc}")
+            return False
+        checks = self.monitor.check(tick.q_steps, tick.suction, tick.contacts)
+        w1 = time.perf_counter()
+        rec = self.rec
+        rec["t"][k] = t
+        rec["pose"][k] = self._pose_true
+        rec["pose_ref"][k] = obs.reference
+        rec["period"][k] = obs.period
+        diag = action.diagnostics
+        for f in _DIAGNOSTIC_FIELDS:
+            rec[f.name][k] = diag.get(f.diagnostic, f.default)
+        rec["q"][k] = tick.q_measured
+        rec["q_cmd"][k] = tick.q_command
+        rec["suction"][k] = tick.suction
+        rec["violations"][k] = checks.violations
+        rec["max_excess"][k] = checks.max_excess
+        rec["clamps"][k] = tick.clamps
+        rec["stretch"][k] = checks.max_stretch
+        rec["detached"][k] = checks.detached
+        self.k = k + 1
+        self.timing["plant"] += w1 - w0
+        self.timing["record"] += time.perf_counter() - w1
+        if self.physics:
+            if self.plant.diverged():
+                self.diverged = self.fell = True
+                self.events.append((t, "simulation diverged (non-finite or unstable state)"))
+                return False
+            if has_fallen(self.plant):
+                self.fell = True
+                self.events.append((t, "robot fell (body height or tilt out of bounds)"))
+                return False
+        return self.k < self.n
+
+    def result(self) -> RunResult:
+        k, p, task = self.k, self.prepared, self.task
+        rows = {name: val[:k] for name, val in self.rec.items()}
+        rows["mpc_status"] = list(rows["mpc_status"])
+        return RunResult(
+            scenario=self.s,
+            segmentation=task.segmentation,
+            geom=p.geom,
+            period_times=task.period_times,
+            region=p.region,
+            stride_length=task.stride_length,
+            wall_time_s=self.wall_time_s,
+            fell=self.fell,
+            diverged=self.diverged,
+            interrupted=self.interrupted,
+            n=k,
+            events=self.events,
+            timing=self.timing,
+            disturbances=self.dist,
+            controller=self.controller_name,
+            policy_error=self.policy_error,
+            **rows,
+        )
 
 
 def run_loop(
@@ -187,134 +458,61 @@ def run_loop(
     controller=None,
     on_start=None,
     on_tick=None,
-    prepared: dict | None = None,
+    prepared: Prepared | None = None,
 ) -> RunResult:
     """Run scenario ``s`` and return its :class:`RunResult` (no files written).
 
-    ``progress(t, wall)`` is called every control step when given. ``controller``
-    replaces the MPC (fault injection in tests). KeyboardInterrupt stops the loop and
-    returns what was recorded, marked ``interrupted``. ``on_start(plant, reference,
+    ``controller`` replaces the scenario's (a :class:`controllers.interface.Controller`;
+    tests pass the paper's with faults injected into its MPC). ``progress(t, wall)`` is
+    called every control step when given. KeyboardInterrupt stops the loop and returns
+    what was recorded, marked ``interrupted``. ``on_start(plant, reference,
     segmentation)`` runs once after the reset; ``on_tick(plant, t)`` after every tick
     (video capture). ``prepared`` is :func:`prepare`'s result when the caller already
-    checked the scenario with it (it holds the run's gait, so use it for one run only).
+    checked the scenario with it.
+
+    Raises:
+        PolicyError: the controller failed on its first call (bad input).
     """
-    p = prepared if prepared is not None else prepare(s)
-    geom, params, reference = p["geom"], p["params"], p["reference"]
-    duration, t0, region, stride_len = p["duration"], p["t0"], p["region"], p["stride_len"]
-    gait, seg, n_periods, tick_times = p["gait"], p["seg"], p["n_periods"], p["tick_times"]
-    ts = s.controller.ts
-    mpc = controller if controller is not None else make_controller(s, geom)
-    if plant_factory is None:
-        plant_factory = default_plant_factory
-    plant = plant_factory(s, geom, params)
-    plant.reset(np.asarray(s.initial.pose, dtype=float), settle=s.physics.settle)
-    dist = parse_disturbances(s.disturbance, s.source)
-    events: list = []
-    noise = None
-    if dist.pose_noise is not None:
-        noise = PoseNoise(*dist.pose_noise, seed=s.run.seed)
-    if plant.mode == "physics":
-        install_physical(plant, dist, events)
-
+    sess = Session(s, prepared=prepared, plant_factory=plant_factory, controller=controller)
+    obs = sess.start()
     if on_start is not None:
-        on_start(plant, reference, seg)
-    n = int(round(duration / ts))
-    rec = _allocate(n)
-    # The reference at every control tick, sampled once (the references are vectorised).
-    ref_poses = np.asarray(reference.sample(t0 + np.arange(n) * ts)[0], dtype=float)
-    timing = {"mpc": 0.0, "plant": 0.0, "record": 0.0}
-    period_i = -1
-    u_r = np.zeros(3)
-    upsilon = np.zeros(3)
+        on_start(sess.plant, sess.task.reference, sess.task.segmentation)
+    ts, t0 = sess.task.ts, sess.task.t0
     start_wall = time.perf_counter()
-    fell = diverged = interrupted = False
-    k = 0
-    tp_start, tp_len = t0, 1.0
-
-    def gamma_fn(tt):
-        return gamma_b(tt - tp_start, tp_len)
-
     try:
-        for k in range(n):
-            t = t0 + k * ts
-            z_true = plant.pose()
-            if not (
-                math.isfinite(z_true[0]) and math.isfinite(z_true[1]) and math.isfinite(z_true[2])
-            ):
-                diverged = fell = True
-                events.append((t, "simulation diverged (non-finite pose)"))
+        if obs is not None:
+            sess.reset_controller(obs)
+        while obs is not None and sess.k < sess.n:
+            action = sess.act(obs)
+            if action is None:
                 break
-            z = noise(z_true) if noise is not None else z_true  # what the controller sees
-            # The period of this tick (periods only move forward: no search needed).
-            i = max(period_i, 0)
-            while i < n_periods - 1 and tick_times[i + 1] <= t + 0.5 * ts:
-                i += 1
-            if i != period_i:
-                period_i = i
-                tp_start = float(tick_times[i])
-                tp_len = float(tick_times[i + 1] - tick_times[i])
-                if s.controller.reference_stride == "common":
-                    u_r = np.asarray(seg.common_stride(i), dtype=float)
-                else:
-                    u_r = np.asarray(seg.replanned_stride(i, z, stride_len), dtype=float)
-                upsilon = np.zeros(3)
-                gait.start_period(tp_start, tp_len, z)
-            g, gd = gamma_fn(t)
-            z_ref = ref_poses[k]
-            xi = z - z_ref
-            xi[2] = wrap_angle(xi[2])
-            w0 = time.perf_counter()
-            limb = None
-            if s.controller.limb_model == "period_state":
-                limb = PeriodLimbKernel(geom, gait.limb_state(t))
-            res = mpc.step(xi, z_ref, u_r, float(g), float(gd), upsilon, limb=limb)
-            w1 = time.perf_counter()
-            upsilon = np.asarray(res.upsilon, dtype=float)
-            u = np.asarray(res.u, dtype=float)
-            tick = plant.advance(t, u, gait, gamma_fn)
-            w2 = time.perf_counter()
-            _store(rec, k, t, z_true, z_ref, u, u_r, i, res, tick)
-            timing["mpc"] += w1 - w0
-            timing["plant"] += w2 - w1
-            timing["record"] += time.perf_counter() - w2
-            if plant.mode == "physics":
-                if plant.diverged():
-                    diverged = fell = True
-                    events.append((t, "simulation diverged (non-finite or unstable state)"))
-                    k += 1
-                    break
-                if _has_fallen(plant, s):
-                    fell = True
-                    events.append((t, "robot fell (body height or tilt out of bounds)"))
-                    k += 1
-                    break
+            go_on = sess.apply(obs, action)
+            if not (go_on or sess.k == sess.n) or sess.fell or sess.policy_error:
+                break  # stopped inside the run: no frame, no progress for this tick
+            t_done = sess.t - t0
             if on_tick is not None:
-                on_tick(plant, t + ts - t0)
+                on_tick(sess.plant, t_done)
             if progress is not None:
-                progress(t + ts - t0, time.perf_counter() - start_wall)
-        else:
-            k = n
+                progress(t_done, time.perf_counter() - start_wall)
+            if not go_on:
+                break
+            obs = sess.observe()
     except KeyboardInterrupt:
-        interrupted = True
-        events.append((t0 + k * ts, "interrupted"))
-    wall = time.perf_counter() - start_wall
-    return RunResult(
-        scenario=s,
-        segmentation=seg,
-        geom=geom,
-        period_times=tick_times,
-        region=region,
-        stride_length=stride_len,
-        wall_time_s=wall,
-        fell=fell,
-        diverged=diverged,
-        interrupted=interrupted,
-        n=k,
-        events=events,
-        timing=timing,
-        disturbances=dist,
-        **{key: (val[:k] if isinstance(val, np.ndarray) else val[:k]) for key, val in rec.items()},
-    )
+        sess.interrupted = True
+        sess.events.append((t0 + sess.k * ts, "interrupted"))
+    sess.wall_time_s = time.perf_counter() - start_wall
+    return sess.result()
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
+def _where(exc: BaseException) -> str:
+    """``file:line`` of the innermost frame of a traceback (where a policy failed)."""
+    tb = traceback.extract_tb(exc.__traceback__)
+    return f"{tb[-1].filename}:{tb[-1].lineno}" if tb else "?"
 
 
 MIN_PERIOD_S = 0.2  # [s] a last period shorter than this joins the one before
@@ -333,9 +531,15 @@ def merge_short_last_period(seg: Segmentation, min_period: float) -> Segmentatio
     )
 
 
-def _has_fallen(plant, s: Scenario) -> bool:
+def has_fallen(plant) -> bool:
+    """The body's height or tilt is out of the fall thresholds (module constants)."""
     h = plant.height()
-    return bool(h < 0.5 * plant.geom.height or h > plant.geom.height + 0.15 or plant.tilt() > 0.6)
+    nominal = plant.geom.height
+    return bool(
+        h < FALL_HEIGHT_FRACTION * nominal
+        or h > nominal + FALL_HEIGHT_RISE
+        or plant.tilt() > FALL_TILT
+    )
 
 
 def default_plant_factory(s: Scenario, geom, params):
@@ -344,49 +548,3 @@ def default_plant_factory(s: Scenario, geom, params):
     if s.run.mode == "kinematic":
         return KinematicPlant(geom, s.controller.ts)
     return PhysicsPlant(geom, s.controller.ts, s.run.scene, s.physics.timestep, params=params)
-
-
-def _allocate(n: int) -> dict:
-    return {
-        "t": np.zeros(n),
-        "pose": np.zeros((n, 3)),
-        "pose_ref": np.zeros((n, 3)),
-        "u": np.zeros((n, 3)),
-        "u_ref": np.zeros((n, 3)),
-        "period": np.zeros(n, dtype=int),
-        "mpc_iters": np.zeros(n, dtype=int),
-        "mpc_status": [""] * n,
-        "mpc_ms": np.zeros(n),
-        "mpc_fallback": np.zeros(n, dtype=bool),
-        "q": np.zeros((n, 6, 4)),
-        "q_cmd": np.zeros((n, 6, 4)),
-        "suction": np.zeros((n, 6)),
-        "violations": np.zeros(n, dtype=int),
-        "max_excess": np.zeros(n),
-        "clamps": np.zeros(n, dtype=int),
-        "stretch": np.zeros(n),
-        "detached": np.zeros(n, dtype=int),
-        "unreachable": np.zeros(n, dtype=int),
-    }
-
-
-def _store(rec, k, t, z, z_ref, u, u_r, i, res, tick) -> None:
-    rec["t"][k] = t
-    rec["pose"][k] = z
-    rec["pose_ref"][k] = z_ref
-    rec["u"][k] = u
-    rec["u_ref"][k] = u_r
-    rec["period"][k] = i
-    rec["mpc_iters"][k] = res.sqp_iters
-    rec["mpc_status"][k] = res.status
-    rec["mpc_ms"][k] = res.solve_ms
-    rec["mpc_fallback"][k] = res.fallback
-    rec["q"][k] = tick.q_measured
-    rec["q_cmd"][k] = tick.q_command
-    rec["suction"][k] = tick.suction
-    rec["violations"][k] = tick.violations
-    rec["max_excess"][k] = tick.max_excess
-    rec["clamps"][k] = tick.clamps
-    rec["stretch"][k] = tick.max_stretch
-    rec["detached"][k] = tick.detached
-    rec["unreachable"][k] = tick.unreachable

@@ -16,6 +16,10 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from controllers.exceptions import WelchError
+from controllers.gait import GaitConfig
+from controllers.mpc import MpcConfig
+from controllers.paper import PaperControllerConfig
 from welch_sim.exceptions import ScenarioError
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -37,30 +41,16 @@ class InitialConfig:
     pose: tuple[float, float, float] = (0.0, -1.0, 0.0)  # [m, m, rad] in the support plane
 
 
-@dataclasses.dataclass(frozen=True)
-class ControllerConfig:
-    ts: float = 0.01  # [s] control period
-    n_p: int = 30  # prediction horizon [steps]
-    n_c: int = 2  # control horizon [steps]
-    q_weight: tuple[float, float, float] = (10.0, 10.0, 10.0)  # diag Q
-    r_weight: tuple[float, float, float] = (500.0, 500.0, 500.0)  # diag R
-    limb_constraints: bool = True
-    reference_stride: str = "replanned"  # "common" (Eq. 19) | "replanned" (Eq. 20)
-    # "period_state": Eq. 8-11 on the configurations still ahead in the period (the
-    # footholds really latched); "semi_period": Eq. 8-11 as printed (feet at p0 at t0)
-    limb_model: str = "period_state"
-    stretch_margin: float = 0.002  # [m] L_s <= S_hor,max - margin in the MPC
-    yaw_margin: float = 0.02  # [rad] q1 kept this far inside its range in the MPC
-    reference_stride_m: float | None = None  # [m] None = Eq. 16 mean of the feasible region
+CONTROLLER_LEVELS = ("stride", "joint")
 
 
 @dataclasses.dataclass(frozen=True)
-class GaitSettings:
-    lift_height: float | None = None  # [m] None = the gait's default
-    suction_lead: float | None = None  # [s] None = the gait's default
-    suction_engage: float | None = None  # [s] cups on this long before touch-down
-    press_depth: float | None = None  # [m] stance feet commanded into the surface
-    surface_legs: str | None = None  # "swing" | "all": legs that follow the measured surface
+class PluginSpec:
+    """A user's controller: ``[controller] policy = "module:factory"`` (module docstring)."""
+
+    policy: str  # "module:factory" or "path/to/file.py:factory"
+    level: str = "stride"  # "stride": observation -> (S_l, Psi, S_z); "joint": -> Action
+    options: dict = dataclasses.field(default_factory=dict)  # factory keyword arguments
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,29 +75,39 @@ class Scenario:
     run: RunConfig
     reference: dict  # table handed to controllers.references.reference_from_config
     initial: InitialConfig
-    controller: ControllerConfig
-    gait: GaitSettings
+    controller: PaperControllerConfig  # the paper's controller (its MPC and gait inside)
     physics: PhysicsConfig
     video: VideoConfig
     disturbance: dict
     source: str  # file the scenario came from
     base_dir: Path  # for relative paths inside the file
+    plugin: PluginSpec | None = None  # a user's controller instead of the paper's
 
 
 _TABLES = {
     "run": RunConfig,
     "initial": InitialConfig,
-    "controller": ControllerConfig,
-    "gait": GaitSettings,
     "physics": PhysicsConfig,
     "video": VideoConfig,
 }
+# [controller] and [gait] override the controllers' own frozen dataclasses: the keys of
+# PaperControllerConfig (but its mpc and gait), of MpcConfig, and of the plug-in spec.
+_PAPER_FIELDS = {
+    f.name: f for f in dataclasses.fields(PaperControllerConfig) if f.name not in ("mpc", "gait")
+}
+_MPC_FIELDS = {f.name: f for f in dataclasses.fields(MpcConfig)}
+_GAIT_FIELDS = {f.name: f for f in dataclasses.fields(GaitConfig)}
+_PLUGIN_KEYS = ("policy", "level", "options")
+_CONTROLLER_KEYS = (*_MPC_FIELDS, *_PAPER_FIELDS, *_PLUGIN_KEYS)
+
 _CHOICES = {
     "run.mode": ("kinematic", "physics"),
     "run.scene": ("floor", "wall"),
     "controller.reference_stride": ("common", "replanned"),
     "controller.limb_model": ("period_state", "semi_period"),
+    "controller.level": CONTROLLER_LEVELS,
     "gait.surface_legs": ("swing", "all"),
+    "gait.swing_frame": ("body", "world"),
 }
 # key -> (kind, lower, lower_inclusive)  kinds: pos (> 0), nonneg (>= 0), int>=1
 _POSITIVE = {
@@ -131,7 +131,7 @@ _NONNEG = {
     "physics.settle",
     "run.seed",
 }
-_TOP_KEYS = {"name", "description", "reference", "disturbance", *_TABLES}
+_TOP_KEYS = {"name", "description", "reference", "disturbance", "controller", "gait", *_TABLES}
 
 
 def _err(src: str, key: str, msg: str) -> ScenarioError:
@@ -215,20 +215,119 @@ def _build_table(src: str, name: str, table: Any, cls):
     return cls(**values)
 
 
+def table_fields(table: str) -> dict[str, dataclasses.Field] | None:
+    """The fields a scenario table takes (None for an unknown table).
+
+    ``[controller]`` takes those of :class:`MpcConfig` and :class:`PaperControllerConfig`
+    (and ``policy``, ``level``, ``options``, which have no dataclass field here).
+    """
+    if table in _TABLES:
+        return {f.name: f for f in dataclasses.fields(_TABLES[table])}
+    if table == "controller":
+        return {**_MPC_FIELDS, **_PAPER_FIELDS}
+    if table == "gait":
+        return dict(_GAIT_FIELDS)
+    return None
+
+
+def _controller_tables(
+    src: str, controller: Any, gait: Any, base: PaperControllerConfig, plugin: PluginSpec | None
+) -> tuple[PaperControllerConfig, PluginSpec | None]:
+    """``[controller]`` and ``[gait]`` applied to ``base`` (``dataclasses.replace``).
+
+    Keys of :class:`MpcConfig` go to ``base.mpc``, those of :class:`GaitConfig` (the
+    ``[gait]`` table) to ``base.gait``, the others to :class:`PaperControllerConfig`;
+    ``policy``, ``level`` and ``options`` make the :class:`PluginSpec`.
+    """
+    for name, table in (("controller", controller), ("gait", gait)):
+        if not isinstance(table, dict):
+            raise _err(src, name, f"must be a table ([{name}]), got {table!r}")
+    mpc_kw, paper_kw, plug_kw = {}, {}, {}
+    for k, v in controller.items():
+        key = f"controller.{k}"
+        if k in _PLUGIN_KEYS:
+            plug_kw[k] = v
+            continue
+        fields = _MPC_FIELDS if k in _MPC_FIELDS else _PAPER_FIELDS
+        if k not in fields:
+            allowed = ", ".join(_CONTROLLER_KEYS)
+            raise _err(
+                src, key, f"unknown key{_did_you_mean(k, _CONTROLLER_KEYS)}; allowed: {allowed}"
+            )
+        value = (
+            None
+            if v is None
+            else _coerce(src, key, list(v) if isinstance(v, tuple) else v, fields[k])
+        )
+        _check_value(src, key, value)
+        (mpc_kw if fields is _MPC_FIELDS else paper_kw)[k] = value
+    gait_kw = {}
+    for k, v in gait.items():
+        key = f"gait.{k}"
+        if k not in _GAIT_FIELDS:
+            allowed = ", ".join(_GAIT_FIELDS)
+            raise _err(src, key, f"unknown key{_did_you_mean(k, _GAIT_FIELDS)}; allowed: {allowed}")
+        if v is None:  # None keeps the gait's default
+            continue
+        gait_kw[k] = _coerce(src, key, v, _GAIT_FIELDS[k])
+        _check_value(src, key, gait_kw[k])
+    _controller_cross_checks(src, base.mpc, mpc_kw)
+    try:
+        mpc = dataclasses.replace(base.mpc, **mpc_kw)
+    except WelchError as exc:
+        raise _err(src, "controller", str(exc)) from None
+    try:
+        gait_cfg = dataclasses.replace(base.gait, **gait_kw)
+    except WelchError as exc:
+        raise _err(src, "gait", str(exc)) from None
+    try:
+        paper = dataclasses.replace(base, mpc=mpc, gait=gait_cfg, **paper_kw)
+    except WelchError as exc:
+        raise _err(src, "controller", str(exc)) from None
+    if plug_kw:
+        plugin = _plugin_spec(src, plug_kw, plugin)
+    return paper, plugin
+
+
+def _plugin_spec(src: str, kw: dict, base: PluginSpec | None) -> PluginSpec | None:
+    policy = kw.get("policy", base.policy if base else None)
+    level = kw.get("level", base.level if base else "stride")
+    options = kw.get("options", base.options if base else {})
+    if policy is None:
+        if "level" in kw or "options" in kw:
+            raise _err(src, "controller.policy", "is missing (level and options need a policy)")
+        return None
+    if not isinstance(policy, str) or ":" not in policy or policy.startswith(":"):
+        raise _err(src, "controller.policy", f'must be "module:factory", got {policy!r}')
+    if level not in CONTROLLER_LEVELS:
+        raise _err(
+            src, "controller.level", f"must be one of {', '.join(CONTROLLER_LEVELS)}, got {level!r}"
+        )
+    if not isinstance(options, dict):
+        raise _err(src, "controller.options", f"must be a table, got {options!r}")
+    return PluginSpec(policy=policy, level=level, options=dict(options))
+
+
+def _controller_cross_checks(src: str, base: MpcConfig, kw: dict) -> None:
+    """The horizon and weight checks with the scenario's own messages (before MpcConfig's)."""
+    n_p = kw.get("n_p", base.n_p)
+    n_c = kw.get("n_c", base.n_c)
+    if n_p < 1:
+        raise _err(src, "controller.n_p", f"must be >= 1, got {n_p}")
+    if n_c < 1:
+        raise _err(src, "controller.n_c", f"must be >= 1, got {n_c}")
+    if n_c > n_p:
+        raise _err(src, "controller.n_c", f"must be <= controller.n_p = {n_p}, got {n_c}")
+    q = kw.get("q_weight")
+    if q is not None and any(w <= 0 for w in q):
+        raise _err(src, "controller.q_weight", f"must be > 0 (Q positive definite), got {list(q)}")
+    r = kw.get("r_weight")
+    if r is not None and any(w < 0 for w in r):
+        raise _err(src, "controller.r_weight", f"must be >= 0, got {list(r)}")
+
+
 def _cross_checks(src: str, s: Scenario) -> None:
     c = s.controller
-    if c.n_p < 1:
-        raise _err(src, "controller.n_p", f"must be >= 1, got {c.n_p}")
-    if c.n_c < 1:
-        raise _err(src, "controller.n_c", f"must be >= 1, got {c.n_c}")
-    if c.n_c > c.n_p:
-        raise _err(src, "controller.n_c", f"must be <= controller.n_p = {c.n_p}, got {c.n_c}")
-    if any(w <= 0 for w in c.q_weight):
-        raise _err(
-            src, "controller.q_weight", f"must be > 0 (Q positive definite), got {list(c.q_weight)}"
-        )
-    if any(w < 0 for w in c.r_weight):
-        raise _err(src, "controller.r_weight", f"must be >= 0, got {list(c.r_weight)}")
     if s.physics.timestep > c.ts:
         raise _err(
             src, "physics.timestep", f"must be <= controller.ts = {c.ts}, got {s.physics.timestep}"
@@ -269,6 +368,9 @@ def scenario_from_dict(
     disturbance = data.get("disturbance", {})
     if not isinstance(disturbance, dict):
         raise _err(source, "disturbance", f"must be a table, got {disturbance!r}")
+    controller, plugin = _controller_tables(
+        source, data.get("controller", {}), data.get("gait", {}), PaperControllerConfig(), None
+    )
     s = Scenario(
         name=name,
         description=desc,
@@ -276,6 +378,8 @@ def scenario_from_dict(
         disturbance=disturbance,
         source=source,
         base_dir=base_dir or Path.cwd(),
+        controller=controller,
+        plugin=plugin,
         **tables,
     )
     _cross_checks(source, s)
@@ -344,6 +448,14 @@ def with_overrides(s: Scenario, source: str = "<override>", **changes: dict[str,
                     _check_value(source, key, v)
                 cur[k] = v
             kwargs[table] = _TABLES[table](**cur)
+        elif table in ("controller", "gait"):
+            kwargs["controller"], kwargs["plugin"] = _controller_tables(
+                source,
+                fields if table == "controller" else {},
+                fields if table == "gait" else {},
+                kwargs.get("controller", s.controller),
+                kwargs.get("plugin", s.plugin),
+            )
         elif table in ("reference", "disturbance"):
             kwargs[table] = fields
             if table == "disturbance":

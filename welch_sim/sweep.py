@@ -148,10 +148,10 @@ def _field(src: str, key: str):
     table, _, name = key.partition(".")
     if table in _FREE_TABLES and name:
         return None
-    if table not in scn._TABLES or not name:
-        allowed = ", ".join([*scn._TABLES, *_FREE_TABLES])
+    fields = scn.table_fields(table) if name else None
+    if fields is None:
+        allowed = ", ".join([*scn._TABLES, "controller", "gait", *_FREE_TABLES])
         raise _err(src, key, f"unknown key; allowed: TABLE.FIELD with TABLE one of {allowed}")
-    fields = {f.name: f for f in dataclasses.fields(scn._TABLES[table])}
     if name not in fields:
         close = scn._did_you_mean(name, fields)
         raise _err(src, key, f"unknown key{close}; allowed: " + ", ".join(fields))

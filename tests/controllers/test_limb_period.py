@@ -119,7 +119,7 @@ def test_gait_state_rows_are_the_stretch_the_ik_will_see():
     stands on its latched footholds and, just before T, its stretch from the IK's joint
     angles equals the kernel's row evaluated at T/2 for u2.
     """
-    from welch_sim.plant import horizontal_stretch
+    from welch_sim.monitor import horizontal_stretch
 
     gait = TripodGait(GEOM)
     gait.start_period(0.0, 1.0, (0.3, -0.2, 0.4))

@@ -14,6 +14,8 @@ from controllers.mpc import MpcConfig, MpcResult, StrideMpc
 from controllers.stride import error_model, nominal_model, wrap_angle
 
 GEOM = RobotGeometry.from_params()
+# The paper's bounds exactly (no servo margins), where a test counts active constraints.
+PAPER_BOUNDS = MpcConfig(stretch_margin=0.0, yaw_margin=0.0)
 FEAS_TOL = 1e-6
 WIDE_DELTA = dict(delta_min=(-0.1, -0.5, -0.2), delta_max=(0.1, 0.5, 0.2))
 
@@ -312,7 +314,7 @@ class _NoRelaxation(StrideMpc):
 
 def test_relaxation_first_gives_the_sqp_solution():
     """Steps that start from the relaxation (no limb rows) end where the SQP does."""
-    fast, full = StrideMpc(GEOM), _NoRelaxation(GEOM)
+    fast, full = StrideMpc(GEOM, PAPER_BOUNDS), _NoRelaxation(GEOM, PAPER_BOUNDS)
     linearised = {"fast": 0, "full": 0}
     for name, mpc in (("fast", fast), ("full", full)):
         inner = mpc._linearise

@@ -49,11 +49,12 @@ def test_merge_short_last_period():
 
 def test_periods_are_on_the_tick_grid_and_sum_to_the_reference():
     p = prepare(load_scenario("paper_kinematic"))
-    ticks = p["tick_times"] / 0.01
+    times = p.task.period_times
+    ticks = times / 0.01
     assert np.allclose(ticks, np.round(ticks), atol=1e-9)
-    assert p["tick_times"][0] == 0.0 and p["tick_times"][-1] == pytest.approx(50.0)
+    assert times[0] == 0.0 and times[-1] == pytest.approx(50.0)
     # Each boundary moved by at most half a tick from Eq. 17-18's key-point times.
-    assert np.max(np.abs(p["tick_times"] - p["seg"].times)) <= 0.005 + 1e-9
+    assert np.max(np.abs(times - p.task.segmentation.times)) <= 0.005 + 1e-9
 
 
 def test_too_fast_a_reference_is_refused_before_running():

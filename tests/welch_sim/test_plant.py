@@ -8,9 +8,12 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from controllers.gait import TripodGait
 from controllers.geometry import RobotGeometry
 from controllers.ik import clamp_to_limits
+from controllers.interface import Action, Observation, Task
+from controllers.paper import StrideGaitController
+from controllers.planning import Segmentation
+from controllers.references import LineReference
 from controllers.stride import gamma_b
 from welch_sim.plant import KinematicPlant, PhysicsPlant
 
@@ -24,13 +27,12 @@ def test_kinematic_plant_step_equals_an_ode_solution_of_eq3():
     stride that changes at every tick."""
     rng = np.random.default_rng(4)
     z0 = np.array([0.3, -0.2, 0.4])
-    plant, gait = KinematicPlant(GEOM, TS), TripodGait(GEOM)
+    plant = KinematicPlant(GEOM, TS)
     plant.reset(z0)
     z_ode = z0.copy()
     t = 0.0
     for period in (0.8, 0.62):
         t0 = t
-        gait.start_period(t0, period, plant.pose())
         n = int(round(period / TS))
         for _ in range(n):
             u = np.array([0.15, 0.3, 0.1]) + rng.normal(scale=[0.02, 0.1, 0.05])
@@ -42,39 +44,93 @@ def test_kinematic_plant_step_equals_an_ode_solution_of_eq3():
 
             sol = solve_ivp(eq3, (t, t + TS), z_ode, rtol=1e-12, atol=1e-14)
             z_ode = sol.y[:, -1]
-            plant.advance(t, u, gait, lambda tt, t0=t0, p=period: gamma_b(tt - t0, p))
+            g, gd = gamma_b(t - t0, period)
+            plant.apply(t, Action(q=np.zeros((6, 4)), suction=np.ones(6), stride=(u, g, gd)))
             t += TS
             assert np.max(np.abs(plant.pose() - z_ode)) < 1e-10
     assert np.linalg.norm(plant.pose()[:2] - z0[:2]) > 0.1  # it really walked
+
+
+class _Fixed:
+    """A stride policy returning the strides it is handed."""
+
+    def __init__(self):
+        self.u = np.zeros(3)
+
+    def reset(self, observation, task):
+        pass
+
+    def stride(self, observation, context):
+        return self.u, {}
+
+
+def _task(period_times, targets_at="end") -> Task:
+    times = np.asarray(period_times, dtype=float)
+    ref = LineReference(start=(0.0, 0.0), velocity=(0.1, 0.0), duration=float(times[-1]))
+    poses = np.asarray(ref.sample(times)[0], dtype=float)
+    seg = Segmentation(times=times, poses=poses, periods=np.diff(times), stride_length=0.1)
+    return Task(
+        reference=ref,
+        segmentation=seg,
+        period_times=times,
+        stride_length=0.1,
+        ts=TS,
+        t0=0.0,
+        duration=float(times[-1]),
+        targets_at=targets_at,
+    )
+
+
+def _observe(plant, t, pose=None) -> Observation:
+    m = plant.sense()
+    return Observation(
+        t=t,
+        pose=m.pose if pose is None else pose,
+        reference=np.zeros(3),
+        key_point=np.zeros(3),
+        period=0,
+        gamma=0.0,
+        height=m.height,
+        normal=m.normal,
+        joints=m.joints,
+        joint_velocities=m.joint_velocities,
+        cups=m.cups,
+    )
 
 
 def test_physics_plant_ramps_to_the_gaits_targets_of_every_physics_step():
     """The servos get the straight line from the gait's targets at t to those at t + ts.
 
     Expectation: the gait asked at every physics step instant (a copy of it, so the
-    plant's own gait is untouched) — what a plant calling the gait at every step would
-    send. The ramp ends exactly on the gait's targets at the tick end and stays within
-    the interpolation error of a swing (ts^2 q'' / 8, well below 2 mrad) elsewhere.
-    Without the surface feedback, whose update at a tick start is blended in over the
-    tick by the ramp (and would be a step for a gait asked at every physics step).
+    controller's own gait is untouched) — what a plant calling the gait at every step
+    would send. The ramp ends exactly on the gait's targets at the tick end and stays
+    within the interpolation error of a swing (ts^2 q'' / 8, well below 2 mrad)
+    elsewhere. Without the surface feedback, whose update at a tick start is blended in
+    over the tick by the ramp (and would be a step for a gait asked at every physics
+    step).
     """
-    plant = PhysicsPlant(GEOM, TS, "floor", surface_feedback=False)
+    plant = PhysicsPlant(GEOM, TS, "floor")
     plant.reset(np.zeros(3), settle=0.2)
-    gait = TripodGait(GEOM)
     period = 0.8
-    gait.start_period(0.0, period, np.zeros(3))
+    policy = _Fixed()
+    ctrl = StrideGaitController(GEOM, policy, surface_feedback=False)
+    ctrl.reset(_observe(plant, 0.0, np.zeros(3)), _task([0.0, period]))
     sent = []
     plant.disturbance_hooks.append(
         lambda p, t: sent.append(p.data.ctrl[p.act_q.ravel()].reshape(6, 4).copy())
     )
     u = np.array([0.15, 0.2, 0.05])
+    policy.u = u
     h = plant.model.opt.timestep
     worst = 0.0
     for k in range(int(round(period / TS))):
         t = k * TS
-        twin = copy.deepcopy(gait)
+        obs = _observe(plant, t, np.zeros(3) if k == 0 else None)
+        ctx = ctrl.begin_tick(obs)
+        twin = copy.deepcopy(ctrl.gait)
+        action = ctrl.finish_tick(obs, ctx, u)
         sent.clear()
-        tick = plant.advance(t, u, gait)
+        tick = plant.apply(t, action)
         assert len(sent) == plant.nsub
         for s, q in enumerate(sent):
             want = clamp_to_limits(twin.step(t + (s + 1) * h, u).q, GEOM)[0]
@@ -92,21 +148,27 @@ def test_physics_plant_moves_the_plan_with_the_stride_of_the_tick():
     stride period; the first tick of a period reports that period's phases."""
     plant = PhysicsPlant(GEOM, TS, "floor")
     plant.reset(np.zeros(3), settle=0.2)
-    gait = TripodGait(GEOM)
+    policy = _Fixed()
+    ctrl = StrideGaitController(GEOM, policy)
+    ctrl.reset(_observe(plant, 0.0, np.zeros(3)), _task([0.0, 0.6, 1.3]))
+    gait = ctrl.gait
     rng = np.random.default_rng(7)
     t = 0.0
     for period in (0.6, 0.7):
-        start = plant.pose() if t else np.zeros(3)
-        gait.start_period(t, period, start)
         t0 = t
         for k in range(int(round(period / TS))):
             u = np.array([0.15, 0.2, 0.05]) + rng.normal(scale=[0.02, 0.05, 0.02])
+            obs = _observe(plant, t, np.zeros(3) if t == 0.0 else None)
+            ctx = ctrl.begin_tick(obs)
+            assert ctx.new_period == (k == 0)
             b = gait.planned_body_pose(t, u)  # the plan at t (the last call was at t)
             g, gd = (t - t0) / period, 1.0 / period
             a = b[2] - g * u[2] + u[1]
             want = b + TS * gd * np.array([u[0] * math.cos(a), u[0] * math.sin(a), u[2]])
-            tick = plant.advance(t, u, gait)
+            action = ctrl.finish_tick(obs, ctx, u)
+            plant.apply(t, action)
             t += TS
             assert np.max(np.abs(gait.planned_body_pose(t, u) - want)) < 1e-12
             if k == 0:  # tripod A (legs 1, 3, 5) lifts off at the period start
-                assert tick.phase[[0, 2, 4]].tolist() == [1, 1, 1], tick.phase
+                phase = action.diagnostics["phase"]
+                assert phase[[0, 2, 4]].tolist() == [1, 1, 1], phase

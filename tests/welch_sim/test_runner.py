@@ -11,7 +11,7 @@ import pytest
 
 from controllers.geometry import RobotGeometry
 from welch_sim.metrics import position_error, summarize
-from welch_sim.runner import default_plant_factory, run_loop
+from welch_sim.runner import make_controller, make_geometry, run_loop
 from welch_sim.scenario import load_scenario, shipped_scenarios, with_overrides
 
 GEOM = RobotGeometry.from_params()
@@ -70,16 +70,25 @@ def test_replanned_reference_strides_track_better_than_common(kinematic_runs):
 
 def test_kinematic_plant_and_gait_plan_agree():
     """The plant steps Eq. 3 on its own (one evaluation per tick); the gait plans by
-    straight lines along the applied strides: the two agree."""
+    straight lines along the applied strides: the two agree at every tick."""
     s = with_overrides(load_scenario("paper_kinematic"), run={"duration": 6.0})
-    plants = {}
+    geom, _ = make_geometry(s)
+    inner = make_controller(s, geom)
+    worst = []
 
-    def factory(sc, geom, params):
-        plants["p"] = default_plant_factory(sc, geom, params)
-        return plants["p"]
+    class Watch:
+        def reset(self, obs, task):
+            inner.reset(obs, task)
 
-    run_loop(s, plant_factory=factory)
-    assert plants["p"].plan_deviation < 1e-9
+        def act(self, obs):
+            action = inner.act(obs)
+            worst.append(float(np.max(np.abs(action.diagnostics["plan_pose"] - obs.pose))))
+            return action
+
+    r = run_loop(s, controller=Watch())
+    assert len(worst) == r.n == 600
+    assert max(worst) < 1e-9
+    assert np.linalg.norm(r.pose[-1, :2] - r.pose[0, :2]) > 0.3  # it walked
 
 
 def test_physics_floor_tracks_the_paper_reference():
@@ -111,7 +120,7 @@ def test_every_shipped_scenario_runs_safely_for_a_few_seconds(name):
     assert r.n == 800
     assert np.all(np.isfinite(r.pose)) and np.all(np.isfinite(r.u))
     assert not m["fell"]
-    if s.controller.limb_constraints:
+    if s.controller.mpc.limb_constraints:
         assert m["joint_limit_violations"] == 0
         assert m["command_clamps"] == 0
 

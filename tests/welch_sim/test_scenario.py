@@ -34,10 +34,11 @@ def test_every_shipped_scenario_loads():
 def test_paper_scenario_matches_the_paper_setup():
     s = load_scenario("paper")
     assert s.initial.pose == (0.0, -1.0, 0.0)
-    assert (s.controller.n_p, s.controller.n_c, s.controller.ts) == (30, 2, 0.01)
-    assert s.controller.q_weight == (10.0,) * 3 and s.controller.r_weight == (500.0,) * 3
+    mpc = s.controller.mpc
+    assert (mpc.n_p, mpc.n_c, mpc.ts) == (30, 2, 0.01)
+    assert mpc.q_weight == (10.0,) * 3 and mpc.r_weight == (500.0,) * 3
     assert s.run.mode == "physics" and s.run.scene == "floor"
-    assert s.controller.limb_constraints and s.controller.reference_stride == "replanned"
+    assert mpc.limb_constraints and s.controller.reference_stride == "replanned"
 
 
 @pytest.mark.parametrize(
@@ -81,4 +82,4 @@ def test_unknown_scenario_name_lists_shipped_ones():
 
 def test_defaults_are_the_paper_controller():
     s = scenario_from_dict({"reference": {"type": "paper"}})
-    assert (s.controller.n_p, s.controller.n_c) == (30, 2)
+    assert (s.controller.mpc.n_p, s.controller.mpc.n_c) == (30, 2)

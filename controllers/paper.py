@@ -1,0 +1,314 @@
+"""The paper's controller behind the testbed's interface (Fig. 5 of the paper).
+
+    observation -> stride period of the task (Eq. 17-18) -> reference stride (Eq. 19
+    common or Eq. 20 replanned) -> MPC (Eq. 13-15) -> u = u_r + upsilon* -> tripod
+    gait -> IK -> joint targets + cup commands (an :class:`~controllers.interface.Action`)
+
+Two layers, so that a user's stride policy can replace the MPC and keep the rest:
+
+* :class:`StrideGaitController` (a :class:`~controllers.interface.Controller`) owns the
+  stride periods and the tripod gait: at every tick it starts a new gait period when
+  the task's period changes (from the observed pose), asks its stride policy for
+  u = (S_l, Psi, S_z), and turns u into joint targets and suction commands.
+* A stride policy (:class:`StridePolicy`): ``reset(observation, task)`` and
+  ``stride(observation, context) -> u``; :class:`PaperStridePolicy` is the paper's
+  (replanning and the constrained MPC). :func:`paper_controller` puts the two together.
+
+Decisions (see README):
+
+* The stride correction upsilon_{k-1} is reset to zero at the start of every stride
+  period. The replanned reference stride of Eq. 20 already starts from the measured
+  pose; carrying the previous period's correction over would count it twice.
+* When the task's joint targets take effect at the tick's end (``Task.targets_at =
+  "end"``, the physics plant's servo ramp), the gait is asked once per tick, for the
+  targets at ``t + ts`` with the tick's stride (:meth:`TripodGait.commit` at ``t`` so
+  the plan moves over the tick with it). The ramp starts from the previous tick's
+  targets, except at a period start (or the first tick), where the gait is asked
+  afresh at ``t`` and the ramp restarts there (``Action.q_from``). The cup commands are
+  the gait's at ``t``, held over the tick. With ``"start"`` (the kinematic model) the
+  targets are the gait's at ``t``.
+* The gait gets the measured support surface of the observation (``normal``,
+  ``height``), so swing feet land on the real surface (:mod:`controllers.gait`,
+  "Measured surface"); the kinematic model measures the nominal one, which leaves the
+  targets unchanged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any, Protocol
+
+import numpy as np
+
+from controllers.exceptions import WelchError
+from controllers.gait import GaitConfig, TripodGait
+from controllers.geometry import RobotGeometry
+from controllers.interface import Action, ControllerError, Observation, Task
+from controllers.limb import PeriodLimbKernel
+from controllers.mpc import MpcConfig, StrideMpc
+from controllers.stride import wrap_angle
+
+REFERENCE_STRIDES = ("common", "replanned")
+LIMB_MODELS = ("period_state", "semi_period")
+
+
+@dataclasses.dataclass(frozen=True)
+class PaperControllerConfig:
+    """Settings of the paper's controller; the one source of its defaults.
+
+    A scenario's ``[controller]`` table overrides these fields and those of ``mpc``
+    (``dataclasses.replace``), its ``[gait]`` table those of ``gait``.
+    """
+
+    mpc: MpcConfig = MpcConfig()  # the MPC of Eq. 12-15
+    gait: GaitConfig = GaitConfig()  # the tripod gait
+    reference_stride: str = "replanned"  # "common" (Eq. 19) | "replanned" (Eq. 20)
+    # "period_state": Eq. 8-11 on the configurations still ahead in the period (the
+    # footholds really latched); "semi_period": Eq. 8-11 as printed (feet at p0 at t0)
+    limb_model: str = "period_state"
+    reference_stride_m: float | None = None  # [m] None = Eq. 16 mean of the feasible region
+
+    def __post_init__(self):
+        src = "controllers/paper.py: PaperControllerConfig"
+        if self.reference_stride not in REFERENCE_STRIDES:
+            raise WelchError(
+                f"{src}.reference_stride = {self.reference_stride!r}, allowed {REFERENCE_STRIDES}"
+            )
+        if self.limb_model not in LIMB_MODELS:
+            raise WelchError(f"{src}.limb_model = {self.limb_model!r}, allowed {LIMB_MODELS}")
+        r = self.reference_stride_m
+        if r is not None and not (isinstance(r, int | float) and math.isfinite(r) and r > 0):
+            raise WelchError(f"{src}.reference_stride_m = {r!r}, allowed (0, inf) m or None")
+
+    @property
+    def ts(self) -> float:
+        """[s] control period (the MPC's sampling time)."""
+        return self.mpc.ts
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class StrideContext:
+    """Where the gait stands at a tick, for a stride policy."""
+
+    t: float  # [s]
+    period: int  # [-] current stride period (0-based)
+    new_period: bool  # this tick starts the period
+    period_start: float  # [s]
+    period_length: float  # [s]
+    gamma: float  # [-] Gamma_B(t)
+    gamma_dot: float  # [1/s]
+    gait: TripodGait  # the gait executing the strides (read it, do not drive it)
+
+
+class StridePolicy(Protocol):
+    """A stride-level policy: ``observation -> u = (S_l, Psi, S_z)``."""
+
+    def reset(self, observation: Observation, task: Task) -> None: ...
+
+    def stride(
+        self, observation: Observation, context: StrideContext
+    ) -> tuple[np.ndarray, Mapping[str, Any]]:
+        """The stride u (3,) [m, rad, rad] for this tick and diagnostics to record."""
+        ...
+
+
+class PaperStridePolicy:
+    """Replanned (or common) reference strides and the constrained MPC (Sec. 3-4).
+
+    Args:
+        geom: robot geometry.
+        config: the controller's settings.
+        mpc: the MPC to use (default: a new :class:`StrideMpc` of ``config.mpc``; tests
+            pass one with injected faults).
+    """
+
+    def __init__(
+        self, geom: RobotGeometry, config: PaperControllerConfig, mpc: StrideMpc | None = None
+    ):
+        self.geom = geom
+        self.config = config
+        self.mpc = mpc if mpc is not None else StrideMpc(geom, config.mpc)
+        self._task: Task | None = None
+        self._stepped = False
+        self._u_ref = np.zeros(3)
+        self._upsilon = np.zeros(3)
+
+    def reset(self, observation: Observation, task: Task) -> None:
+        del observation
+        self._task = task
+        if self._stepped:
+            self.mpc.reset()
+        self._u_ref = np.zeros(3)
+        self._upsilon = np.zeros(3)
+
+    def stride(self, observation: Observation, context: StrideContext):
+        task = self._task
+        if task is None:
+            raise ControllerError("controllers/paper.py: stride() called before reset()")
+        z = observation.pose
+        if context.new_period:
+            seg = task.segmentation
+            if self.config.reference_stride == "common":
+                self._u_ref = np.asarray(seg.common_stride(context.period), dtype=float)
+            else:
+                self._u_ref = np.asarray(
+                    seg.replanned_stride(context.period, z, task.stride_length), dtype=float
+                )
+            self._upsilon = np.zeros(3)
+        z_ref = observation.reference
+        xi = z - z_ref
+        xi[2] = wrap_angle(xi[2])
+        limb = None
+        if self.config.limb_model == "period_state":
+            limb = PeriodLimbKernel(self.geom, context.gait.limb_state(context.t))
+        res = self.mpc.step(
+            xi, z_ref, self._u_ref, context.gamma, context.gamma_dot, self._upsilon, limb=limb
+        )
+        self._stepped = True
+        self._upsilon = np.asarray(res.upsilon, dtype=float)
+        diag = {
+            "u_ref": self._u_ref,
+            "mpc_iters": res.sqp_iters,
+            "mpc_status": res.status,
+            "mpc_ms": res.solve_ms,
+            "mpc_fallback": res.fallback,
+        }
+        return np.asarray(res.u, dtype=float), diag
+
+
+class StrideGaitController:
+    """Joint-level controller from a stride policy: task periods, tripod gait, IK, suction.
+
+    Args:
+        geom: robot geometry.
+        policy: the stride policy (:class:`PaperStridePolicy` for the paper's MPC).
+        gait_config: tripod gait settings.
+        name: how errors name the policy.
+        surface_feedback: give the gait the observation's measured surface (else the
+            nominal one).
+    """
+
+    def __init__(
+        self,
+        geom: RobotGeometry,
+        policy: StridePolicy,
+        gait_config: GaitConfig | None = None,
+        name: str = "stride policy",
+        surface_feedback: bool = True,
+    ):
+        self.geom = geom
+        self.surface_feedback = bool(surface_feedback)
+        self.policy = policy
+        self.gait_config = gait_config if gait_config is not None else GaitConfig()
+        self.name = name
+        self.gait = TripodGait(geom, self.gait_config)
+        self.task: Task | None = None
+        self._period = -1
+        self._prev = None  # the gait's command for the current tick's start
+        self._prev_t = 0.0
+
+    def reset(self, observation: Observation, task: Task) -> None:
+        self.task = task
+        self.gait = TripodGait(self.geom, self.gait_config)
+        self._period = -1
+        self._prev = None
+        self.policy.reset(observation, task)
+
+    def begin_tick(self, observation: Observation) -> StrideContext:
+        """Start the gait's stride period when the task's period changes; the tick's context.
+
+        :meth:`act` calls it; an environment that lets its user choose the stride calls
+        it when it hands out the observation, so that the user's policy sees the same
+        context as the MPC does (``welch_sim.envs``).
+        """
+        task = self.task
+        if task is None:
+            raise ControllerError(f"{self.name}: act() called before reset()")
+        t = observation.t
+        i = task.period_at(t, self._period)
+        new = i != self._period
+        start, length = task.period_window(i)
+        if new:
+            self._period = i
+            self.gait.start_period(start, length, observation.pose)
+        g, gd = task.gamma(t, i)
+        return StrideContext(
+            t=t,
+            period=i,
+            new_period=new,
+            period_start=start,
+            period_length=length,
+            gamma=g,
+            gamma_dot=gd,
+            gait=self.gait,
+        )
+
+    def act(self, observation: Observation) -> Action:
+        ctx = self.begin_tick(observation)
+        u, diag = self.policy.stride(observation, ctx)
+        return self.finish_tick(observation, ctx, u, diag)
+
+    def finish_tick(self, observation: Observation, ctx: StrideContext, u, diag=None) -> Action:
+        """The tick's action for stride ``u`` (after :meth:`begin_tick`)."""
+        u = _checked_stride(u, self.name)
+        gait, t, task = self.gait, ctx.t, self.task
+        surface = observation.surface_in_body if self.surface_feedback else None
+        diagnostics = dict(diag) if diag else {}
+        diagnostics["u"] = u
+        if task.targets_at == "start":
+            cmd = gait.step(t, u, surface_in_body=surface)
+            q_from = None
+            now = cmd
+        else:
+            prev = self._prev
+            fresh = prev is None or abs(self._prev_t - t) > 1e-9 or ctx.new_period
+            if fresh:  # the gait at t itself (which also makes u the stride from t on)
+                prev = gait.step(t, u, surface_in_body=surface)
+                q_from = prev.q
+            else:  # the targets at t are the last tick's; u is the stride from t on
+                gait.commit(t, u)
+                q_from = None
+            cmd = gait.step(t + task.ts, u, surface_in_body=surface)
+            self._prev, self._prev_t = cmd, t + task.ts
+            now = prev
+        diagnostics["ik_unreachable"] = int(np.count_nonzero(~cmd.ik.reachable))
+        diagnostics["phase"] = now.phase
+        diagnostics["plan_pose"] = cmd.body_pose
+        return Action(
+            q=cmd.q,
+            suction=now.suction,
+            q_from=q_from,
+            stride=(u, ctx.gamma, ctx.gamma_dot),
+            diagnostics=diagnostics,
+        )
+
+
+def _checked_stride(u, who: str) -> np.ndarray:
+    if isinstance(u, np.ndarray) and u.shape == (3,) and u.dtype == np.float64:
+        arr = u
+    else:
+        try:
+            arr = np.asarray(u, dtype=float)
+        except (TypeError, ValueError):
+            raise ControllerError(
+                f"{who}: the stride must be 3 numbers (S_l [m], Psi [rad], S_z [rad]), got {u!r}"
+            ) from None
+        if arr.shape != (3,):
+            raise ControllerError(
+                f"{who}: the stride must be 3 numbers (S_l [m], Psi [rad], S_z [rad]), "
+                f"got shape {arr.shape}"
+            )
+    if not np.all(np.isfinite(arr)):
+        raise ControllerError(f"{who}: the stride holds a non-finite value: {arr.tolist()}")
+    return arr
+
+
+def paper_controller(
+    geom: RobotGeometry, config: PaperControllerConfig | None = None, mpc: StrideMpc | None = None
+) -> StrideGaitController:
+    """The paper's controller: :class:`PaperStridePolicy` through the tripod gait."""
+    config = config if config is not None else PaperControllerConfig()
+    policy = PaperStridePolicy(geom, config, mpc=mpc)
+    return StrideGaitController(geom, policy, config.gait, name="paper MPC")

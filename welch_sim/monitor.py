@@ -1,0 +1,90 @@
+"""The testbed's checks of every physics step, whatever controller runs.
+
+The plants apply an action and return what happened at each physics step inside the
+tick (:class:`welch_sim.plant.PlantTick`); :class:`Monitor` turns that into the counts a
+run reports (:class:`TickChecks`): joint-limit violations and the largest excess over a
+range, the largest horizontal leg stretch, and cup detachments. The checks look at the
+robot only (measured joints, cup commands, contacts), never at a controller's internals,
+so a plug-in controller is checked exactly as the paper's is.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from controllers.geometry import RobotGeometry
+from controllers.ik import joint_range_excess
+
+LIMIT_TOLERANCE = 1e-3  # [rad] a measured joint counts as violating beyond this
+
+
+def limit_excess(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
+    """Per-joint excess over the joint range [rad] (0 inside), any leading shape."""
+    return np.abs(joint_range_excess(q, geom))
+
+
+def horizontal_stretch(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
+    """Horizontal stretch L_s of every leg from joint angles [m].
+
+    The distance from the joint-1 axis to the ankle (joint 4) in the leg plane: the
+    foot-to-hip stretch of Eq. 9 with the cup perpendicular to the surface (foot under
+    the ankle), and independent of how the cup-pitch joint happens to sit.
+    """
+    q = np.asarray(q, dtype=float)
+    p2 = q[..., 1]
+    p3 = p2 + q[..., 2]
+    return np.abs(geom.l1 + geom.l2 * np.cos(p2) + geom.l3 * np.sin(p3))
+
+
+@dataclasses.dataclass(frozen=True)
+class TickChecks:
+    """The checks of one control tick (every physics step inside it)."""
+
+    violations: int  # joint-steps outside their range by more than LIMIT_TOLERANCE
+    max_excess: float  # [rad] largest excess over a limit in this tick (0 if none)
+    max_stretch: float  # [m] largest horizontal foot-to-hip distance in this tick
+    detached: int  # cups that lost contact while held on (counted once per event)
+
+
+class Monitor:
+    """Counts what a tick did to the robot, from the measured joints of every step.
+
+    Detachment: a cup commanded on (suction > 0.5) that has touched the surface since
+    its command turned on and no longer touches it at a tick's end, while still
+    commanded on; counted once per event (the cup must touch again to count again).
+    """
+
+    def __init__(self, geom: RobotGeometry):
+        self.geom = geom
+        self._attached = np.zeros(6, dtype=bool)
+
+    def reset(self) -> None:
+        self._attached[:] = False
+
+    def check(self, q_steps: np.ndarray, suction: np.ndarray, contacts) -> TickChecks:
+        """Checks of one tick.
+
+        Args:
+            q_steps: (n_steps, 6, 4) [rad] measured joints after every physics step
+                (the kinematic model: its one configuration per tick).
+            suction: (6,) cup commands held over the tick.
+            contacts: (6,) bool, cups touching at the tick's end (None: no contact model,
+                no detachment check).
+        """
+        exc = limit_excess(q_steps, self.geom)
+        viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))
+        max_stretch = float(horizontal_stretch(q_steps, self.geom).max())
+        detached = 0
+        if contacts is not None:
+            on = suction > 0.5
+            lost = on & self._attached & ~contacts
+            self._attached = np.where(on, self._attached | contacts, False) & ~lost
+            detached = int(np.count_nonzero(lost))
+        return TickChecks(
+            violations=viol,
+            max_excess=float(exc.max()),
+            max_stretch=max_stretch,
+            detached=detached,
+        )
