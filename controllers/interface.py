@@ -101,8 +101,8 @@ class Observation(Mapping):
         return len(OBSERVATION_KEYS)
 
     def as_dict(self) -> dict[str, np.ndarray]:
-        """The observation as a dict of float64 arrays (the environments' format)."""
-        return {k: np.asarray(getattr(self, k), dtype=np.float64).reshape(-1) for k in self}
+        """The observation as a dict of new float64 arrays (the environments' format)."""
+        return {k: np.array(getattr(self, k), dtype=np.float64).reshape(-1) for k in self}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

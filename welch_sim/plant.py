@@ -101,10 +101,10 @@ class KinematicPlant:
         return Measurement(
             pose=self.z.copy(),
             height=self.geom.height,
-            normal=self._normal,
-            joints=self._q,
-            joint_velocities=self._qd,
-            cups=self._cups,
+            normal=self._normal.copy(),
+            joints=self._q.copy(),
+            joint_velocities=self._qd.copy(),
+            cups=self._cups.copy(),
         )
 
     def apply(self, t: float, action: Action) -> PlantTick:

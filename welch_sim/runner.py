@@ -285,9 +285,10 @@ class Session:
             )
             for f in RECORD_FIELDS
         }
-        # The reference at every control tick, sampled once (the references are vectorised).
+        # The reference at every control tick and at the end, sampled once (vectorised).
         ref = task.reference
-        self.ref_poses = np.asarray(ref.sample(task.t0 + np.arange(n) * task.ts)[0], dtype=float)
+        ticks = task.t0 + np.arange(n + 1) * task.ts
+        self.ref_poses = np.asarray(ref.sample(ticks)[0], dtype=float)
         self._key_points = np.asarray(task.segmentation.poses, dtype=float)
         self.k = 0
         self._period = -1
@@ -295,6 +296,8 @@ class Session:
         self.fell = self.diverged = self.interrupted = False
         self.policy_error: str | None = None
         self.timing = {"sense": 0.0, "controller": 0.0, "plant": 0.0, "record": 0.0}
+        # Running totals of the monitor's counts (what an environment's info reports).
+        self.totals = {"violations": 0, "max_excess": 0.0, "clamps": 0, "detachments": 0}
         self.wall_time_s = 0.0
 
     @property
@@ -336,8 +339,8 @@ class Session:
         obs = Observation(
             t=t,
             pose=z,
-            reference=self.ref_poses[self.k],
-            key_point=self._key_points[i + 1],
+            reference=self.ref_poses[self.k].copy(),
+            key_point=self._key_points[i + 1].copy(),
             period=i,
             gamma=g,
             height=m.height,
@@ -412,6 +415,11 @@ class Session:
         rec["clamps"][k] = tick.clamps
         rec["stretch"][k] = checks.max_stretch
         rec["detached"][k] = checks.detached
+        tot = self.totals
+        tot["violations"] += checks.violations
+        tot["max_excess"] = max(tot["max_excess"], checks.max_excess)
+        tot["clamps"] += tick.clamps
+        tot["detachments"] += checks.detached
         self.k = k + 1
         self.timing["plant"] += w1 - w0
         self.timing["record"] += time.perf_counter() - w1
