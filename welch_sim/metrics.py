@@ -52,14 +52,16 @@ def summarize(result) -> dict:
         return float(np.sqrt(np.mean(np.square(x)))) if len(x) else float("nan")
 
     ms = result.mpc_ms
+    paper = s.plugin is None
     duration = float(result.n * s.controller.ts)
     wall = result.wall_time_s
     summary = {
         "scenario": s.name,
         "mode": s.run.mode,
         "scene": s.run.scene,
-        "reference_stride": s.controller.reference_stride,
-        "limb_constraints": s.controller.mpc.limb_constraints,
+        # the paper controller's settings (None when a plug-in controlled the run)
+        "reference_stride": s.controller.reference_stride if paper else None,
+        "limb_constraints": s.controller.mpc.limb_constraints if paper else None,
         "controller": result.controller,
         "duration_s": duration,
         "settle_time_s": settle,

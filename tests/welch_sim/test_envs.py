@@ -1,0 +1,118 @@
+"""The Gymnasium environments: the API checker, the same simulation as the CLI, the ends
+of an episode."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+
+import welch_sim.envs  # noqa: E402, F401 - registers the environments
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+from welch_sim.envs import paper_stride_policy  # noqa: E402
+from welch_sim.runner import run_loop  # noqa: E402
+from welch_sim.scenario import load_scenario, with_overrides  # noqa: E402
+
+
+@pytest.mark.parametrize("env_id", ["WelCH-Walk-v0", "WelCH-Climb-v0"])
+@pytest.mark.parametrize("level", ["stride", "joint"])
+def test_check_env_passes(env_id, level):
+    env = gym.make(env_id, action_level=level, render_mode="rgb_array")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # advice on unbounded / unscaled boxes
+        check_env(env.unwrapped)
+    frame = env.render()
+    assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8
+    assert frame.std() > 5.0  # a picture, not a blank frame
+    env.close()
+
+
+def test_check_env_passes_in_kinematic_mode():
+    env = gym.make("WelCH-Walk-v0", mode="kinematic")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        check_env(env.unwrapped)
+
+
+def _drive(env, steps):
+    policy = paper_stride_policy(env)
+    obs, _ = env.reset()
+    rewards = []
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    return env.unwrapped.result(), rewards, info
+
+
+@pytest.mark.parametrize(
+    "env_id, scenario, mode, seconds",
+    [
+        ("WelCH-Walk-v0", "paper_kinematic", "kinematic", 12.0),
+        ("WelCH-Walk-v0", "paper", "physics", 2.0),
+        ("WelCH-Climb-v0", "wall_climb", "physics", 2.0),
+    ],
+)
+def test_the_paper_mpc_through_the_env_is_the_cli_run(env_id, scenario, mode, seconds):
+    """Driving the stride level with the paper's MPC gives the rows of ``welch-sim run``:
+    to 1e-9 in the kinematic model, bit for bit in physics."""
+    steps = int(round(seconds / 0.01))
+    env = gym.make(env_id, mode=mode)
+    res, rewards, info = _drive(env, steps)
+    ref = run_loop(
+        with_overrides(load_scenario(scenario), run={"duration": seconds, "video": False})
+    )
+    assert res.n == ref.n == steps
+    for field in ("pose", "u", "q", "q_cmd", "suction"):
+        a, b = getattr(res, field), getattr(ref, field)
+        if mode == "kinematic":
+            assert np.max(np.abs(a - b)) <= 1e-9, field
+        else:
+            assert np.array_equal(a, b), field
+    # The reward is the negative tracking error (restated from the rows).
+    err = np.hypot(*(res.pose[-1, :2] - res.pose_ref[-1, :2]))
+    assert -rewards[-2] == pytest.approx(
+        err + 0.1 * abs(res.pose[-1, 2] - res.pose_ref[-1, 2]), abs=1e-9
+    )
+    assert info["violations"] == int(ref.violations.sum())
+
+
+def test_truncated_at_the_scenario_duration(tmp_path):
+    s = with_overrides(load_scenario("paper_kinematic"), run={"duration": 0.1})
+    env = gym.make("WelCH-Walk-v0", scenario=s)
+    obs, _ = env.reset(seed=3)
+    ends = []
+    for _ in range(10):
+        obs, _, terminated, truncated, _ = env.step(np.array([0.1, 0.0, 0.0]))
+        ends.append((terminated, truncated))
+    assert ends[:-1] == [(False, False)] * 9 and ends[-1] == (False, True)
+    assert obs["t"][0] == pytest.approx(0.1)
+
+
+def test_letting_go_of_the_wall_terminates_the_episode():
+    """Every cup off on the wall: the robot drops (a fall or detachments end it)."""
+    env = gym.make("WelCH-Climb-v0", action_level="joint")
+    env.reset()
+    action = np.zeros(30)  # home posture, suction off
+    for k in range(300):
+        _, _, terminated, truncated, info = env.step(action)
+        if terminated:
+            break
+    assert terminated and not truncated
+    assert info["fell"] or info["detachments"] > 0
+    assert k < 299
+
+
+def test_targets_beyond_the_ranges_are_clamped_and_counted():
+    env = gym.make("WelCH-Walk-v0", action_level="joint").unwrapped
+    env.reset()
+    action = np.concatenate([np.full(24, 5.0), np.ones(6)])  # every joint far beyond
+    _, _, _, _, info = env.step(action)
+    assert info["clamps"] == 24
+    sent = env.result().q_cmd[-1]
+    assert np.allclose(sent, env.prepared.geom.q_upper)

@@ -1,0 +1,244 @@
+"""Plug-in controllers loaded by the CLI from files outside the package.
+
+Expectations come from what the test's own policies send (a constant stride walks the
+body by Eq. 1-2 exactly in the kinematic model; a joint policy's targets appear in the
+``_cmd`` columns), not from the runner's output.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from welch_sim.cli import main
+
+REPO = Path(__file__).resolve().parents[2]
+
+CONSTANT_STRIDE = '''
+class Constant:
+    def __init__(self, s_l, psi, s_z):
+        self.u = [s_l, psi, s_z]
+        self.seen = []
+
+    def reset(self, observation, task):
+        self.task = task
+
+    def act(self, observation):
+        for key in ("pose", "reference", "key_point", "joints", "cups"):
+            observation[key]  # the mapping of the environments' observations
+        assert len(observation["joints"]) == 24 and len(observation["cups"]) == 6
+        return self.u
+
+
+def make(s_l=0.1, psi=0.0, s_z=0.0):
+    return Constant(s_l, psi, s_z)
+'''
+
+
+def _scenario(folder: Path, body: str, name="plug") -> Path:
+    p = folder / f"{name}.toml"
+    p.write_text(f'name = "{name}"\n' + body)
+    return p
+
+
+def _rows(path: Path) -> list[dict]:
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_a_stride_plugin_beside_the_scenario_walks_its_strides(tmp_path):
+    """A constant stride (0.1 m straight ahead) from a file beside the scenario: the CLI
+    writes the usual outputs, every row's stride is the policy's, and at every period
+    boundary the body has advanced 0.1 m per period (Eq. 1-2 with S_z = 0)."""
+    (tmp_path / "const.py").write_text(CONSTANT_STRIDE)
+    sc = _scenario(
+        tmp_path,
+        '[run]\nmode = "kinematic"\nduration = 6.0\n[reference]\ntype = "paper"\n'
+        "[initial]\npose = [0.0, -1.0, 0.0]\n"
+        '[controller]\npolicy = "const:make"\n[controller.options]\ns_l = 0.1\n',
+    )
+    out = tmp_path / "out"
+    code = main(["run", str(sc), "--out", str(out), "--quiet"])
+    assert code == 0
+    for f in ("timeseries.csv", "periods.csv", "summary.json", "trajectory.png"):
+        assert (out / f).is_file(), f
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["controller"] == "stride policy const:make"
+    assert summary["joint_limit_violations"] == 0 and summary["policy_error"] is None
+    rows = _rows(out / "timeseries.csv")
+    assert len(rows) == 600
+    assert {(r["S_l"], r["Psi"], r["S_z"]) for r in rows} == {("0.1", "0", "0")}
+    periods = _rows(out / "periods.csv")
+    starts = {round(float(p["t_start"]), 6): i for i, p in enumerate(periods)}
+    checked = 0
+    for r in rows:
+        t = round(float(r["t"]), 6)
+        if t in starts:
+            assert float(r["x"]) == pytest.approx(0.1 * starts[t], abs=1e-9)
+            assert float(r["y"]) == pytest.approx(-1.0, abs=1e-12)
+            checked += 1
+    assert checked >= 5
+
+
+def test_a_joint_plugin_from_a_path_sends_its_targets_in_physics(tmp_path):
+    """The shipped example joint policy (home posture, cups on) copied outside the
+    package and given by path: its targets are the commanded joints of every row, the
+    cups stay on, and the robot stands within a centimetre of its start."""
+    shutil.copy(REPO / "examples" / "joint_policy.py", tmp_path / "stand.py")
+    out = tmp_path / "out"
+    code = main(
+        [
+            "run",
+            "paper",
+            "--policy",
+            f"{tmp_path / 'stand.py'}:make",
+            "--level",
+            "joint",
+            "--duration",
+            "2",
+            "--no-video",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["controller"].startswith("joint policy") and summary["fell"] is False
+    rows = _rows(out / "timeseries.csv")
+    assert len(rows) == 200
+    cmd = np.array([[float(r[f"leg{j}_q{k}_cmd"]) for j in range(1, 7) for k in range(1, 5)]
+                    for r in rows])
+    assert np.all(cmd == 0.0)
+    assert {r[f"leg{j}_suction"] for r in rows for j in range(1, 7)} == {"1"}
+    start = np.array([float(rows[0]["x"]), float(rows[0]["y"])])
+    end = np.array([float(rows[-1]["x"]), float(rows[-1]["y"])])
+    assert np.linalg.norm(end - start) < 0.01
+    assert math.isnan(float(rows[0]["S_l"]))  # a joint policy gives no stride
+
+
+BAD_POLICIES = [
+    ("missing_module:make", None, "cannot import 'missing_module'"),
+    ("pol:nothing", "def make():\n    return lambda o: [0.1, 0, 0]\n", "no callable 'nothing'"),
+    ("pol:make", "import not_a_module\n", "importing"),
+    ("pol:make", "def make():\n    raise RuntimeError('no licence')\n", "factory raised"),
+    ("pol:make", "def make():\n    return 42\n", "no act(observation)"),
+    ("pol:make", "def make():\n    return lambda o: 1 / 0\n", "ZeroDivisionError"),
+    ("pol:make", "def make():\n    return lambda o: [0.1, 0.0]\n", "3 numbers"),
+    ("pol:make", "def make():\n    return lambda o: [float('nan'), 0, 0]\n", "non-finite"),
+    ("pol:make", "def make():\n    return lambda o: 'fast'\n", "3 numbers"),
+]
+
+
+@pytest.mark.parametrize("spec, source, fragment", BAD_POLICIES)
+def test_a_bad_plugin_is_bad_input_in_one_line(tmp_path, capsys, spec, source, fragment):
+    if source is not None:
+        (tmp_path / "pol.py").write_text(source)
+    sc = _scenario(
+        tmp_path,
+        f'[run]\nmode = "kinematic"\nduration = 1.0\n[controller]\npolicy = "{spec}"\n',
+    )
+    out = tmp_path / "out"
+    code = main(["run", str(sc), "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1, err
+    assert spec in err and fragment in err, err
+    assert not out.exists()  # nothing written
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out")]
+
+
+@pytest.mark.parametrize(
+    "source, fragment",
+    [
+        (
+            "def make():\n    return lambda o: {'q': [0.0] * 24, 'suction': [1.0] * 5}\n",
+            "suction",
+        ),
+        (
+            "def make():\n    return lambda o: {'q': [float('inf')] * 24, 'suction': [1] * 6}\n",
+            "non-finite",
+        ),
+        ("def make():\n    return lambda o: [0.0] * 30\n", "expected an Action"),
+    ],
+)
+def test_a_bad_joint_action_is_bad_input(tmp_path, capsys, source, fragment):
+    (tmp_path / "pol.py").write_text(source)
+    sc = _scenario(
+        tmp_path,
+        '[run]\nmode = "physics"\nduration = 0.5\nvideo = false\n'
+        '[controller]\npolicy = "pol:make"\nlevel = "joint"\n',
+    )
+    code = main(["run", str(sc), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and fragment in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_joint_policy_is_refused_in_kinematic_mode(tmp_path, capsys):
+    shutil.copy(REPO / "examples" / "joint_policy.py", tmp_path / "stand.py")
+    sc = _scenario(
+        tmp_path,
+        '[run]\nmode = "kinematic"\nduration = 1.0\n'
+        '[controller]\npolicy = "stand:make"\nlevel = "joint"\n',
+    )
+    code = main(["run", str(sc), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "controller.level" in err and "physics" in err
+
+
+def test_a_policy_failing_later_stops_the_run_with_the_rows_so_far(tmp_path, capsys):
+    (tmp_path / "late.py").write_text(
+        "def make():\n"
+        "    def act(o):\n"
+        "        if o['t'] >= 1.0:\n"
+        "            raise ValueError('sensor lost')\n"
+        "        return [0.1, 0.0, 0.0]\n"
+        "    return act\n"
+    )
+    sc = _scenario(
+        tmp_path,
+        '[run]\nmode = "kinematic"\nduration = 3.0\n[controller]\npolicy = "late:make"\n',
+    )
+    out = tmp_path / "out"
+    code = main(["run", str(sc), "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 3 and "policy failed" in err and "sensor lost" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert "sensor lost" in summary["policy_error"]
+    rows = _rows(out / "timeseries.csv")
+    assert len(rows) == 100  # t = 0.00 .. 0.99 s
+    assert all(np.isfinite(float(r["leg1_q1_cmd"])) for r in rows)
+
+
+def test_a_plugin_that_leaves_the_ranges_is_reported_unsafe(tmp_path, capsys):
+    """The testbed's checks hold for a plug-in: a stride far beyond the limb constraints
+    drives joints out of range in the kinematic model (which does not clamp), and the run
+    says so with exit 3 and the counts."""
+    (tmp_path / "const.py").write_text(CONSTANT_STRIDE)
+    sc = _scenario(
+        tmp_path,
+        '[run]\nmode = "kinematic"\nduration = 2.0\n'
+        '[controller]\npolicy = "const:make"\n[controller.options]\ns_l = 0.35\n',
+    )
+    out = tmp_path / "out"
+    code = main(["run", str(sc), "--out", str(out), "--quiet"])
+    assert code == 3
+    summary = json.loads((out / "summary.json").read_text())
+    rows = _rows(out / "timeseries.csv")
+    q = np.array([[float(r[f"leg{j}_q{k}"]) for j in range(1, 7) for k in range(1, 5)]
+                  for r in rows])
+    from controllers.geometry import RobotGeometry
+
+    geom = RobotGeometry.from_params()
+    lo, hi = geom.q_lower.ravel(), geom.q_upper.ravel()
+    outside = int(np.count_nonzero((q < lo - 1e-3) | (q > hi + 1e-3)))
+    assert outside > 0
+    assert summary["joint_limit_violations"] == outside  # one sample per tick here
+    assert summary["command_clamps"] > 0
