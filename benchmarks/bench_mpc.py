@@ -32,16 +32,11 @@ from scipy.optimize import minimize
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from controllers.frames import compose, relative_pose, wrap_angle  # noqa: E402
 from controllers.geometry import RobotGeometry  # noqa: E402
 from controllers.limb import limb_constraints  # noqa: E402
 from controllers.mpc import MpcConfig, StrideMpc  # noqa: E402
-from controllers.stride import (  # noqa: E402
-    compose,
-    nominal_model,
-    pose_in_period,
-    relative_pose,
-    wrap_angle,
-)
+from controllers.stride import nominal_model, pose_in_period  # noqa: E402
 
 TS = 0.01  # [s]
 T_END = 30.0  # [s]

@@ -33,6 +33,7 @@ import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
 from controllers.exceptions import ParameterError
+from controllers.frames import wrap_angle
 from controllers.geometry import RobotGeometry
 from controllers.limb import LimbBounds, limb_constraints
 
@@ -186,7 +187,7 @@ class FeasibleRegion:
         if exact:
             return s_l_max_exact(psi, s_z, self.geom, self.bounds)
         psi, s_z = np.broadcast_arrays(np.asarray(psi, float), np.asarray(s_z, float))
-        pw = (psi + np.pi) % (2.0 * np.pi) - np.pi
+        pw = wrap_angle(psi)
         inside = (s_z >= self.sz_min) & (s_z <= self.sz_max)
         zc = np.clip(s_z, self.sz_min, self.sz_max)
         vals = self._interp(np.stack([pw.ravel(), zc.ravel()], axis=-1)).reshape(psi.shape)

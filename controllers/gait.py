@@ -109,6 +109,7 @@ import math
 import numpy as np
 
 from controllers.exceptions import WelchError
+from controllers.frames import express, place, relative_pose
 from controllers.geometry import N_LEGS, TRIPOD_A, TRIPOD_B, RobotGeometry
 from controllers.ik import IkResult, leg_ik
 from controllers.limb import PeriodState
@@ -192,26 +193,6 @@ class GaitCommand:
     ik: IkResult
 
 
-def _place(pose, pts):
-    """Points ``pts[..., 2]`` given in the frame at ``pose`` -> plane coordinates."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    out = np.empty_like(pts)
-    out[..., 0] = c * pts[..., 0] - s * pts[..., 1] + pose[0]
-    out[..., 1] = s * pts[..., 0] + c * pts[..., 1] + pose[1]
-    return out
-
-
-def _express(pose, pts):
-    """Plane points ``pts[..., 2]`` -> coordinates in the frame at ``pose``."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    dx = pts[..., 0] - pose[0]
-    dy = pts[..., 1] - pose[1]
-    out = np.empty_like(pts)
-    out[..., 0] = c * dx + s * dy
-    out[..., 1] = -s * dx + c * dy
-    return out
-
-
 def _pose_at(start, u, gamma):
     """Eq. 1-2 for a scalar gamma: ``compose(start, pose_in_period(u, gamma))``."""
     s_l, psi, s_z = u
@@ -269,7 +250,7 @@ class TripodGait:
         the second half of the period needs these rather than p0 at the end pose once
         the stride has changed since the touch-down.
         """
-        return _express(self._start, self.footholds)
+        return express(self._start, self.footholds)
 
     def start_period(self, t0, period, start_pose) -> None:
         """Begin stride period ``[t0, t0 + period)`` from the body pose ``start_pose``.
@@ -293,7 +274,7 @@ class TripodGait:
         if not np.all(np.isfinite(start)) or not math.isfinite(t0):
             raise GaitError("controllers/gait.py: start_period got a non-finite t0 or start pose")
         if self._footholds is None:
-            self._footholds = _place(start, self._p0.copy())
+            self._footholds = place(start, self._p0.copy())
         else:
             # Land whatever is still in the air (the period ended between two calls).
             if self._planned_ik or self.config.swing_frame == "world":
@@ -302,10 +283,10 @@ class TripodGait:
                 for k in (0, 1):
                     if not self._landed[k]:
                         idx = self._tripods[k]
-                        self._footholds[idx] = _place(start, self._td_rel(k, self._u_last))
+                        self._footholds[idx] = place(start, self._td_rel(k, self._u_last))
             if self._planned_ik:
                 old_end = self._predict(self._u_last, 1.0)
-                self._footholds = _place(start, _express(old_end, self._footholds))
+                self._footholds = place(start, express(old_end, self._footholds))
         self._t0 = t0
         self._period = period
         self._start = start
@@ -390,24 +371,23 @@ class TripodGait:
         tau = float(t) - self._t0
         g, _ = gamma_b(tau, self._period)
         body = self.planned_body_pose(t, self._u_last)
-        local = _express(self._start, body[None, :2])[0]
         footholds = self._footholds.copy()
         landed = bool(self._landed[0])
         if tau >= 0.5 * self._period and not landed:  # A lands at T/2 (_switch_tripods)
             idx_a = self._tripods[0]
-            footholds[idx_a] = _place(self._predict(self._u_last, 1.0), self._p0[idx_a])
+            footholds[idx_a] = place(self._predict(self._u_last, 1.0), self._p0[idx_a])
             landed = True
         return PeriodState(
             gamma=float(g),
-            body=np.array([local[0], local[1], body[2] - self._start[2]]),
-            footholds=_express(self._start, footholds),
+            body=relative_pose(self._start, body),
+            footholds=express(self._start, footholds),
             first_half=tau < 0.5 * self._period,
             a_landed=landed,
         )
 
     def _end_footholds(self, u) -> np.ndarray:
         """p0 at the end body pose of the current period for stride ``u``, (6, 2)."""
-        return _place(self._predict(u, 1.0), self._p0)
+        return place(self._predict(u, 1.0), self._p0)
 
     # ---- one instant -------------------------------------------------------------
     def step(self, t, u, body_pose=None, surface_in_body=None) -> GaitCommand:
@@ -447,11 +427,11 @@ class TripodGait:
             # The swing rides on the caller's body: switch where that body is now.
             for k, t_sw in ((0, half), (1, T)):
                 if tau >= t_sw and not self._landed[k]:
-                    self._footholds[self._tripods[k]] = _place(body, self._td_rel(k, u))
+                    self._footholds[self._tripods[k]] = place(body, self._td_rel(k, u))
                     self._landed[k] = True
             if tau >= half and not self._lifted[1]:
                 idx_b = self._tripods[1]
-                self._lo_rel[idx_b] = _express(body, self._footholds[idx_b])
+                self._lo_rel[idx_b] = express(body, self._footholds[idx_b])
                 self._lifted[1] = True
         body_swing = cfg.swing_frame == "body"
 
@@ -464,13 +444,13 @@ class TripodGait:
             if not self._lifted[k]:
                 # Lift-off of tripod A at t0: the foothold seen from the body then.
                 ref = body if explicit else self._start
-                self._lo_rel[idx] = _express(ref, self._footholds[idx])
+                self._lo_rel[idx] = express(ref, self._footholds[idx])
                 self._lifted[k] = True
             s = min(max((tau - k * half) / half, 0.0), 1.0)
             gf, lift = swing_profile(s)
             if body_swing:
                 lo_rel = self._lo_rel[idx]
-                feet[idx, :2] = _place(body, lo_rel + gf * (self._td_rel(k, u) - lo_rel))
+                feet[idx, :2] = place(body, lo_rel + gf * (self._td_rel(k, u) - lo_rel))
             else:
                 lo = self._footholds[idx]
                 feet[idx, :2] = lo + gf * (self._end_footholds(u)[idx] - lo)
@@ -479,7 +459,7 @@ class TripodGait:
 
         suction = self._suction(tau)
         foot_body = np.empty((N_LEGS, 3))
-        foot_body[:, :2] = _express(body, feet[:, :2])
+        foot_body[:, :2] = express(body, feet[:, :2])
         feet[:, 2] -= cfg.press_depth
         foot_body[:, 2] = feet[:, 2] - self.geom.height
         if surface_in_body is not None:
@@ -534,13 +514,13 @@ class TripodGait:
         idx_a, idx_b = self._tripods
         if tau >= half and not self._landed[0]:
             end = self._predict(self._u_last, 1.0)
-            self._footholds[idx_a] = _place(end, self._p0[idx_a])
+            self._footholds[idx_a] = place(end, self._p0[idx_a])
             self._landed[0] = True
-            self._lo_rel[idx_b] = _express(self._predict(self._u_last, 0.5), self._footholds[idx_b])
+            self._lo_rel[idx_b] = express(self._predict(self._u_last, 0.5), self._footholds[idx_b])
             self._lifted[1] = True
         if tau >= self._period and not self._landed[1]:
             end = self._predict(self._u_last, 1.0)
-            self._footholds[idx_b] = _place(end, self._p0[idx_b])
+            self._footholds[idx_b] = place(end, self._p0[idx_b])
             self._landed[1] = True
 
     def _td_rel(self, k, u) -> np.ndarray:
@@ -550,10 +530,7 @@ class TripodGait:
         e = self._predict(u, 1.0)
         m = self._predict(u, 0.5 * (k + 1))
         # The end pose seen from the touch-down pose, then p0 placed in it: one transform.
-        c, s = math.cos(m[2]), math.sin(m[2])
-        dx, dy = e[0] - m[0], e[1] - m[1]
-        rel = (c * dx + s * dy, -s * dx + c * dy, e[2] - m[2])
-        return _place(rel, self._p0[idx])
+        return place(relative_pose(m, e), self._p0[idx])
 
     def _suction(self, tau) -> np.ndarray:
         """Cup commands at ``tau`` after the period start (module docstring)."""

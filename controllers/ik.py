@@ -34,6 +34,7 @@ import dataclasses
 import numpy as np
 
 from controllers.exceptions import WelchError
+from controllers.frames import wrap_angle
 from controllers.geometry import N_LEGS, RobotGeometry
 
 
@@ -95,7 +96,7 @@ def leg_ik(foot_in_body, geom: RobotGeometry) -> IkResult:
     hip = geom.hip_in_body
     rel_x = p[..., 0] - hip[:, 0]
     rel_y = p[..., 1] - hip[:, 1]
-    q1 = _wrap(np.arctan2(rel_y, rel_x) - geom.alpha)
+    q1 = wrap_angle(np.arctan2(rel_y, rel_x) - geom.alpha)
     # Ankle relative to joint 2 in the leg plane.
     ax = np.hypot(rel_x, rel_y) - l1
     az = p[..., 2] + l4
@@ -107,7 +108,7 @@ def leg_ik(foot_in_body, geom: RobotGeometry) -> IkResult:
     s3 = np.clip((d * d - l2 * l2 - l3 * l3) / (2.0 * l2 * l3), -1.0, 1.0)
     q3 = np.arcsin(s3)
     c3 = np.sqrt(1.0 - s3 * s3)
-    q2 = _wrap(np.arctan2(az, ax) - np.arctan2(-l3 * c3, l2 + l3 * s3))
+    q2 = wrap_angle(np.arctan2(az, ax) - np.arctan2(-l3 * c3, l2 + l3 * s3))
     q4 = -(q2 + q3)
     q = np.empty(q1.shape + (4,))
     q[..., 0], q[..., 1], q[..., 2], q[..., 3] = q1, q2, q3, q4
@@ -140,8 +141,3 @@ def clamp_to_limits(q, geom: RobotGeometry) -> tuple[np.ndarray, int]:
     q_clamped = np.clip(q, lo, hi)
     n_clamped = int(np.count_nonzero(q_clamped != q))
     return q_clamped, n_clamped
-
-
-def _wrap(a):
-    """Normalise angles to [-pi, pi) (the convention of :func:`controllers.stride.wrap_angle`)."""
-    return (a + np.pi) % (2.0 * np.pi) - np.pi

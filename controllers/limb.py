@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from controllers.frames import wrap_angle
 from controllers.geometry import TRIPOD_A as TRIPOD_A_IDX
 from controllers.geometry import RobotGeometry
 
@@ -64,7 +65,7 @@ def stretch_yaw(u, geom: RobotGeometry, jacobian: bool = False, lam=None):
     d = feet - geom.hip_in_body[:, :2]
     ls = np.hypot(d[..., 0], d[..., 1])
     q1 = np.arctan2(d[..., 1], d[..., 0]) - geom.alpha
-    q1 = (q1 + np.pi) % (2.0 * np.pi) - np.pi
+    q1 = wrap_angle(q1)
     if not jacobian:
         return ls, q1
     s_l, psi, s_z = u[..., 0:1], u[..., 1:2], u[..., 2:3]

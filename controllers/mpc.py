@@ -109,6 +109,7 @@ from scipy.linalg import lapack
 
 from controllers.condensed import CondensedPrediction, NilpotentCost, condense, discretise
 from controllers.exceptions import SolverError
+from controllers.frames import wrap_angle
 from controllers.geometry import RobotGeometry
 from controllers.limb import LimbBounds, PeriodLimbKernel, PeriodState, limb_constraints
 from controllers.stride import error_model
@@ -287,7 +288,7 @@ def _matches_limb_module(kernel, geom: RobotGeometry, n: int = 64, tol: float = 
     u = rng.uniform([-0.4, -np.pi, -0.8], [0.4, np.pi, 0.8], size=(n, 3))
     g_ref, j_ref = limb_constraints(u, geom)
     g, jac = kernel.with_jacobian(u)
-    dq = (g[:, 6:] - g_ref[:, 6:] + np.pi) % (2.0 * np.pi) - np.pi
+    dq = wrap_angle(g[:, 6:] - g_ref[:, 6:])
     return bool(
         np.max(np.abs(g[:, :6] - g_ref[:, :6])) <= tol
         and np.max(np.abs(dq)) <= tol

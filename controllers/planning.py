@@ -31,8 +31,8 @@ import numpy as np
 from scipy.optimize import brentq
 
 from controllers.exceptions import TrajectoryError
+from controllers.frames import wrap_angle
 from controllers.references import Reference
-from controllers.stride import wrap_angle
 
 _MIN_PERIOD = 1e-9  # [s] a remainder shorter than this does not make a period
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers.exceptions import TrajectoryError
+from controllers.frames import wrap_angle
 
 
 def _hold(t, t_start, t_end):
@@ -278,7 +279,7 @@ class FigureEightReference(Reference):
         xdd, ydd = -a * w * w * np.sin(w * t), -4.0 * b * w * w * np.sin(2.0 * w * t)
         if self.directed:
             raw = np.arctan2(yd, xd)
-            th = -np.pi / 2.0 + ((raw + np.pi / 2.0 + np.pi) % (2.0 * np.pi) - np.pi)
+            th = -np.pi / 2.0 + wrap_angle(raw + np.pi / 2.0)
             thd = (xd * ydd - yd * xdd) / (xd**2 + yd**2)
         else:
             th, thd = np.full_like(t, self.heading), np.zeros_like(t)
@@ -288,7 +289,7 @@ class FigureEightReference(Reference):
 def _unwrap_steps(angles: np.ndarray) -> np.ndarray:
     """Make a sequence of headings continuous by taking every step as the shortest turn."""
     d = np.diff(angles)
-    d = (d + np.pi) % (2.0 * np.pi) - np.pi
+    d = wrap_angle(d)
     return np.concatenate([angles[:1], angles[0] + np.cumsum(d)])
 
 

@@ -11,6 +11,9 @@ always stands, so the body can move at constant velocity through the whole perio
 the linear form makes that velocity depend on the stride alone, which is exactly
 what the MPC's model (Eq. 3-4) assumes. The swing feet get the smooth profile
 (:func:`controllers.gait.swing_profile`), not the body.
+
+Eq. 2 (the world pose of a pose given in Sigma_{i-1}) is
+:func:`controllers.frames.compose`, with the project's other frame maths.
 """
 
 from __future__ import annotations
@@ -18,6 +21,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+# Re-exported for modules that still import it from here; new code imports
+# controllers.frames.
+from controllers.frames import wrap_angle as wrap_angle
 
 
 def gamma_b(tau, period):
@@ -57,28 +64,6 @@ def pose_in_period(u, gamma):
     g = np.asarray(gamma, dtype=float)
     s_l, psi, s_z = u[..., 0], u[..., 1], u[..., 2]
     return np.stack([g * s_l * np.cos(psi), g * s_l * np.sin(psi), g * s_z], axis=-1)
-
-
-def compose(start_pose, local_pose):
-    """Eq. 2: world pose of ``local_pose`` (in Sigma_{i-1}) for Sigma_{i-1} at ``start_pose``.
-
-    Both ``[..., 3]`` = (x, y, theta); returns the world ``[..., 3]`` (theta not wrapped).
-    """
-    s = np.asarray(start_pose, dtype=float)
-    p = np.asarray(local_pose, dtype=float)
-    c, sn = np.cos(s[..., 2]), np.sin(s[..., 2])
-    x = p[..., 0] * c - p[..., 1] * sn + s[..., 0]
-    y = p[..., 0] * sn + p[..., 1] * c + s[..., 1]
-    return np.stack([x, y, p[..., 2] + s[..., 2]], axis=-1)
-
-
-def relative_pose(start_pose, world_pose):
-    """Inverse of :func:`compose`: ``world_pose`` expressed in the frame at ``start_pose``."""
-    s = np.asarray(start_pose, dtype=float)
-    w = np.asarray(world_pose, dtype=float)
-    c, sn = np.cos(s[..., 2]), np.sin(s[..., 2])
-    dx, dy = w[..., 0] - s[..., 0], w[..., 1] - s[..., 1]
-    return np.stack([c * dx + sn * dy, -sn * dx + c * dy, w[..., 2] - s[..., 2]], axis=-1)
 
 
 def nominal_model(z, u, gamma, gamma_dot):
@@ -154,8 +139,3 @@ def error_model(z_r, u_r, gamma, gamma_dot):
     B[..., 1, 2] = -cv * gd * s_l * g
     B[..., 2, 2] = gd
     return A, B
-
-
-def wrap_angle(a):
-    """Wrap angles to [-pi, pi)."""
-    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi

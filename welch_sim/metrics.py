@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.stride import wrap_angle
+from controllers.frames import wrap_angle
 from welch_sim.plant import limit_excess
 
 

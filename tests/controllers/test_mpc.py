@@ -8,10 +8,11 @@ import pytest
 from scipy.optimize import minimize
 
 from controllers.exceptions import SolverError
+from controllers.frames import wrap_angle
 from controllers.geometry import RobotGeometry
 from controllers.limb import PeriodLimbKernel, limb_constraints
 from controllers.mpc import MpcConfig, MpcResult, StrideMpc
-from controllers.stride import error_model, nominal_model, wrap_angle
+from controllers.stride import error_model, nominal_model
 
 GEOM = RobotGeometry.from_params()
 FEAS_TOL = 1e-6

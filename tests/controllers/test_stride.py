@@ -5,20 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from controllers.stride import (
-    compose,
-    error_model,
-    gamma_b,
-    nominal_model,
-    pose_in_period,
-    relative_pose,
-    wrap_angle,
-)
+from controllers.frames import compose
+from controllers.stride import error_model, gamma_b, nominal_model, pose_in_period
 
 
 def eq2_world_pose(start, u, gamma):
@@ -108,22 +100,3 @@ def test_integrating_eq3_lands_on_eq2(start, u, period):
     np.testing.assert_allclose(
         compose(start, pose_in_period(u, 0.37)), eq2_world_pose(start, u, 0.37), atol=1e-12
     )
-
-
-@settings(max_examples=50, deadline=None)
-@given(
-    s=st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-7, 7)),
-    w=st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-7, 7)),
-)
-def test_relative_pose_inverts_compose(s, w):
-    s, w = np.array(s), np.array(w)
-    np.testing.assert_allclose(compose(s, relative_pose(s, w)), w, atol=1e-9)
-
-
-def test_wrap_angle_range():
-    a = np.linspace(-20, 20, 2001)
-    w = wrap_angle(a)
-    assert np.all((w >= -math.pi) & (w < math.pi))
-    np.testing.assert_allclose(np.cos(w), np.cos(a), atol=1e-12)
-    np.testing.assert_allclose(np.sin(w), np.sin(a), atol=1e-12)
-    assert wrap_angle(math.pi) == pytest.approx(-math.pi)
