@@ -193,15 +193,6 @@ class GaitCommand:
     ik: IkResult
 
 
-def _pose_at(start, u, gamma):
-    """Eq. 1-2 for a scalar gamma: ``compose(start, pose_in_period(u, gamma))``."""
-    s_l, psi, s_z = u
-    x = gamma * s_l * math.cos(psi)
-    y = gamma * s_l * math.sin(psi)
-    c, s = math.cos(start[2]), math.sin(start[2])
-    return np.array([x * c - y * s + start[0], x * s + y * c + start[1], gamma * s_z + start[2]])
-
-
 class TripodGait:
     """Tripod gait with latched stance footholds; call :meth:`start_period`, then :meth:`step`.
 
@@ -232,25 +223,11 @@ class TripodGait:
 
     # ---- period bookkeeping ------------------------------------------------------
     @property
-    def started(self) -> bool:
-        """Whether :meth:`start_period` has been called."""
-        return self._footholds is not None
-
-    @property
     def footholds(self) -> np.ndarray:
         """Latched footholds in the plane (stance feet, and swing feet's lift-off) [m]."""
         if self._footholds is None:
             raise GaitError("controllers/gait.py: footholds requested before start_period")
         return self._footholds.copy()
-
-    def footholds_in_start_frame(self) -> np.ndarray:
-        """Latched footholds expressed in Sigma_{i-1} (the current period's start frame) [m].
-
-        After tripod A's touch-down its rows hold where it landed; a limb constraint for
-        the second half of the period needs these rather than p0 at the end pose once
-        the stride has changed since the touch-down.
-        """
-        return express(self._start, self.footholds)
 
     def start_period(self, t0, period, start_pose) -> None:
         """Begin stride period ``[t0, t0 + period)`` from the body pose ``start_pose``.

@@ -43,9 +43,6 @@ def joint_name(leg: int, k: int) -> str:
     return f"leg{leg}_q{k}"
 
 
-JOINT_NAMES = tuple(joint_name(j, k) for j in range(1, 7) for k in range(1, 5))
-
-
 @dataclasses.dataclass(frozen=True)
 class RobotGeometry:
     """Kinematic quantities of WelCH (Table 1 of the paper and what follows from it)."""

@@ -760,11 +760,6 @@ class StrideMpc:
                 up[j] = True
         return None, None
 
-    def _verify(self, xs) -> bool:
-        """``xs`` satisfies every row of the current QP within 1e-9 (False if non-finite)."""
-        r = self._A @ xs
-        return bool((np.maximum(self._l - r, r - self._u) <= _REFINE_TOL).all())
-
     def _largest_feasible(self, u_from, u_to):
         """Largest alpha in [0, 1] found with ``u_from + alpha (u_to - u_from)`` feasible.
 
