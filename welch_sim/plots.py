@@ -4,25 +4,34 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from controllers.geometry import RobotGeometry
+from welch_sim.metrics import heading_error, position_error
 
-from controllers.geometry import RobotGeometry  # noqa: E402
-from welch_sim.metrics import heading_error, position_error  # noqa: E402
+
+def agg_figure(**kwargs) -> Figure:
+    """A figure drawn by Agg outside pyplot: no global backend, no figure registry.
+
+    Keyword arguments go to :class:`matplotlib.figure.Figure` (``figsize``, ...).
+    Nothing is left to close; the figure goes away with its last reference.
+    """
+    fig = Figure(**kwargs)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
 def plot_trajectory(result, path: Path) -> Path:
     """Trajectory against the reference with the key points (Fig. 8/9/11/13b)."""
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig = agg_figure(figsize=(7, 5))
+    ax = fig.subplots()
     ax.plot(result.pose_ref[:, 0], result.pose_ref[:, 1], "k--", lw=1, label="reference")
     seg = result.segmentation
     ax.plot(seg.poses[:, 0], seg.poses[:, 1], "k.", ms=3, label="key points $P_i$")
@@ -40,7 +49,8 @@ def plot_trajectory(result, path: Path) -> Path:
 
 def plot_errors(result, path: Path) -> Path:
     """Position and heading errors over time (Fig. 12)."""
-    fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    fig = agg_figure(figsize=(7, 5))
+    axs = fig.subplots(2, 1, sharex=True)
     axs[0].plot(result.t, position_error(result), "C0")
     axs[0].axhline(result.scenario.run.converge_tol, color="k", lw=0.8, ls=":")
     axs[0].set_ylabel("position error [m]")
@@ -57,7 +67,8 @@ def plot_errors(result, path: Path) -> Path:
 def plot_joints(result, path: Path, geom: RobotGeometry | None = None) -> Path:
     """All 24 joint angles against their limits (Fig. 10)."""
     geom = geom or getattr(result, "geom", None) or RobotGeometry.from_params()
-    fig, axs = plt.subplots(4, 6, figsize=(16, 9), sharex=True)
+    fig = agg_figure(figsize=(16, 9))
+    axs = fig.subplots(4, 6, sharex=True)
     for k in range(4):
         for j in range(6):
             a = axs[k, j]
@@ -76,7 +87,8 @@ def plot_joints(result, path: Path, geom: RobotGeometry | None = None) -> Path:
 
 def plot_strides(result, path: Path) -> Path:
     """Applied strides against the reference strides of each period (Fig. 14)."""
-    fig, axs = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+    fig = agg_figure(figsize=(7, 6))
+    axs = fig.subplots(3, 1, sharex=True)
     labels = ["$S_l$ [m]", r"$\Psi$ [rad]", "$S_z$ [rad]"]
     for i, a in enumerate(axs):
         a.plot(result.t, result.u[:, i], "C0", lw=1, label="applied $u$")

@@ -645,10 +645,7 @@ def write_table(sweep: Sweep, rows: list[dict], path: Path) -> list[str]:
 
 def plot_metric(sweep: Sweep, rows: list[dict], metric: str, path: Path) -> Path:
     """``metric`` against each swept parameter (one panel each), finished runs only."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from welch_sim.plots import agg_figure
 
     pcols = [c for c in _param_columns(sweep) if c[1] in sweep.swept]
     numeric = []
@@ -658,7 +655,8 @@ def plot_metric(sweep: Sweep, rows: list[dict], metric: str, path: Path) -> Path
         if len({json.dumps(_jsonable(v)) for v in vals}) > 1:
             numeric.append((col, vals))
     panels = numeric or [("run", [r["run_id"] for r in rows])]
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6), squeeze=False)
+    fig = agg_figure(figsize=(4.2 * len(panels), 3.6))
+    axes = fig.subplots(1, len(panels), squeeze=False)
     y = [r["summary"].get(metric) for r in rows]
     colors = {"ok": "C0", "unsafe": "C3"}
     for ax, (col, vals) in zip(axes[0], panels, strict=True):
@@ -682,7 +680,6 @@ def plot_metric(sweep: Sweep, rows: list[dict], metric: str, path: Path) -> Path
     )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
