@@ -8,7 +8,7 @@ Two rates per size: ``render_fps`` (``update_scene`` + path + ``render``, the pi
 read back into numpy) and ``capture_fps`` (the recorder's ``capture``: the same plus
 H.264 encoding into the MP4). The physics steps between frames are not timed.
 
-The backend (``MUJOCO_GL``: egl, or osmesa after a failed EGL start) and the GL
+The backend (``MUJOCO_GL``: egl by default, or osmesa) and the GL
 renderer string (``glGetString(GL_RENDERER)`` through PyOpenGL with the renderer's
 context current) are recorded. Results go to ``benchmarks/results/render.json``.
 """

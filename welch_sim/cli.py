@@ -8,16 +8,14 @@ violated a joint limit (outputs are written); 130 interrupted (partial outputs).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-from welch_sim import __version__  # noqa: E402
-from welch_sim.app import add_list_parser, add_run_parser, add_view_parser  # noqa: E402
-from welch_sim.exceptions import WelchSimError  # noqa: E402
-from welch_sim.info import add_info_parser  # noqa: E402
-from welch_sim.sweep import add_sweep_parser  # noqa: E402
+from welch_sim import __version__
+from welch_sim.app import add_list_parser, add_run_parser, add_view_parser
+from welch_sim.exceptions import WelchSimError
+from welch_sim.info import add_info_parser
+from welch_sim.sweep import add_sweep_parser
+from welch_sim.video import use_offscreen_gl
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,6 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
+    use_offscreen_gl()  # before any command imports mujoco (it reads MUJOCO_GL then)
     try:
         return int(args.func(args))
     except WelchSimError as exc:

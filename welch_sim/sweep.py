@@ -415,8 +415,10 @@ def execute_run(base: Scenario, params: dict, out_dir: str, plots: bool, video: 
     Returns ``{"status", "summary", "error", "seconds"}``. Module-level so that spawned
     pool workers and Ray workers can import it.
     """
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from welch_sim.app import run_scenario, unsafe_reasons
+    from welch_sim.video import use_offscreen_gl
+
+    use_offscreen_gl()  # a spawned worker has not imported mujoco yet
 
     t0 = time.perf_counter()
     try:

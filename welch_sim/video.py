@@ -1,10 +1,19 @@
-"""Offscreen video of a physics run (``MUJOCO_GL=egl`` by default, osmesa as fallback).
+"""Offscreen video of a physics run (``MUJOCO_GL``: ``egl`` by default, or ``osmesa``).
 
 The camera follows the robot's body; the reference path is drawn into the scene as a
 thin line just above the support surface. Shadows are off by default (``[video]
 shadows``): on a CPU renderer they cost half the frame rate and add little. Frames
 are taken every ``1/fps`` seconds of simulated time (one at t = 0, so a run of T
 seconds has ``floor(T fps) + 1`` frames) and the file plays back at real-time speed.
+
+GL backend. MuJoCo reads ``MUJOCO_GL`` once, when ``mujoco`` is first imported, and
+every :class:`mujoco.Renderer` then creates its context with the class chosen then
+(the documented way to pick the backend). :func:`use_offscreen_gl` sets the default
+before that import (``welch-sim``'s ``main`` and the sweep workers call it); nothing
+here changes the environment on import. There is no switch to OSMesa inside a process
+whose EGL start failed: MuJoCo's EGL module pins PyOpenGL's platform to EGL for the
+whole process (``PYOPENGL_PLATFORM``), after which MuJoCo's OSMesa module refuses to
+load, so a failed start says to set ``MUJOCO_GL=osmesa`` instead.
 """
 
 from __future__ import annotations
@@ -15,11 +24,24 @@ from pathlib import Path
 
 import numpy as np
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+DEFAULT_GL = "egl"  # MuJoCo's headless GPU/Mesa backend (llvmpipe works without a GPU)
+
+
+def use_offscreen_gl() -> str | None:
+    """Make ``MUJOCO_GL`` default to ``egl`` if ``mujoco`` has not been imported yet.
+
+    A value already set (by the user) is kept. Once ``mujoco`` is imported its choice
+    is fixed, so the environment is then left alone. Returns ``MUJOCO_GL`` as it is now
+    (``None``: unset, MuJoCo chose its own default).
+    """
+    if "mujoco" not in sys.modules:
+        os.environ.setdefault("MUJOCO_GL", DEFAULT_GL)
+    return os.environ.get("MUJOCO_GL")
 
 
 def gl_backend() -> str:
-    return os.environ.get("MUJOCO_GL", "egl")
+    """The ``MUJOCO_GL`` value in force (``""``: unset)."""
+    return os.environ.get("MUJOCO_GL", "")
 
 
 def _make_renderer(model, width, height):
@@ -27,26 +49,11 @@ def _make_renderer(model, width, height):
 
     try:
         return mujoco.Renderer(model, height=height, width=width)
-    except Exception as exc:  # noqa: BLE001 - any GL failure means: try the fallback
-        if gl_backend() != "egl":
-            raise
-        print(
-            f"welch-sim: EGL rendering failed ({exc}); retrying with OSMesa "
-            "(set MUJOCO_GL=osmesa to skip this attempt)",
-            file=sys.stderr,
-        )
-        import importlib
-
-        from mujoco import osmesa
-
-        # The module that defines mujoco.Renderer picks its GL context class at import
-        # time from MUJOCO_GL; point it at OSMesa instead.
-        module = importlib.import_module(mujoco.Renderer.__module__)
-        module.gl_context.GLContext = osmesa.GLContext
-        if hasattr(module, "GLContext"):
-            module.GLContext = osmesa.GLContext
-        os.environ["MUJOCO_GL"] = "osmesa"
-        return mujoco.Renderer(model, height=height, width=width)
+    except Exception as exc:
+        raise RuntimeError(
+            f"{type(exc).__name__}: {exc}".splitlines()[0]
+            + f" [MUJOCO_GL={gl_backend() or '(unset)'}; MUJOCO_GL=osmesa selects OSMesa]"
+        ) from exc
 
 
 class VideoRecorder:

@@ -1,4 +1,4 @@
-"""Importing the package changes no process-wide matplotlib state."""
+"""Importing the package changes no process-wide state; the GL backend is chosen at use."""
 
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ def _run(code: str, **env_set) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def test_importing_keeps_the_matplotlib_backend():
+def test_importing_sets_no_gl_backend_and_no_matplotlib_backend():
     code = f"""
 import json, os, sys
 import matplotlib
@@ -50,7 +50,9 @@ print(json.dumps({{"gl": os.environ.get("MUJOCO_GL"), "before": before,
                   "after": matplotlib.get_backend(), "mujoco": "mujoco" in sys.modules}}))
 """
     out = _run(code)
+    assert out["gl"] is None
     assert out["before"] == "svg" and out["after"] == "svg"
+    assert not out["mujoco"]  # so the CLI's main() still comes before MuJoCo reads MUJOCO_GL
 
 
 def test_importing_selects_no_matplotlib_backend_when_none_was_chosen():
@@ -70,3 +72,58 @@ print(json.dumps({{"before": before, "after": after}}))
     if out["before"] == "unsupported":
         pytest.skip("matplotlib < 3.10 cannot report an unselected backend")
     assert out["before"] is None and out["after"] is None
+
+
+def test_use_offscreen_gl_defaults_to_egl_before_mujoco_is_imported():
+    code = """
+import json, os
+from welch_sim.video import use_offscreen_gl
+first = use_offscreen_gl()
+print(json.dumps({"returned": first, "env": os.environ.get("MUJOCO_GL")}))
+"""
+    assert _run(code) == {"returned": "egl", "env": "egl"}
+    # a backend the user chose is kept
+    assert _run(code, MUJOCO_GL="osmesa") == {"returned": "osmesa", "env": "osmesa"}
+
+
+def test_use_offscreen_gl_leaves_the_environment_once_mujoco_chose():
+    code = """
+import json, os
+import mujoco
+from welch_sim.video import use_offscreen_gl
+print(json.dumps({"returned": use_offscreen_gl(), "env": os.environ.get("MUJOCO_GL")}))
+"""
+    assert _run(code) == {"returned": None, "env": None}
+
+
+def test_cli_main_sets_the_backend_before_dispatching():
+    code = """
+import json, os, sys
+from welch_sim.cli import main
+status = main(["list"])
+print(json.dumps({"status": status, "env": os.environ.get("MUJOCO_GL")}))
+"""
+    assert _run(code) == {"status": 0, "env": "egl"}
+
+
+def test_a_failed_renderer_start_leaves_mujocos_modules_alone(monkeypatch):
+    import importlib
+
+    import mujoco
+
+    from welch_sim import video
+
+    module = importlib.import_module(mujoco.Renderer.__module__)
+    before = {k: v for k, v in vars(module).items() if not k.startswith("__")}
+    context_before = getattr(getattr(module, "gl_context", None), "GLContext", None)
+
+    def broken(*args, **kwargs):
+        raise OSError("no GL here")
+
+    monkeypatch.setattr(mujoco, "Renderer", broken)
+    with pytest.raises(RuntimeError, match="no GL here.*MUJOCO_GL"):
+        video._make_renderer(None, 64, 48)
+    after = {k: v for k, v in vars(module).items() if not k.startswith("__")}
+    assert after.keys() == before.keys()
+    assert all(after[k] is before[k] for k in before)
+    assert getattr(getattr(module, "gl_context", None), "GLContext", None) is context_before
