@@ -226,43 +226,125 @@ class _LeanOSQP(osqp.OSQP):
 
     The wrapper's own ``update``/``solve`` spend about 40 us of Python per call on what
     this controller does not use (caches for OSQP's derivative API, a namespace with
-    every field of the info); the data, the solver and the result are the same. Falls
-    back to the wrapper when the compiled object (``OSQP._solver`` in osqp 1.x) does
-    not have the calls used here. The derivative API is not available on this class.
+    every field of the info); the data, the solver and the result are the same. The
+    compiled object is osqp's private ``OSQP._solver`` (osqp 1.x), so :meth:`setup`
+    checks it once: the calls used here must exist, and on a copy of the problem they
+    must give exactly what the public ``update``/``solve`` give (:func:`_check_compiled`).
+    Otherwise it raises :class:`~controllers.exceptions.SolverError` rather than let
+    every control step fail into a fallback. The derivative API is not available on
+    this class.
     """
 
     _lean = None  # the compiled solver once set up (None: use the wrapper)
 
-    def setup(self, *args, **kwargs):
-        super().setup(*args, **kwargs)
-        ext = getattr(self, "_solver", None)
-        needed = ("update_data_vec", "update_data_mat", "solve", "info", "solution")
-        if ext is not None and all(hasattr(ext, name) for name in needed):
-            self._lean = ext
+    def setup(self, P, q, A, l, u, **settings):
+        super().setup(P, q, A, l, u, **settings)
+        self._lean = _check_compiled(self, (P, q, A, l, u), settings)
 
     def update(self, **kwargs):
         ext = self._lean
         if ext is None or set(kwargs) - {"q", "l", "u", "Px", "Ax"}:
             return super().update(**kwargs)
-        q, lo, hi = kwargs.get("q"), kwargs.get("l"), kwargs.get("u")
-        if lo is not None:
-            lo = np.maximum(lo, -_OSQP_INFTY)
-        if hi is not None:
-            hi = np.minimum(hi, _OSQP_INFTY)
-        if q is not None or lo is not None or hi is not None:
-            ext.update_data_vec(q=q, l=lo, u=hi)
-        px, ax = kwargs.get("Px"), kwargs.get("Ax")
-        if px is not None or ax is not None:
-            ext.update_data_mat(P_x=px, P_i=None, A_x=ax, A_i=None)
+        _compiled_update(ext, **kwargs)
         return None
 
     def solve(self, raise_error=False):
         ext = self._lean
         if ext is None or raise_error:
             return super().solve(raise_error=raise_error)
-        ext.solve()
-        info, sol = ext.info, ext.solution
-        return _QpResult(x=sol.x, y=sol.y, info=info)
+        return _compiled_solve(ext)
+
+
+_COMPILED_CALLS = ("update_data_vec", "update_data_mat", "solve", "info", "solution")
+
+
+def _compiled_update(ext, q=None, l=None, u=None, Px=None, Ax=None) -> None:
+    """What ``osqp.OSQP.update`` does with these fields, on the compiled solver ``ext``."""
+    if l is not None:
+        l = np.maximum(l, -_OSQP_INFTY)
+    if u is not None:
+        u = np.minimum(u, _OSQP_INFTY)
+    if q is not None or l is not None or u is not None:
+        ext.update_data_vec(q=q, l=l, u=u)
+    if Px is not None or Ax is not None:
+        ext.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
+
+
+def _compiled_solve(ext) -> _QpResult:
+    """What ``osqp.OSQP.solve`` returns (the fields used here), from the compiled solver."""
+    ext.solve()
+    info, sol = ext.info, ext.solution
+    return _QpResult(x=sol.x, y=sol.y, info=info)
+
+
+def _check_compiled(solver: osqp.OSQP, problem, settings):
+    """osqp's compiled solver behind ``solver``, checked against the public wrapper.
+
+    Two fresh ``osqp.OSQP`` objects get ``problem`` = (P, q, A, l, u) and ``settings``
+    (``solver`` itself is left as set up: a solve would move its ADMM state). One is
+    driven through :func:`_compiled_update` / :func:`_compiled_solve`, the other
+    through the public ``update`` / ``solve``, with the calls a control step makes (q,
+    P, l, u and A, then l, u and A alone) on data with active bounds; status, iteration
+    count, x and y must agree exactly.
+
+    Raises:
+        SolverError: ``OSQP._solver`` or one of its calls is missing, a call fails, or
+            the two paths disagree.
+    """
+    version = getattr(osqp, "__version__", "?")
+    where = f"controllers/mpc.py _LeanOSQP (osqp {version})"
+    ext = getattr(solver, "_solver", None)
+    missing = [name for name in _COMPILED_CALLS if not hasattr(ext, name)]
+    if ext is None or missing:
+        what = "OSQP._solver" if ext is None else f"OSQP._solver.{missing[0]}"
+        raise SolverError(
+            f"{where}: {what} is missing; the private API it calls changed (allowed: "
+            f"an osqp whose OSQP._solver has {', '.join(_COMPILED_CALLS)})"
+        )
+    if float(solver.constant("OSQP_INFTY")) != _OSQP_INFTY:
+        raise SolverError(
+            f"{where}: OSQP_INFTY = {solver.constant('OSQP_INFTY')!r}, allowed {_OSQP_INFTY!r} "
+            "(the bound clipping of the compiled path)"
+        )
+    p_mat, _, a_mat, lo, hi = problem
+    p_up = sp.triu(p_mat, format="csc")  # what OSQP stores of P (sorted CSC)
+    p_up.sort_indices()
+    a_csc = sp.csc_matrix(a_mat)
+    a_csc.sort_indices()
+    scale = float(np.abs(p_up.diagonal()).mean()) or 1.0
+    q_probe = 0.03 * scale * np.linspace(-1.0, 1.0, p_up.shape[0])  # some bounds active
+    first = {"q": q_probe, "Px": p_up.data, "l": lo, "u": hi, "Ax": a_csc.data}
+    then = {"l": lo, "u": hi, "Ax": a_csc.data}
+    try:
+        compiled, public = osqp.OSQP(), osqp.OSQP()
+        for s in (compiled, public):
+            s.setup(*problem, **settings)
+        for kwargs in (first, then):
+            _compiled_update(compiled._solver, **kwargs)
+            public.update(**kwargs)
+            ours = _compiled_solve(compiled._solver)
+            theirs = public.solve(raise_error=False)
+            same = (
+                int(ours.info.status_val) == int(theirs.info.status_val)
+                and int(ours.info.iter) == int(theirs.info.iter)
+                and np.array_equal(np.asarray(ours.x), np.asarray(theirs.x))
+                and np.array_equal(np.asarray(ours.y), np.asarray(theirs.y))
+            )
+            if not same:
+                raise SolverError(
+                    f"{where}: OSQP._solver gives status {ours.info.status_val}, "
+                    f"{ours.info.iter} iterations, x = {np.asarray(ours.x).tolist()} where the "
+                    f"public solve gives {theirs.info.status_val}, {theirs.info.iter}, "
+                    f"{np.asarray(theirs.x).tolist()}; allowed: the same result"
+                )
+    except SolverError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a changed signature or attribute of the API
+        raise SolverError(
+            f"{where}: the compiled-solver calls fail ({type(exc).__name__}: {exc}); "
+            "the private API they use changed"
+        ) from exc
+    return ext
 
 
 @dataclasses.dataclass(frozen=True)

@@ -255,13 +255,15 @@ def test_osqp_set_up_once_over_100_steps(monkeypatch):
     original = osqp.OSQP.setup
 
     def counting(self, *a, **k):
-        calls.append(1)
+        calls.append(self)
         return original(self, *a, **k)
 
     monkeypatch.setattr(osqp.OSQP, "setup", counting)
     mpc = StrideMpc(GEOM)
+    at_start = len(calls)  # the controller's solver and the start-up check's two
     results = closed_loop(mpc, 100)
-    assert len(calls) == 1
+    assert len(calls) == at_start  # none while stepping
+    assert [s for s in calls if s is mpc._solver] == [mpc._solver]
     assert all(r.status == "solved" for r in results)
     assert sum(r.active.any() for r in results) > 0  # constraints were exercised
 
@@ -300,6 +302,85 @@ def test_lean_osqp_calls_give_the_wrappers_results():
     for ra, rb in zip(a, b, strict=True):
         assert ra.status == rb.status and ra.sqp_iters == rb.sqp_iters
         assert ra.qp_iters == rb.qp_iters
+        assert np.array_equal(ra.u, rb.u)
+
+
+def _setup_then(monkeypatch, change):
+    """Make every ``osqp.OSQP.setup`` apply ``change(solver)`` after the real one."""
+    original = osqp.OSQP.setup
+
+    def patched(self, *a, **k):
+        original(self, *a, **k)
+        change(self)
+
+    monkeypatch.setattr(osqp.OSQP, "setup", patched)
+
+
+def test_a_missing_compiled_solver_fails_at_construction(monkeypatch):
+    """Without osqp's private ``OSQP._solver`` the controller refuses to start (it would
+    otherwise fall back at every step)."""
+    _setup_then(monkeypatch, lambda s: delattr(s, "_solver"))
+    with pytest.raises(SolverError, match=r"_LeanOSQP .*OSQP\._solver is missing"):
+        StrideMpc(GEOM)
+
+
+class _WithoutVecUpdate:
+    """A compiled solver that lost ``update_data_vec`` (everything else forwarded)."""
+
+    def __init__(self, inner):
+        self._inner = inner
+
+    def __getattr__(self, name):
+        if name == "update_data_vec":
+            raise AttributeError(name)
+        return getattr(self._inner, name)
+
+
+class _RenamedKeywords(_WithoutVecUpdate):
+    """A compiled solver whose ``update_data_vec`` takes other keyword names."""
+
+    def __getattr__(self, name):
+        if name == "update_data_vec":
+            return lambda q_new=None, l_new=None, u_new=None: None
+        return getattr(self._inner, name)
+
+
+def test_a_missing_compiled_call_fails_at_construction(monkeypatch):
+    _setup_then(monkeypatch, lambda s: setattr(s, "_solver", _WithoutVecUpdate(s._solver)))
+    with pytest.raises(SolverError, match=r"OSQP\._solver\.update_data_vec is missing"):
+        StrideMpc(GEOM)
+
+
+def test_a_changed_compiled_signature_fails_at_construction(monkeypatch):
+    _setup_then(monkeypatch, lambda s: setattr(s, "_solver", _RenamedKeywords(s._solver)))
+    with pytest.raises(SolverError, match="compiled-solver calls fail.*TypeError"):
+        StrideMpc(GEOM)
+
+
+def test_a_compiled_path_that_disagrees_with_the_wrapper_fails_at_construction(monkeypatch):
+    """The start-up check compares results: a compiled path that drops q (the wrapper's
+    update does not) is caught although every call exists and succeeds."""
+    import controllers.mpc as mpc_module
+
+    original = mpc_module._compiled_update
+
+    def without_q(ext, q=None, **kwargs):
+        original(ext, **kwargs)
+
+    monkeypatch.setattr(mpc_module, "_compiled_update", without_q)
+    with pytest.raises(SolverError, match="where the public solve gives"):
+        StrideMpc(GEOM)
+
+
+def test_the_start_up_check_leaves_the_controllers_solver_as_set_up(monkeypatch):
+    """The check solves on copies: a controller built without it steps identically."""
+    import controllers.mpc as mpc_module
+
+    checked = closed_loop(StrideMpc(GEOM), 150)
+    monkeypatch.setattr(mpc_module, "_check_compiled", lambda solver, *a: solver._solver)
+    unchecked = closed_loop(StrideMpc(GEOM), 150)
+    for ra, rb in zip(checked, unchecked, strict=True):
+        assert ra.status == rb.status and ra.qp_iters == rb.qp_iters
         assert np.array_equal(ra.u, rb.u)
 
 
