@@ -165,13 +165,24 @@ class MpcConfig:
     osqp_check_termination: int = 5  # [-] ADMM iterations between termination checks
     osqp_scaling: int = 10  # [-] Ruiz equilibration iterations
     osqp_rho: float = 0.1  # [-] initial ADMM step size
-    osqp_adaptive_rho: bool = True  # [-] adapt rho every 25 ADMM iterations
+    osqp_adaptive_rho: bool = True  # [-] adapt rho during the ADMM iterations
+    # [ADMM iterations] between two rho adaptations; >= 1 (OSQP's 0 would pick the
+    # interval from the measured set-up time, so runs would not repeat bit for bit)
+    osqp_adaptive_rho_interval: int = 25
 
     def __post_init__(self):
         def is_int(v):
             return isinstance(v, int | np.integer) and not isinstance(v, bool)
 
-        for name in ("n_p", "n_c", "sqp_max_iter", "osqp_max_iter", "osqp_check_termination"):
+        integers = (
+            "n_p",
+            "n_c",
+            "sqp_max_iter",
+            "osqp_max_iter",
+            "osqp_check_termination",
+            "osqp_adaptive_rho_interval",
+        )
+        for name in integers:
             v = getattr(self, name)
             if not is_int(v) or v < 1:
                 raise _fail(name, v, "allowed: integer >= 1")
@@ -493,7 +504,7 @@ class StrideMpc:
             scaling=c.osqp_scaling,
             rho=c.osqp_rho,
             adaptive_rho=c.osqp_adaptive_rho,
-            adaptive_rho_interval=25,
+            adaptive_rho_interval=c.osqp_adaptive_rho_interval,
         )
         self.reset()
 

@@ -527,12 +527,20 @@ def test_line_search_reaches_the_boundary():
     [("n_p", 0), ("n_c", 0), ("n_c", 31), ("ts", 0.0), ("ts", -1.0), ("q_weight", (1.0, 0.0, 1.0)),
      ("r_weight", (-1.0, 1.0, 1.0)), ("upsilon_min", (0.1, 0.0, 0.0)), ("delta_max", (-0.1, 0, 0)),
      ("sqp_max_iter", 0), ("sqp_tol", 0.0), ("osqp_max_iter", 0), ("stretch_margin", -0.1),
-     ("n_p", 2.5)],
+     ("n_p", 2.5), ("osqp_adaptive_rho_interval", 0), ("osqp_adaptive_rho_interval", 2.0),
+     ("osqp_adaptive_rho_interval", True)],
 )  # fmt: skip
 def test_config_validation_names_the_field(field, value):
     with pytest.raises(SolverError, match=field) as err:
         MpcConfig(**{field: value})
     assert "allowed" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_adaptive_rho_interval_reaches_osqp():
+    for interval in (25, 7):
+        mpc = StrideMpc(GEOM, MpcConfig(osqp_adaptive_rho_interval=interval))
+        assert mpc._solver.settings.adaptive_rho_interval == interval
+        assert mpc._solver.settings.adaptive_rho
 
 
 def test_margin_excluding_zero_stride_is_rejected():
