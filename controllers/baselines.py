@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from controllers.exceptions import WelchError
-from controllers.stride import wrap_angle
+from controllers.frames import wrap_angle
 
 
 @dataclasses.dataclass(frozen=True)

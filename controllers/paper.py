@@ -43,12 +43,12 @@ from typing import Any, Protocol
 import numpy as np
 
 from controllers.exceptions import WelchError
+from controllers.frames import wrap_angle
 from controllers.gait import GaitConfig, TripodGait
 from controllers.geometry import RobotGeometry
 from controllers.interface import Action, ControllerError, Observation, Task
 from controllers.limb import PeriodLimbKernel
 from controllers.mpc import MpcConfig, StrideMpc
-from controllers.stride import wrap_angle
 
 REFERENCE_STRIDES = ("common", "replanned")
 LIMB_MODELS = ("period_state", "semi_period")

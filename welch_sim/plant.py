@@ -27,10 +27,11 @@ import math
 
 import numpy as np
 
+from controllers.frames import wrap_angle
 from controllers.geometry import RobotGeometry
 from controllers.ik import clamp_to_limits
 from controllers.interface import Action, ControllerError
-from controllers.stride import nominal_model, wrap_angle
+from controllers.stride import nominal_model
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -10,9 +10,9 @@ import pytest
 
 gym = pytest.importorskip("gymnasium")
 
-import welch_sim.envs  # noqa: E402, F401 - registers the environments
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
+import welch_sim.envs  # noqa: E402, F401 - registers the environments
 from welch_sim.envs import paper_stride_policy  # noqa: E402
 from welch_sim.runner import run_loop  # noqa: E402
 from welch_sim.scenario import load_scenario, with_overrides  # noqa: E402

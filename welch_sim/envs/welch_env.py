@@ -44,9 +44,9 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from controllers.frames import wrap_angle
 from controllers.interface import OBSERVATION_KEYS, Action, ControllerError, checked_action
 from controllers.paper import PaperStridePolicy, StrideGaitController
-from controllers.stride import wrap_angle
 from welch_sim.exceptions import ScenarioError
 from welch_sim.runner import Prepared, Session, prepare
 from welch_sim.scenario import Scenario, load_scenario, with_overrides
