@@ -46,7 +46,7 @@ def gl_strings(recorder) -> dict:
         from OpenGL import GL
     except Exception as exc:  # noqa: BLE001 - PyOpenGL missing or without this platform
         return {"error": f"PyOpenGL not usable: {exc}"}
-    ctx = getattr(recorder.renderer, "_gl_context", None)
+    ctx = getattr(recorder.view.renderer, "_gl_context", None)
     if ctx is not None:
         ctx.make_current()
 
@@ -68,14 +68,8 @@ def bench_size(plant, width, height, path_xy):
         )
         try:
             gl = gl_strings(rec)
-            mj, d = rec.mj, plant.data
-
-            def render_once():
-                rec.cam.lookat[:] = d.xpos[plant.base]
-                rec.renderer.update_scene(d, rec.cam)
-                rec.renderer.scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = int(rec.shadows)
-                rec._draw_path()
-                return rec.renderer.render()
+            mj, d = rec.view.mj, plant.data
+            render_once = rec.view.render
 
             def move():
                 d.ctrl[plant.act_q.ravel()] = 0.1 * np.sin(d.time * 4.0)
@@ -107,7 +101,7 @@ def bench_size(plant, width, height, path_xy):
         "render_ms_per_frame": 1e3 * t_render / FRAMES,
         "capture_fps": FRAMES / t_capture,
         "capture_ms_per_frame": 1e3 * t_capture / FRAMES,
-        "scene_geoms_last_frame": int(rec.renderer.scene.ngeom),
+        "scene_geoms_last_frame": int(rec.view.renderer.scene.ngeom),
     }, gl
 
 

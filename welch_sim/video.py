@@ -56,18 +56,20 @@ def _make_renderer(model, width, height):
         ) from exc
 
 
-class VideoRecorder:
-    """Write frames of a :class:`welch_sim.plant.PhysicsPlant` to an MP4 file."""
+class FrameRenderer:
+    """Frames of a :class:`welch_sim.plant.PhysicsPlant` from a camera that follows its body.
 
-    def __init__(
-        self, plant, path: Path, width=640, height=480, fps=30, path_xy=None, shadows=False
-    ):
-        import imageio_ffmpeg
+    On the floor the camera looks down at the robot from behind and above; on a wall it
+    faces the glass. ``path_xy`` (plane points) is drawn as a line just above the support.
+    ``render()`` returns an RGB frame (height, width, 3) of uint8. Shared by the videos and
+    the Gymnasium environments' ``render()``.
+    """
+
+    def __init__(self, plant, width=640, height=480, path_xy=None, shadows=False):
         import mujoco
 
         self.mj = mujoco
         self.plant = plant
-        self.fps = int(fps)
         self.shadows = bool(shadows)
         self.renderer = _make_renderer(plant.model, width, height)
         self.cam = mujoco.MjvCamera()
@@ -83,19 +85,6 @@ class VideoRecorder:
         self.path_world = None
         if path_xy is not None and len(path_xy) > 1:
             self.path_world = plant.plane_point_to_world(np.asarray(path_xy), height=0.004)
-        self.frames = 0
-        self.next_t = 0.0
-        self.writer = imageio_ffmpeg.write_frames(
-            str(path),
-            (width, height),
-            fps=self.fps,
-            codec="libx264",
-            pix_fmt_out="yuv420p",
-            quality=6,
-            macro_block_size=8,
-            output_params=["-loglevel", "error"],
-        )
-        self.writer.send(None)
 
     def _draw_path(self):
         if self.path_world is None:
@@ -117,16 +106,49 @@ class VideoRecorder:
             self.mj.mjv_connector(g, self.mj.mjtGeom.mjGEOM_LINE, 3.0, a, b)
             scn.ngeom += 1
 
+    def render(self) -> np.ndarray:
+        """The frame of the robot now (the camera centred on its base)."""
+        d = self.plant.data
+        self.cam.lookat[:] = d.xpos[self.plant.base]
+        self.renderer.update_scene(d, self.cam)
+        # Shadows halve the frame rate of CPU rendering (llvmpipe); off by default.
+        self.renderer.scene.flags[self.mj.mjtRndFlag.mjRND_SHADOW] = int(self.shadows)
+        self._draw_path()
+        return self.renderer.render()
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+class VideoRecorder:
+    """Write frames of a :class:`welch_sim.plant.PhysicsPlant` to an MP4 file."""
+
+    def __init__(
+        self, plant, path: Path, width=640, height=480, fps=30, path_xy=None, shadows=False
+    ):
+        import imageio_ffmpeg
+
+        self.plant = plant
+        self.fps = int(fps)
+        self.view = FrameRenderer(plant, width, height, path_xy=path_xy, shadows=shadows)
+        self.frames = 0
+        self.next_t = 0.0
+        self.writer = imageio_ffmpeg.write_frames(
+            str(path),
+            (width, height),
+            fps=self.fps,
+            codec="libx264",
+            pix_fmt_out="yuv420p",
+            quality=6,
+            macro_block_size=8,
+            output_params=["-loglevel", "error"],
+        )
+        self.writer.send(None)
+
     def capture(self, t: float) -> None:
         """Render a frame if ``t`` reached the next frame time."""
         while t + 1e-9 >= self.next_t:
-            d = self.plant.data
-            self.cam.lookat[:] = d.xpos[self.plant.base]
-            self.renderer.update_scene(d, self.cam)
-            # Shadows halve the frame rate of CPU rendering (llvmpipe); off by default.
-            self.renderer.scene.flags[self.mj.mjtRndFlag.mjRND_SHADOW] = int(self.shadows)
-            self._draw_path()
-            img = self.renderer.render()
+            img = self.view.render()
             self.writer.send(np.ascontiguousarray(img))
             self.frames += 1
             self.next_t = self.frames / self.fps
@@ -135,4 +157,4 @@ class VideoRecorder:
         try:
             self.writer.close()
         finally:
-            self.renderer.close()
+            self.view.close()

@@ -25,6 +25,7 @@ def test_check_env_passes(env_id, level):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # advice on unbounded / unscaled boxes
         check_env(env.unwrapped)
+    env.reset(seed=1)
     frame = env.render()
     assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8
     assert frame.std() > 5.0  # a picture, not a blank frame
@@ -99,13 +100,15 @@ def test_letting_go_of_the_wall_terminates_the_episode():
     env = gym.make("WelCH-Climb-v0", action_level="joint")
     env.reset()
     action = np.zeros(30)  # home posture, suction off
-    for k in range(300):
+    steps = 0
+    for _ in range(300):
         _, _, terminated, truncated, info = env.step(action)
+        steps += 1
         if terminated:
             break
     assert terminated and not truncated
     assert info["fell"] or info["detachments"] > 0
-    assert k < 299
+    assert steps < 300
 
 
 def test_targets_beyond_the_ranges_are_clamped_and_counted():

@@ -20,7 +20,7 @@ from welch_sim.cli import main
 
 REPO = Path(__file__).resolve().parents[2]
 
-CONSTANT_STRIDE = '''
+CONSTANT_STRIDE = """
 class Constant:
     def __init__(self, s_l, psi, s_z):
         self.u = [s_l, psi, s_z]
@@ -38,7 +38,7 @@ class Constant:
 
 def make(s_l=0.1, psi=0.0, s_z=0.0):
     return Constant(s_l, psi, s_z)
-'''
+"""
 
 
 def _scenario(folder: Path, body: str, name="plug") -> Path:
@@ -113,8 +113,9 @@ def test_a_joint_plugin_from_a_path_sends_its_targets_in_physics(tmp_path):
     assert summary["controller"].startswith("joint policy") and summary["fell"] is False
     rows = _rows(out / "timeseries.csv")
     assert len(rows) == 200
-    cmd = np.array([[float(r[f"leg{j}_q{k}_cmd"]) for j in range(1, 7) for k in range(1, 5)]
-                    for r in rows])
+    cmd = np.array(
+        [[float(r[f"leg{j}_q{k}_cmd"]) for j in range(1, 7) for k in range(1, 5)] for r in rows]
+    )
     assert np.all(cmd == 0.0)
     assert {r[f"leg{j}_suction"] for r in rows for j in range(1, 7)} == {"1"}
     start = np.array([float(rows[0]["x"]), float(rows[0]["y"])])
@@ -232,8 +233,9 @@ def test_a_plugin_that_leaves_the_ranges_is_reported_unsafe(tmp_path, capsys):
     assert code == 3
     summary = json.loads((out / "summary.json").read_text())
     rows = _rows(out / "timeseries.csv")
-    q = np.array([[float(r[f"leg{j}_q{k}"]) for j in range(1, 7) for k in range(1, 5)]
-                  for r in rows])
+    q = np.array(
+        [[float(r[f"leg{j}_q{k}"]) for j in range(1, 7) for k in range(1, 5)] for r in rows]
+    )
     from controllers.geometry import RobotGeometry
 
     geom = RobotGeometry.from_params()

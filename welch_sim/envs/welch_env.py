@@ -121,6 +121,10 @@ class WelchEnv(gymnasium.Env):
             raise ScenarioError(
                 f"WelchEnv: render_mode must be None or rgb_array, got {render_mode!r}"
             )
+        if render_mode is not None:
+            from welch_sim.video import use_offscreen_gl
+
+            use_offscreen_gl()  # before MuJoCo's first import, if it has not happened yet
         self.scenario = s
         self.action_level = action_level
         self.render_mode = render_mode
