@@ -439,12 +439,18 @@ class TripodGait:
         foot_body[:, :2] = express(body, feet[:, :2])
         feet[:, 2] -= cfg.press_depth
         foot_body[:, 2] = feet[:, 2] - self.geom.height
-        if surface_in_body is not None:
+        if surface_in_body is not None and not self._nominal_surface(surface_in_body):
             foot_body[:, 2] += self._surface_offset(foot_body, phase, surface_in_body, tau)
         ik = leg_ik(foot_body, self.geom)
         return GaitCommand(
             q=ik.q, suction=suction, phase=phase, feet_world=feet, body_pose=body, ik=ik
         )
+
+    def _nominal_surface(self, surface) -> bool:
+        """The measured surface is exactly the nominal one (normal +z, height L3 + L4): the
+        shift of :meth:`_surface_offset` is then exactly zero (the kinematic model)."""
+        n, h = surface
+        return n[0] == 0.0 and n[1] == 0.0 and n[2] == 1.0 and h == self.geom.height
 
     def _surface_offset(self, foot_body, phase, surface, tau) -> np.ndarray:
         """Normal shift of the foot targets that puts the nominal surface on the measured one.

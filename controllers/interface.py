@@ -60,11 +60,12 @@ class ControllerError(WelchError):
     """A controller returned something the testbed cannot send to the robot."""
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
+@dataclasses.dataclass(eq=False)
 class Observation(Mapping):
     """What WelCH measures at one tick, plus the task's reference at that instant.
 
-    A read-only mapping over :data:`OBSERVATION_KEYS` as well (``obs["pose"]``).
+    A read-only mapping over :data:`OBSERVATION_KEYS` as well (``obs["pose"]``). A new
+    one every tick, with arrays of its own (a controller may keep it).
     """
 
     t: float  # [s]
@@ -105,7 +106,7 @@ class Observation(Mapping):
         return {k: np.array(getattr(self, k), dtype=np.float64).reshape(-1) for k in self}
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
+@dataclasses.dataclass(eq=False)
 class Action:
     """What a controller sends for one tick.
 
@@ -138,6 +139,8 @@ def checked_action(action: Any, who: str) -> Action:
         ControllerError: wrong type, wrong shape, a non-finite value or a suction
             command outside [0, 1]; the message names ``who``.
     """
+    if type(action) is Action and _trusted(action):
+        return action
     if isinstance(action, Mapping) and not isinstance(action, Action):
         unknown = set(action) - {"q", "suction", "q_from", "stride", "diagnostics"}
         if unknown or "q" not in action or "suction" not in action:
@@ -175,6 +178,29 @@ def checked_action(action: Any, who: str) -> Action:
     return Action(
         q=q, suction=suction, q_from=q_from, stride=stride, diagnostics=action.diagnostics
     )
+
+
+def _is_f64(a, shape) -> bool:
+    return type(a) is np.ndarray and a.dtype == np.float64 and a.shape == shape
+
+
+def _trusted(action: Action) -> bool:
+    """Fast path of :func:`checked_action`: float64 arrays of the right shapes, all
+    finite (their sum is finite) and the suction in [0, 1]. Anything else, including a
+    sum that overflows, takes the full check."""
+    q, suction, q_from, stride = action.q, action.suction, action.q_from, action.stride
+    if not (_is_f64(q, (6, 4)) and _is_f64(suction, (6,))):
+        return False
+    total = float(q.sum()) + float(suction.sum())
+    if q_from is not None:
+        if not _is_f64(q_from, (6, 4)):
+            return False
+        total += float(q_from.sum())
+    if stride is not None:
+        if not (_is_f64(stride[0], (3,)) and type(stride[1]) is float and type(stride[2]) is float):
+            return False
+        total += float(stride[0].sum()) + stride[1] + stride[2]
+    return math.isfinite(total) and float(suction.min()) >= 0.0 and float(suction.max()) <= 1.0
 
 
 def _finite_array(value, shape, who, name, what) -> np.ndarray:

@@ -88,7 +88,7 @@ class PaperControllerConfig:
         return self.mpc.ts
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
+@dataclasses.dataclass(eq=False)
 class StrideContext:
     """Where the gait stands at a tick, for a stride policy."""
 
@@ -286,7 +286,9 @@ class StrideGaitController:
 
 
 def _checked_stride(u, who: str) -> np.ndarray:
-    if isinstance(u, np.ndarray) and u.shape == (3,) and u.dtype == np.float64:
+    if type(u) is np.ndarray and u.shape == (3,) and u.dtype == np.float64:
+        if math.isfinite(float(u.sum())):
+            return u
         arr = u
     else:
         try:

@@ -38,7 +38,7 @@ def horizontal_stretch(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
     return np.abs(geom.l1 + geom.l2 * np.cos(p2) + geom.l3 * np.sin(p3))
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass
 class TickChecks:
     """The checks of one control tick (every physics step inside it)."""
 

@@ -34,7 +34,7 @@ from controllers.interface import Action, ControllerError
 from controllers.stride import nominal_model
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
+@dataclasses.dataclass(eq=False)
 class Measurement:
     """What the robot measures at one instant (true values)."""
 
@@ -46,7 +46,7 @@ class Measurement:
     cups: np.ndarray  # (6,) 1.0 where the cup touches, else 0.0
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
+@dataclasses.dataclass(eq=False)
 class PlantTick:
     """What one control period did to the robot."""
 

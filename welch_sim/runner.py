@@ -34,7 +34,6 @@ from controllers.interface import (
     checked_action,
 )
 from controllers.limb import LimbBounds
-from controllers.mpc import StrideMpc
 from controllers.paper import paper_controller
 from controllers.params import load_params
 from controllers.planning import Segmentation, segment
@@ -145,19 +144,12 @@ def make_geometry(s: Scenario) -> tuple[RobotGeometry, object]:
     return RobotGeometry.from_params(params), params
 
 
-def make_mpc(s: Scenario, geom: RobotGeometry) -> StrideMpc:
-    """The scenario's MPC (for tests that inject faults into its solver)."""
-    return StrideMpc(geom, s.controller.mpc)
-
-
-def make_controller(s: Scenario, geom: RobotGeometry, mpc: StrideMpc | None = None) -> Controller:
+def make_controller(s: Scenario, geom: RobotGeometry) -> Controller:
     """The scenario's controller: a plug-in (``[controller] policy``) or the paper's."""
     if s.plugin is not None:
-        if mpc is not None:
-            raise ScenarioError(f"{s.source}: controller.policy: a plug-in takes no MPC")
         p = s.plugin
         return make_plugin(p.policy, p.level, p.options, s.base_dir, geom, s.controller.gait)
-    return paper_controller(geom, s.controller, mpc=mpc)
+    return paper_controller(geom, s.controller)
 
 
 def controller_name(s: Scenario) -> str:

@@ -28,7 +28,6 @@ from welch_sim.runner import (
     default_plant_factory,
     make_controller,
     make_geometry,
-    make_mpc,
     run_loop,
 )
 from welch_sim.scenario import load_scenario, scenario_from_dict, with_overrides
@@ -77,10 +76,11 @@ class FaultySolver:
 def test_injected_solver_faults_fall_back_and_the_run_continues():
     s = with_overrides(load_scenario("paper_kinematic"), run={"duration": 3.0})
     geom, _ = make_geometry(s)
-    mpc = make_mpc(s, geom)
+    controller = make_controller(s, geom)
+    mpc = controller.policy.mpc  # the paper's MPC behind the interface
     faults = {20: "infeasible", 60: "max_iter", 100: "nan", 140: "exception"}
     mpc._solver = FaultySolver(mpc._solver, faults)
-    r = run_loop(s, controller=make_controller(s, geom, mpc=mpc))
+    r = run_loop(s, controller=controller)
     assert r.n == 300
     statuses = [st_ for st_ in r.mpc_status if st_.startswith("fallback")]
     for expected in (

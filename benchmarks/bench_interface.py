@@ -1,0 +1,108 @@
+"""What the controller interface costs: the same runs before and after it, alternated.
+
+The control tick got one owner (``controllers.interface``: observations, actions, the
+paper's controller behind ``act``, a monitor) in the commit after :data:`BEFORE`. This
+benchmark unpacks :data:`BEFORE` with ``git archive`` into a temporary folder and runs
+``paper_kinematic`` (50 s, Eq. 3 plant) and ``paper`` in physics (50 s, no video) in
+fresh interpreters, before and after in turn (A B A B ...), ``ROUNDS`` times each, with
+the same Python and packages; the loop time is ``RunResult.wall_time_s`` (the control
+loop alone, as both versions report it). Result: the medians and the relative cost of
+the interface, ``after / before - 1`` (target <= 5 %), in
+``benchmarks/results/interface.json``, with the machine's load average.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BEFORE = "fe1c515"  # the last commit with the tick spread over runner, plant and gait
+ROUNDS = 5
+TARGET = 0.05  # [-] the interface may cost at most 5 % of the loop
+RESULT = ROOT / "benchmarks" / "results" / "interface.json"
+
+CHILD = """
+import json, sys, time
+sys.path.insert(0, {src!r})
+from welch_sim.runner import run_loop
+from welch_sim.scenario import load_scenario, with_overrides
+s = with_overrides(load_scenario({name!r}), run={{"video": False}})
+run_loop(with_overrides(s, run={{"duration": 0.5}}))  # imports and first calls
+t0 = time.perf_counter()
+r = run_loop(s)
+print(json.dumps({{"loop_s": r.wall_time_s, "wall_s": time.perf_counter() - t0,
+                  "rows": int(r.n), "root": __import__("welch_sim").__file__}}))
+"""
+
+
+def run(src: Path, name: str) -> dict:
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD.format(src=str(src), name=name)],
+        capture_output=True,
+        text=True,
+        check=True,
+        env=env,
+        cwd=src,
+    )
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert res["root"].startswith(str(src)), res["root"]  # the version asked for ran
+    return res
+
+
+def main() -> int:
+    t_start = time.perf_counter()
+    load = os.getloadavg()[0]
+    with tempfile.TemporaryDirectory() as tmp:
+        before = Path(tmp) / "before"
+        before.mkdir()
+        archive = Path(tmp) / "before.tar"
+        subprocess.run(["git", "-C", str(ROOT), "archive", "-o", str(archive), BEFORE], check=True)
+        with tarfile.open(archive) as tar:
+            tar.extractall(before, filter="data")
+        versions = {"before": before, "after": ROOT}
+        table = {}
+        for name in ("paper_kinematic", "paper"):
+            loops = {"before": [], "after": []}
+            for _ in range(ROUNDS):
+                for label, src in versions.items():
+                    loops[label].append(run(src, name)["loop_s"])
+            med = {k: statistics.median(v) for k, v in loops.items()}
+            table[name] = {
+                "loop_s_before": loops["before"],
+                "loop_s_after": loops["after"],
+                "median_before_s": med["before"],
+                "median_after_s": med["after"],
+                "cost": med["after"] / med["before"] - 1.0,
+                "met": med["after"] / med["before"] - 1.0 <= TARGET,
+            }
+    out = {
+        "machine": {"cpus": os.cpu_count(), "load_avg_1min_at_start": load},
+        "before": BEFORE,
+        "rounds": ROUNDS,
+        "target_cost_max": TARGET,
+        "runs": table,
+        "wall_s": time.perf_counter() - t_start,
+    }
+    RESULT.parent.mkdir(parents=True, exist_ok=True)
+    RESULT.write_text(json.dumps(out, indent=2) + "\n")
+    for name, r in table.items():
+        print(
+            f"{name:<16} loop before {r['median_before_s']:.3f} s, after "
+            f"{r['median_after_s']:.3f} s: {100 * r['cost']:+.1f} % (target <= "
+            f"{100 * TARGET:.0f} %: {r['met']})"
+        )
+    print(f"-> {RESULT.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
