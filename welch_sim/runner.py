@@ -44,13 +44,6 @@ from welch_sim.monitor import Monitor
 from welch_sim.plugins import PolicyError, make_plugin
 from welch_sim.scenario import Scenario
 
-# The fall thresholds (physics): the run stops as fallen when the body's origin is below
-# FALL_HEIGHT_FRACTION of its nominal height, more than FALL_HEIGHT_RISE above it, or
-# tilted by more than FALL_TILT from the support's normal.
-FALL_HEIGHT_FRACTION = 0.5  # [-] of the nominal height L3 + L4
-FALL_HEIGHT_RISE = 0.15  # [m]
-FALL_TILT = 0.6  # [rad]
-
 
 @dataclasses.dataclass(frozen=True)
 class RecordField:
@@ -420,7 +413,7 @@ class Session:
                 self.diverged = self.fell = True
                 self.events.append((t, "simulation diverged (non-finite or unstable state)"))
                 return False
-            if has_fallen(self.plant):
+            if has_fallen(self.plant, self.s.physics):
                 self.fell = True
                 self.events.append((t, "robot fell (body height or tilt out of bounds)"))
                 return False
@@ -531,14 +524,15 @@ def merge_short_last_period(seg: Segmentation, min_period: float) -> Segmentatio
     )
 
 
-def has_fallen(plant) -> bool:
-    """The body's height or tilt is out of the fall thresholds (module constants)."""
+def has_fallen(plant, physics) -> bool:
+    """The body's height or tilt is out of the scenario's fall thresholds (``[physics]
+    fall_height_fraction``, ``fall_rise``, ``fall_tilt``)."""
     h = plant.height()
     nominal = plant.geom.height
     return bool(
-        h < FALL_HEIGHT_FRACTION * nominal
-        or h > nominal + FALL_HEIGHT_RISE
-        or plant.tilt() > FALL_TILT
+        h < physics.fall_height_fraction * nominal
+        or h > nominal + physics.fall_rise
+        or plant.tilt() > physics.fall_tilt
     )
 
 

@@ -58,6 +58,11 @@ class PhysicsConfig:
     timestep: float = 0.002  # [s]
     settle: float = 0.5  # [s] standing still with cups on before t = 0
     params: str | None = None  # robot parameter file (default models/welch/params.toml)
+    # The run stops as fallen when the body's origin is below fall_height_fraction of its
+    # nominal height, more than fall_rise above it, or tilted by more than fall_tilt.
+    fall_height_fraction: float = 0.5  # [-] of the nominal height L3 + L4
+    fall_rise: float = 0.15  # [m]
+    fall_tilt: float = 0.6  # [rad]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -122,6 +127,9 @@ _POSITIVE = {
     "controller.reference_stride_m",
 }
 _NONNEG = {
+    "physics.fall_height_fraction",
+    "physics.fall_rise",
+    "physics.fall_tilt",
     "run.settle_time",
     "controller.stretch_margin",
     "controller.yaw_margin",

@@ -131,3 +131,13 @@ def test_same_scenario_twice_gives_identical_rows(tmp_path):
     for field in ("pose", "u", "q", "q_cmd", "suction", "mpc_iters"):
         assert np.array_equal(getattr(a, field), getattr(b, field)), field
     assert a.mpc_status == b.mpc_status
+
+
+def test_the_fall_thresholds_are_scenario_parameters():
+    """A tilt threshold below any real body's tilt stops a physics run at its first tick
+    as fallen; the shipped thresholds let the same run go on."""
+    base = with_overrides(load_scenario("paper"), run={"duration": 0.5, "video": False})
+    strict = run_loop(with_overrides(base, physics={"fall_tilt": 1e-9}))
+    assert strict.fell and not strict.diverged and strict.n == 1
+    assert any("fell" in text for _, text in strict.events)
+    assert not run_loop(base).fell
