@@ -1,16 +1,25 @@
-"""Robot parameters: the one source from which model files and controllers are built.
+"""Robot parameters the controllers use: the [geometry] and [joints] tables of the source.
 
-The data live in ``models/welch/params.toml``. :func:`load_params` validates every
-key (presence, type, sign, range order) and raises :class:`ParameterError` with a
-one-line message naming the file, the key and the rule.
+The data live in ``models/welch/params.toml``, the one parameter source of the robot.
+Its other tables ([mass], [actuator], [cup], [contact], [sim]: masses, servos, suction
+cups, MuJoCo's contact and solver settings) describe the simulated robot, which the
+controllers never read; :func:`params_from_dict` keeps them as they are in
+:attr:`WelchParams.model_tables` for :mod:`welch_sim.model.params`, which validates
+them. :func:`load_params` validates every key of [geometry] and [joints] (presence,
+type, sign, range order) and raises :class:`ParameterError` with a one-line message
+naming the file, the key and the rule; :func:`section_from_table` is that validation,
+shared with the model side.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
+from types import MappingProxyType
 
 from controllers.exceptions import ParameterError
 
@@ -42,177 +51,152 @@ class JointParams:
         return (self.q1_range, self.q2_range, self.q3_range, self.q4_range)
 
 
-@dataclasses.dataclass(frozen=True)
-class MassParams:
-    body: float  # [kg]
-    coxa: float  # [kg] link 1
-    femur: float  # [kg] link 2
-    tibia: float  # [kg] link 3
-    shank: float  # [kg] link 4
-    cup: float  # [kg]
-
-    @property
-    def leg(self) -> float:
-        """Mass of one leg [kg]."""
-        return self.coxa + self.femur + self.tibia + self.shank + self.cup
-
-    @property
-    def total(self) -> float:
-        """Mass of the whole robot [kg]."""
-        return self.body + 6.0 * self.leg
-
-
-@dataclasses.dataclass(frozen=True)
-class ActuatorParams:
-    kp: float  # [N m/rad]
-    kv: float  # [N m s/rad]
-    force_limit: float  # [N m]
-    cup_kp: float  # [N m/rad]
-    cup_force_limit: float  # [N m]
-    armature: float  # [kg m^2]
-    damping: float  # [N m s/rad]
-    frictionloss: float  # [N m]
-
-
-@dataclasses.dataclass(frozen=True)
-class CupParams:
-    radius: float  # [m] contact-face radius
-    top_radius: float  # [m]
-    height: float  # [m]
-    adhesion_force: float  # [N] at ctrl = 1
-    adhesion_distance: float  # [m] distance to the surface within which suction grips
-
-
-@dataclasses.dataclass(frozen=True)
-class ContactParams:
-    friction: float  # sliding coefficient [-]
-    torsional_friction: float  # [m]
-    rolling_friction: float  # [m]
-    timeconst: float  # [s] time constant of the cup contacts (MuJoCo solref), >= 2 timesteps
-    condim: int  # MuJoCo contact dimensionality of the cups: 1, 3, 4 or 6
-
-
-@dataclasses.dataclass(frozen=True)
-class SimParams:
-    timestep: float  # [s]
-    noslip_iterations: int  # [-]
-    impratio: float  # [-] ratio of frictional to normal constraint impedance
-    cone: str  # MuJoCo friction cone: "pyramidal" or "elliptic"
+def _no_tables() -> Mapping[str, Mapping[str, object]]:
+    return MappingProxyType({})
 
 
 @dataclasses.dataclass(frozen=True)
 class WelchParams:
-    """All robot parameters (see ``models/welch/README.md`` for their sources)."""
+    """The robot parameters of the controllers (see ``models/welch/README.md``)."""
 
     geometry: GeometryParams
     joints: JointParams
-    mass: MassParams
-    actuator: ActuatorParams
-    cup: CupParams
-    contact: ContactParams
-    sim: SimParams
     source: str = "<defaults>"  # file the values came from
+    # The source's other tables, read-only and as read (not validated here): the
+    # simulated robot's model, validated by welch_sim.model.params.
+    model_tables: Mapping[str, Mapping[str, object]] = dataclasses.field(
+        default_factory=_no_tables, hash=False
+    )
 
 
-_SECTIONS = {
-    "geometry": GeometryParams,
-    "joints": JointParams,
-    "mass": MassParams,
-    "actuator": ActuatorParams,
-    "cup": CupParams,
-    "contact": ContactParams,
-    "sim": SimParams,
-}
-
+_SECTIONS = {"geometry": GeometryParams, "joints": JointParams}
 # Keys that may be zero (everything else numeric must be strictly positive).
-_NON_NEGATIVE = {
-    "geometry.leg1_azimuth",
-    "actuator.kv",
-    "actuator.armature",
-    "actuator.damping",
-    "actuator.frictionloss",
-    "contact.torsional_friction",
-    "contact.rolling_friction",
-    "sim.noslip_iterations",
-}
-# Keys with a fixed set of allowed values.
-_CHOICES = {"contact.condim": (1, 3, 4, 6), "sim.cone": ("pyramidal", "elliptic")}
+_NON_NEGATIVE = frozenset({"geometry.leg1_azimuth"})
 # Keys that are free in sign.
-_ANY_SIGN = {"geometry.leg1_azimuth"}
+_ANY_SIGN = frozenset({"geometry.leg1_azimuth"})
 
 
 def _fail(src: str, key: str, rule: str) -> ParameterError:
     return ParameterError(f"{src}: key '{key}' {rule}")
 
 
-def _check_number(src: str, key: str, value: object, integer: bool = False) -> float:
+def _check_number(
+    src: str,
+    key: str,
+    value: object,
+    integer: bool,
+    non_negative: frozenset[str],
+    any_sign: frozenset[str],
+) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         kind = "an integer" if integer else "a number"
-        return _raise(_fail(src, key, f"must be {kind}, got {value!r}"))
+        raise _fail(src, key, f"must be {kind}, got {value!r}")
     if integer and not isinstance(value, int):
-        return _raise(_fail(src, key, f"must be an integer, got {value!r}"))
+        raise _fail(src, key, f"must be an integer, got {value!r}")
     if not math.isfinite(value):
-        return _raise(_fail(src, key, f"must be finite, got {value!r}"))
-    if key in _ANY_SIGN:
+        raise _fail(src, key, f"must be finite, got {value!r}")
+    if key in any_sign:
         return value
-    if key in _NON_NEGATIVE:
+    if key in non_negative:
         if value < 0:
-            return _raise(_fail(src, key, f"must be >= 0, got {value!r}"))
+            raise _fail(src, key, f"must be >= 0, got {value!r}")
     elif value <= 0:
-        return _raise(_fail(src, key, f"must be > 0, got {value!r}"))
+        raise _fail(src, key, f"must be > 0, got {value!r}")
     return value
 
 
-def _raise(err: Exception):
-    raise err
+def section_table(data: Mapping, name: str, source: str) -> Mapping:
+    """The table ``[name]`` of a parameter document.
+
+    Raises:
+        ParameterError: the section is missing or not a table.
+    """
+    if name not in data or not isinstance(data[name], Mapping):
+        raise _fail(source, name, "is missing (a [section] table is required)")
+    return data[name]
+
+
+def section_from_table(
+    source: str,
+    name: str,
+    table: Mapping,
+    cls: type,
+    *,
+    non_negative: frozenset[str] = frozenset(),
+    any_sign: frozenset[str] = frozenset(),
+    choices: Mapping[str, tuple] | None = None,
+):
+    """Validate the table ``[name]`` and build the dataclass ``cls`` from it.
+
+    Every field of ``cls`` must be present and no other key. ``*_range`` fields are
+    ``[lower, upper]`` with finite numbers and lower < upper; ``str`` fields must be one
+    of ``choices[key]``; numbers must be finite and > 0, or >= 0 for ``non_negative``
+    keys, or of any sign for ``any_sign`` keys (keys as ``"section.field"``); ``int``
+    fields must be integers, and one of ``choices[key]`` where given.
+
+    Raises:
+        ParameterError: one line naming ``source``, the key and the rule.
+    """
+    choices = {} if choices is None else choices
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(table) - set(fields))
+    if unknown:
+        raise _fail(source, f"{name}.{unknown[0]}", f"is not a known key of [{name}]")
+    values = {}
+    for fname, field in fields.items():
+        key = f"{name}.{fname}"
+        if fname not in table:
+            raise _fail(source, key, "is missing")
+        raw = table[fname]
+        if fname.endswith("_range"):
+            if not isinstance(raw, list) or len(raw) != 2:
+                raise _fail(source, key, f"must be [lower, upper] in rad, got {raw!r}")
+            lo, hi = raw
+            for v in raw:
+                if isinstance(v, bool) or not isinstance(v, (int, float)):
+                    raise _fail(source, key, f"must hold two numbers, got {raw!r}")
+                if not math.isfinite(v):
+                    raise _fail(source, key, f"must hold finite numbers, got {raw!r}")
+            if not lo < hi:
+                raise _fail(source, key, f"must have lower < upper, got {raw!r}")
+            values[fname] = (float(lo), float(hi))
+        elif field.type in ("str", str):
+            if raw not in choices[key]:
+                allowed = ", ".join(repr(c) for c in choices[key])
+                raise _fail(source, key, f"must be one of {allowed}, got {raw!r}")
+            values[fname] = raw
+        else:
+            integer = field.type in ("int", int)
+            v = _check_number(source, key, raw, integer, non_negative, any_sign)
+            if key in choices and v not in choices[key]:
+                allowed = ", ".join(str(c) for c in choices[key])
+                raise _fail(source, key, f"must be one of {allowed}, got {raw!r}")
+            values[fname] = int(v) if integer else float(v)
+    return cls(**values)
 
 
 def params_from_dict(data: dict, source: str = "<dict>") -> WelchParams:
-    """Validate a nested dict (as read from TOML) and build :class:`WelchParams`."""
-    sections = {}
-    for name, cls in _SECTIONS.items():
-        if name not in data or not isinstance(data[name], dict):
-            raise _fail(source, name, "is missing (a [section] table is required)")
-        table = data[name]
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        unknown = sorted(set(table) - set(fields))
-        if unknown:
-            raise _fail(source, f"{name}.{unknown[0]}", f"is not a known key of [{name}]")
-        values = {}
-        for fname, field in fields.items():
-            key = f"{name}.{fname}"
-            if fname not in table:
-                raise _fail(source, key, "is missing")
-            raw = table[fname]
-            if fname.endswith("_range"):
-                if not isinstance(raw, list) or len(raw) != 2:
-                    raise _fail(source, key, f"must be [lower, upper] in rad, got {raw!r}")
-                lo, hi = raw
-                for v in raw:
-                    if isinstance(v, bool) or not isinstance(v, (int, float)):
-                        raise _fail(source, key, f"must hold two numbers, got {raw!r}")
-                    if not math.isfinite(v):
-                        raise _fail(source, key, f"must hold finite numbers, got {raw!r}")
-                if not lo < hi:
-                    raise _fail(source, key, f"must have lower < upper, got {raw!r}")
-                values[fname] = (float(lo), float(hi))
-            elif field.type in ("str", str):
-                if raw not in _CHOICES[key]:
-                    allowed = ", ".join(repr(c) for c in _CHOICES[key])
-                    raise _fail(source, key, f"must be one of {allowed}, got {raw!r}")
-                values[fname] = raw
-            else:
-                integer = field.type in ("int", int)
-                v = _check_number(source, key, raw, integer=integer)
-                if key in _CHOICES and v not in _CHOICES[key]:
-                    allowed = ", ".join(str(c) for c in _CHOICES[key])
-                    raise _fail(source, key, f"must be one of {allowed}, got {raw!r}")
-                values[fname] = int(v) if integer else float(v)
-        sections[name] = cls(**values)
-    extra = sorted(set(data) - set(_SECTIONS))
-    if extra:
-        raise _fail(source, extra[0], "is not a known section")
-    return WelchParams(**sections, source=source)
+    """Validate [geometry] and [joints] of a nested dict (as read from TOML) and build
+    :class:`WelchParams`; every other table is kept, unread, in ``model_tables``."""
+    sections = {
+        name: section_from_table(
+            source,
+            name,
+            section_table(data, name, source),
+            cls,
+            non_negative=_NON_NEGATIVE,
+            any_sign=_ANY_SIGN,
+        )
+        for name, cls in _SECTIONS.items()
+    }
+    others = {}
+    for name in data:
+        if name in _SECTIONS:
+            continue
+        if not isinstance(data[name], Mapping):
+            raise _fail(source, name, "is not a known section")
+        others[name] = MappingProxyType(copy.deepcopy(dict(data[name])))
+    return WelchParams(**sections, source=source, model_tables=MappingProxyType(others))
 
 
 def load_params(path: str | Path | None = None) -> WelchParams:

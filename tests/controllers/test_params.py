@@ -1,15 +1,22 @@
-"""The parameter source: shipped values equal Table 1, bad files fail with one clear line."""
+"""The controllers' parameters: shipped values equal Table 1, bad files fail with one clear line."""
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
+import os
+import subprocess
+import sys
 import tomllib
+from pathlib import Path
 
 import pytest
 
 from controllers.exceptions import ParameterError
 from controllers.params import DEFAULT_PARAMS_PATH, load_params, params_from_dict
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
@@ -17,8 +24,7 @@ def raw() -> dict:
     return tomllib.loads(DEFAULT_PARAMS_PATH.read_text())
 
 
-def _keys(raw: dict) -> list[tuple[str, str]]:
-    return [(s, k) for s, table in raw.items() for k in table]
+CONTROLLER_SECTIONS = ("geometry", "joints")
 
 
 def test_shipped_parameters_are_table_1():
@@ -33,39 +39,39 @@ def test_shipped_parameters_are_table_1():
     ]
     for got, want in zip(j.ranges, expected, strict=True):
         assert got == pytest.approx(want, abs=1e-15)
-    assert p.mass.total == pytest.approx(7.8)
     assert p.source == str(DEFAULT_PARAMS_PATH)
 
 
 def test_every_missing_key_is_named(raw):
-    for section, key in _keys(raw):
-        data = copy.deepcopy(raw)
-        del data[section][key]
-        with pytest.raises(ParameterError) as info:
-            params_from_dict(data, source="x.toml")
-        msg = str(info.value)
-        assert "\n" not in msg
-        assert f"'{section}.{key}'" in msg and "missing" in msg and msg.startswith("x.toml")
+    for section in CONTROLLER_SECTIONS:
+        for key in raw[section]:
+            data = copy.deepcopy(raw)
+            del data[section][key]
+            with pytest.raises(ParameterError) as info:
+                params_from_dict(data, source="x.toml")
+            msg = str(info.value)
+            assert "\n" not in msg
+            assert f"'{section}.{key}'" in msg and "missing" in msg and msg.startswith("x.toml")
 
 
-def test_missing_section_is_named(raw):
+@pytest.mark.parametrize("section", CONTROLLER_SECTIONS)
+def test_missing_section_is_named(raw, section):
     data = copy.deepcopy(raw)
-    del data["cup"]
-    with pytest.raises(ParameterError, match="'cup' is missing"):
+    del data[section]
+    with pytest.raises(ParameterError, match=f"'{section}' is missing"):
         params_from_dict(data)
 
 
-@pytest.mark.parametrize("section", ["geometry", "mass"])
-def test_negative_lengths_and_masses_are_rejected(raw, section):
-    for key, value in raw[section].items():
+def test_negative_lengths_are_rejected(raw):
+    for key, value in raw["geometry"].items():
         if key == "leg1_azimuth":  # an angle, free in sign
             continue
         data = copy.deepcopy(raw)
-        data[section][key] = -abs(value) - 0.1
+        data["geometry"][key] = -abs(value) - 0.1
         with pytest.raises(ParameterError) as info:
             params_from_dict(data, source="x.toml")
         msg = str(info.value)
-        assert f"'{section}.{key}'" in msg and "must be > 0" in msg and "\n" not in msg
+        assert f"'geometry.{key}'" in msg and "must be > 0" in msg and "\n" not in msg
 
 
 @pytest.mark.parametrize("key", ["q1_range", "q2_range", "q3_range", "q4_range"])
@@ -81,16 +87,16 @@ def test_joint_range_with_min_not_below_max_is_rejected(raw, key, bounds):
 
 def test_wrong_types_and_unknown_keys_are_rejected(raw):
     data = copy.deepcopy(raw)
-    data["cup"]["radius"] = "big"
-    with pytest.raises(ParameterError, match="'cup.radius' must be a number"):
+    data["geometry"]["l1"] = "long"
+    with pytest.raises(ParameterError, match="'geometry.l1' must be a number"):
         params_from_dict(data)
     data = copy.deepcopy(raw)
-    data["sim"]["noslip_iterations"] = 2.5
-    with pytest.raises(ParameterError, match="'sim.noslip_iterations' must be an integer"):
+    data["joints"]["q5_range"] = [0.0, 1.0]
+    with pytest.raises(ParameterError, match="'joints.q5_range' is not a known key"):
         params_from_dict(data)
     data = copy.deepcopy(raw)
-    data["cup"]["colour"] = 1.0
-    with pytest.raises(ParameterError, match="'cup.colour' is not a known key"):
+    data["colour"] = "red"  # a top-level value, not a table
+    with pytest.raises(ParameterError, match="'colour' is not a known section"):
         params_from_dict(data)
 
 
@@ -103,50 +109,36 @@ def test_unreadable_file_is_reported(tmp_path):
         load_params(bad)
 
 
-@pytest.mark.parametrize(
-    ("section", "key", "value", "rule"),
-    [
-        ("contact", "condim", 2, "must be one of 1, 3, 4, 6, got 2"),
-        ("contact", "condim", 5, "must be one of 1, 3, 4, 6, got 5"),
-        ("contact", "condim", 0, "must be > 0, got 0"),
-        ("contact", "condim", 3.0, "must be an integer, got 3.0"),
-        ("sim", "cone", "conical", "must be one of 'pyramidal', 'elliptic', got 'conical'"),
-        ("sim", "cone", 1, "must be one of 'pyramidal', 'elliptic', got 1"),
-        ("sim", "cone", "", "must be one of 'pyramidal', 'elliptic', got ''"),
-    ],
-)
-def test_values_outside_mujocos_choices_are_rejected(raw, section, key, value, rule):
-    bad = copy.deepcopy(raw)
-    bad[section][key] = value
-    with pytest.raises(ParameterError) as exc:
-        params_from_dict(bad, source="p.toml")
-    assert str(exc.value) == f"p.toml: key '{section}.{key}' {rule}"
+def test_the_other_tables_pass_through_unread(raw):
+    """The controllers hold their two tables; the model's come through as read, a bad
+    value included (welch_sim.model validates those)."""
+    data = copy.deepcopy(raw)
+    data["contact"]["condim"] = 5  # not a MuJoCo condim: not the controllers' business
+    p = params_from_dict(data, source="x.toml")
+    assert set(p.model_tables) == set(raw) - set(CONTROLLER_SECTIONS)
+    assert p.model_tables["contact"]["condim"] == 5
+    assert dict(p.model_tables["cup"]) == raw["cup"]
+    data["cup"]["radius"] = 1.0  # a copy: later changes of the caller's dict do not leak
+    assert p.model_tables["cup"]["radius"] == raw["cup"]["radius"]
+    with pytest.raises(TypeError):
+        p.model_tables["cup"]["radius"] = 2.0  # read-only
+    fields = {f.name for f in dataclasses.fields(p)}
+    assert fields == {*CONTROLLER_SECTIONS, "source", "model_tables"}
 
 
-def test_contact_condim_reaches_the_cup_geoms(raw):
-    import mujoco
-
-    from welch_sim.model import load_scene
-
-    for condim in (3, 6):
-        changed = copy.deepcopy(raw)
-        changed["contact"]["condim"] = condim
-        m = load_scene("floor", params=params_from_dict(changed, source="p.toml"))
-        cups = [m.geom(f"leg{j}_cup_collision").id for j in range(1, 7)]
-        assert set(m.geom_condim[cups].tolist()) == {condim}
-        assert m.geom_condim[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")] == 3
-
-
-def test_friction_cone_reaches_the_model(raw):
-    import mujoco
-
-    from welch_sim.model import load_scene
-
-    for name, value in (
-        ("pyramidal", mujoco.mjtCone.mjCONE_PYRAMIDAL),
-        ("elliptic", mujoco.mjtCone.mjCONE_ELLIPTIC),
-    ):
-        changed = copy.deepcopy(raw)
-        changed["sim"]["cone"] = name
-        m = load_scene("wall", params=params_from_dict(changed, source="p.toml"))
-        assert m.opt.cone == value
+def test_the_controllers_import_no_mujoco():
+    """Every controllers module imports in a fresh interpreter without MuJoCo."""
+    names = sorted(f.stem for f in (REPO / "controllers").glob("*.py") if f.stem != "__init__")
+    code = (
+        "import importlib, sys\n"
+        f"for n in {names!r}:\n"
+        "    importlib.import_module('controllers.' + n)\n"
+        "print(sorted(m for m in sys.modules if m == 'mujoco' or m.startswith('mujoco.')))\n"
+    )
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, cwd=REPO, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+    assert len(names) >= 10  # the modules were found

@@ -321,7 +321,7 @@ def test_wall_one_tripod_of_suction_holds(models, tripod):
 
 def test_wall_tripod_with_too_little_suction_slides():
     """Below W / (3 mu) per cup, friction cannot carry the weight: the robot slides."""
-    params = load_params()
+    params = wm.load_model_params()
     model = wm.load_scene("wall")
     mass = float(model.body_subtreemass[wm.base_body_id(model)])
     need = mass * GRAVITY / (3.0 * params.contact.friction)

@@ -2,6 +2,10 @@
 
 Public API:
 
+* :func:`load_model_params` ``(path=None) -> ModelParams`` and :func:`model_params`
+  ``(params=None) -> ModelParams``: the parameter source's tables for the model (masses,
+  servos, cups, MuJoCo's contact and solver settings) validated, with the controllers'
+  geometry and joints;
 * :func:`build_model_files` ``(params=None, out_dir=None) -> dict[Path, str]`` and
   :func:`write_model_files` ``(files) -> None`` (CLI: ``python -m welch_sim.model.build``);
 * :func:`scene_path` ``(name) -> Path`` and :func:`load_scene` ``(name, params=None) ->
@@ -15,6 +19,7 @@ Public API:
 """
 
 from welch_sim.model.generate import MODEL_DIR, build_model_files, write_model_files
+from welch_sim.model.params import ModelParams, load_model_params, model_params
 from welch_sim.model.scene import (
     HOME_KEY,
     base_body_id,
@@ -38,6 +43,7 @@ from welch_sim.model.scene import (
 __all__ = [
     "HOME_KEY",
     "MODEL_DIR",
+    "ModelParams",
     "base_body_id",
     "base_qpos_from_plane_pose",
     "build_model_files",
@@ -47,7 +53,9 @@ __all__ = [
     "joint_dof_adr",
     "joint_ids",
     "joint_qpos_adr",
+    "load_model_params",
     "load_scene",
+    "model_params",
     "nominal_height",
     "position_actuator_ids",
     "reset_to_home",

@@ -13,9 +13,10 @@ import sys
 from pathlib import Path
 
 from controllers.exceptions import ParameterError
-from controllers.params import DEFAULT_PARAMS_PATH, load_params
+from controllers.params import DEFAULT_PARAMS_PATH
 from welch_sim.exceptions import ModelBuildError
 from welch_sim.model.generate import MODEL_DIR, build_model_files, write_model_files
+from welch_sim.model.params import load_model_params
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     """CLI entry point; returns the exit status (0 ok, 2 bad parameters)."""
     args = build_parser().parse_args(argv)
     try:
-        files = build_model_files(load_params(args.params), args.out)
+        files = build_model_files(load_model_params(args.params), args.out)
     except (ParameterError, ModelBuildError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

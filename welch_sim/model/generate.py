@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from controllers.params import REPO_ROOT, WelchParams, load_params
+from controllers.params import REPO_ROOT, WelchParams
 from welch_sim.model import meshes
 from welch_sim.model.mjcf import MESH_DIR, mjcf_texts
+from welch_sim.model.params import ModelParams, model_params
 from welch_sim.model.readme import readme_text
 from welch_sim.model.urdf import URDF_FILE, urdf_text
 
@@ -14,7 +15,7 @@ from welch_sim.model.urdf import URDF_FILE, urdf_text
 MODEL_DIR = REPO_ROOT / "models" / "welch"
 
 
-def build_texts(params: WelchParams) -> dict[str, str]:
+def build_texts(params: ModelParams) -> dict[str, str]:
     """Every generated file as text, keyed by its path relative to the model folder."""
     texts = dict(mjcf_texts(params))
     texts[URDF_FILE] = urdf_text(params)
@@ -25,18 +26,20 @@ def build_texts(params: WelchParams) -> dict[str, str]:
 
 
 def build_model_files(
-    params: WelchParams | None = None, out_dir: str | Path | None = None
+    params: WelchParams | ModelParams | None = None, out_dir: str | Path | None = None
 ) -> dict[Path, str]:
     """Build (without writing) every generated model file.
 
     Args:
-        params: Robot parameters (default: ``models/welch/params.toml``).
+        params: Robot parameters (default: ``models/welch/params.toml``): as
+            :func:`controllers.params.load_params` reads them (their model tables are
+            validated here) or as :class:`~welch_sim.model.params.ModelParams`.
         out_dir: Folder the paths are rooted in (default: ``models/welch``).
 
     Returns:
         ``{absolute path: text}``; the same parameters always give the same texts.
     """
-    p = params if params is not None else load_params()
+    p = model_params(params)
     root = Path(out_dir) if out_dir is not None else MODEL_DIR
     return {root / rel: text for rel, text in build_texts(p).items()}
 

@@ -20,8 +20,8 @@ import math
 import numpy as np
 
 from controllers.geometry import N_LEGS
-from controllers.params import WelchParams
 from welch_sim.model import meshes
+from welch_sim.model.params import ModelParams
 
 #: Joint axis of joints 2..4 in their body frame (positive angle raises / swings outward).
 PITCH_AXIS = (0.0, -1.0, 0.0)
@@ -75,7 +75,7 @@ def frustum_com_height(r_bottom: float, r_top: float, h: float) -> float:
     return h * (a * a + 2 * a * b + 3 * b * b) / (4.0 * (a * a + a * b + b * b))
 
 
-def build_tree(params: WelchParams) -> list[Link]:
+def build_tree(params: ModelParams) -> list[Link]:
     """The bodies of the robot, parents before children, legs in order 1..6."""
     g, m, c = params.geometry, params.mass, params.cup
     ranges = params.joints.ranges
@@ -181,7 +181,7 @@ def total_mass(links: list[Link]) -> float:
     return float(np.sum([lk.inertial.mass for lk in links]))
 
 
-def com_height(params: WelchParams) -> float:
+def com_height(params: ModelParams) -> float:
     """Height of the robot's centre of mass above the support surface at home [m]."""
     g = params.geometry
     h = g.l3 + g.l4

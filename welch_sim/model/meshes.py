@@ -12,7 +12,7 @@ import math
 import numpy as np
 import trimesh
 
-from controllers.params import WelchParams
+from welch_sim.model.params import ModelParams
 
 #: Number of facets around the cup frustum (its contact rim has this many vertices).
 CUP_SECTIONS = 24
@@ -67,7 +67,7 @@ def _union(*parts: trimesh.Trimesh) -> trimesh.Trimesh:
     return trimesh.util.concatenate(list(parts))
 
 
-def build_meshes(params: WelchParams) -> dict[str, trimesh.Trimesh]:
+def build_meshes(params: ModelParams) -> dict[str, trimesh.Trimesh]:
     """All meshes by file stem, each in its body's frame.
 
     * ``base``: hexagonal shell, corners on the six joint-1 axes, centred on the hip plane.

@@ -12,8 +12,8 @@ from __future__ import annotations
 import math
 
 from controllers.geometry import N_LEGS
-from controllers.params import WelchParams
 from welch_sim.model.layout import Link, build_tree, com_height, yaw_quat
+from welch_sim.model.params import ModelParams
 from welch_sim.model.xmltext import Element, document, num, vec
 
 ROBOT_FILE = "welch.xml"
@@ -49,7 +49,7 @@ TRACK_CAMERA_WALL = ((0.0, -1.5, 0.35), math.radians(13.0))
 FOOT_SITE_RADIUS_FACTOR = 1.15  # touch-sensor sphere radius / cup radius
 
 
-def home_body_height(params: WelchParams) -> float:
+def home_body_height(params: ModelParams) -> float:
     """Hip-plane height above the support surface in the home pose, L3 + L4 [m]."""
     return params.geometry.l3 + params.geometry.l4
 
@@ -58,7 +58,7 @@ def _quat(q: tuple[float, float, float, float]) -> str:
     return vec(q)
 
 
-def _robot_common(params: WelchParams, links: list[Link]) -> Element:
+def _robot_common(params: ModelParams, links: list[Link]) -> Element:
     a, c, ct, sim = (
         params.actuator,
         params.cup,
@@ -133,7 +133,7 @@ def _robot_common(params: WelchParams, links: list[Link]) -> Element:
     return root
 
 
-def _robot_body(params: WelchParams, links: list[Link]) -> Element:
+def _robot_body(params: ModelParams, links: list[Link]) -> Element:
     c, g = params.cup, params.geometry
     root = Element("mujocoinclude")
     bodies: dict[str, Element] = {}
@@ -245,7 +245,7 @@ def _placed_robot(
     frame.add("include", ("file", BODY_FILE))
 
 
-def _robot(params: WelchParams) -> Element:
+def _robot(params: ModelParams) -> Element:
     h = home_body_height(params)
     root = Element("mujoco", [("model", "welch")])
     root.add("include", ("file", COMMON_FILE))
@@ -305,7 +305,7 @@ def _scene_common(
 
 
 def _home_key(
-    params: WelchParams, pos: tuple[float, float, float], quat: tuple[float, ...]
+    params: ModelParams, pos: tuple[float, float, float], quat: tuple[float, ...]
 ) -> Element:
     qpos = list(pos) + list(quat) + [0.0] * (4 * N_LEGS)
     ctrl = [0.0] * (4 * N_LEGS) + [1.0] * N_LEGS
@@ -314,7 +314,7 @@ def _home_key(
     return key
 
 
-def _floor_scene(params: WelchParams) -> Element:
+def _floor_scene(params: ModelParams) -> Element:
     h = home_body_height(params)
     root = Element("mujoco", [("model", "welch on the floor")])
     _scene_common(root, (0.0, 0.0, 0.15), 1.0, 90.0, -25.0, ROBOT_FILE)
@@ -344,12 +344,12 @@ def _floor(world: Element) -> None:
     )
 
 
-def wall_home_base_pos(params: WelchParams) -> tuple[float, float, float]:
+def wall_home_base_pos(params: ModelParams) -> tuple[float, float, float]:
     """World position of the base in the wall scene's home pose [m]."""
     return (0.0, -home_body_height(params), WALL_ORIGIN_HEIGHT)
 
 
-def _wall_scene(params: WelchParams) -> Element:
+def _wall_scene(params: ModelParams) -> Element:
     root = Element("mujoco", [("model", "welch on a glass wall")])
     base = wall_home_base_pos(params)
     asset = _scene_common(root, (base[0], base[1] / 2, base[2]), 1.2, 90.0, -10.0, COMMON_FILE)
@@ -426,7 +426,7 @@ def _wall_scene(params: WelchParams) -> Element:
     return root
 
 
-def mjcf_texts(params: WelchParams) -> dict[str, str]:
+def mjcf_texts(params: ModelParams) -> dict[str, str]:
     """The MJCF files by name (relative to ``models/welch``)."""
     links = build_tree(params)
     return {

@@ -5,16 +5,16 @@ from __future__ import annotations
 import math
 
 from controllers.geometry import RobotGeometry
-from controllers.params import WelchParams
 from welch_sim.model import mjcf
 from welch_sim.model.layout import build_tree, com_height, total_mass
 from welch_sim.model.meshes import CUP_SECTIONS
+from welch_sim.model.params import ModelParams
 from welch_sim.model.urdf import URDF_VELOCITY_LIMIT
 
 GRAVITY = 9.81  # [m/s^2]
 
 
-def wall_hold_numbers(params: WelchParams) -> dict[str, float]:
+def wall_hold_numbers(params: ModelParams) -> dict[str, float]:
     """Loads of the static wall hold on one tripod (three cups in stance).
 
     Returns weight W [N], the adhesion per cup that friction needs, ``W / (3 mu)`` [N],
@@ -22,7 +22,7 @@ def wall_hold_numbers(params: WelchParams) -> dict[str, float]:
     of mass above the wall, d: vertical spread of the tripod's feet), and the shipped
     adhesion force per cup [N].
     """
-    geo = RobotGeometry.from_params(params)
+    geo = RobotGeometry.from_params(params.robot)
     weight = total_mass(build_tree(params)) * GRAVITY
     mu = params.contact.friction
     feet = geo.nominal_foot_in_body
@@ -46,7 +46,7 @@ def _f(x: float, digits: int = 3) -> str:
     return f"{x:.{digits}f}"
 
 
-def readme_text(params: WelchParams) -> str:
+def readme_text(params: ModelParams) -> str:
     """The Markdown text of ``models/welch/README.md``."""
     g, j, m, a, c, ct, s = (
         params.geometry,
@@ -57,7 +57,7 @@ def readme_text(params: WelchParams) -> str:
         params.contact,
         params.sim,
     )
-    geo = RobotGeometry.from_params(params)
+    geo = RobotGeometry.from_params(params.robot)
     mass = total_mass(build_tree(params))
     hold = wall_hold_numbers(params)
     friction_margin = hold["adhesion"] / hold["friction_adhesion"]

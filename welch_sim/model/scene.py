@@ -17,6 +17,7 @@ from controllers.params import WelchParams
 from welch_sim.exceptions import ModelBuildError
 from welch_sim.model.generate import MODEL_DIR, build_model_files, write_model_files
 from welch_sim.model.mjcf import SCENE_FILES
+from welch_sim.model.params import ModelParams
 
 #: Name of the home keyframe in every scene.
 HOME_KEY = "home"
@@ -31,14 +32,14 @@ def scene_path(name: str) -> Path:
     return MODEL_DIR / SCENE_FILES[name]
 
 
-def load_scene(name: str, params: WelchParams | None = None) -> mujoco.MjModel:
+def load_scene(name: str, params: WelchParams | ModelParams | None = None) -> mujoco.MjModel:
     """Compile a scene.
 
     Args:
         name: ``"floor"`` or ``"wall"``.
-        params: If given, the model files are generated from these parameters into a
-            temporary folder and compiled from there; otherwise the committed files in
-            ``models/welch`` are used.
+        params: If given, the model files are generated from these parameters (as
+            :func:`build_model_files` takes them) into a temporary folder and compiled
+            from there; otherwise the committed files in ``models/welch`` are used.
 
     Returns:
         The compiled model (keyframe ``home`` holds the scene's home pose and controls).

@@ -8,9 +8,9 @@ the URDF file (``assets/*.obj``); ROS users may prefix a ``package://`` path.
 
 from __future__ import annotations
 
-from controllers.params import WelchParams
 from welch_sim.model.layout import build_tree
 from welch_sim.model.mjcf import MESH_DIR
+from welch_sim.model.params import ModelParams
 from welch_sim.model.xmltext import Element, document, num
 
 URDF_FILE = "welch.urdf"
@@ -38,7 +38,7 @@ def _mesh_geometry(parent: Element, stem: str) -> None:
     geometry.add("mesh", ("filename", f"{MESH_DIR}/{stem}.obj"))
 
 
-def urdf_text(params: WelchParams) -> str:
+def urdf_text(params: ModelParams) -> str:
     """The URDF document."""
     a, g = params.actuator, params.geometry
     robot = Element("robot", [("name", "welch")])
