@@ -210,7 +210,8 @@ def run_scenario(
                     print(
                         f"welch-sim: no video: offscreen rendering failed with "
                         f"MUJOCO_GL={os.environ.get('MUJOCO_GL')} ({video['error']}); "
-                        "install Mesa's EGL or OSMesa, or pass --no-video",
+                        "install Mesa's EGL, or set MUJOCO_GL=osmesa for OSMesa, "
+                        "or pass --no-video",
                         file=sys.stderr,
                     )
 

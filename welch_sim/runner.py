@@ -133,7 +133,13 @@ class Prepared:
 
 
 def make_geometry(s: Scenario) -> tuple[RobotGeometry, object]:
+    """The robot's geometry and parameters; a physics run also checks the model's tables
+    (masses, servos, cups, contacts) here, before any output is written."""
     params = load_params(s.physics.params) if s.physics.params else load_params()
+    if s.run.mode == "physics":
+        from welch_sim.model import params as model_params
+
+        model_params.model_params(params)
     return RobotGeometry.from_params(params), params
 
 

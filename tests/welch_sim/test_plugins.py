@@ -244,3 +244,20 @@ def test_a_plugin_that_leaves_the_ranges_is_reported_unsafe(tmp_path, capsys):
     assert outside > 0
     assert summary["joint_limit_violations"] == outside  # one sample per tick here
     assert summary["command_clamps"] > 0
+
+
+def test_a_bad_model_table_is_reported_before_any_output(tmp_path, capsys):
+    """A negative link mass in the robot's parameter file (a model table, checked on the
+    model side) is bad input of a physics run: one line, exit 2, nothing written."""
+    text = (REPO / "models" / "welch" / "params.toml").read_text()
+    assert "\nbody = 3.0\n" in text
+    (tmp_path / "bad.toml").write_text(text.replace("\nbody = 3.0\n", "\nbody = -3.0\n"))
+    sc = _scenario(
+        tmp_path,
+        '[run]\nmode = "physics"\nduration = 1.0\nvideo = false\n'
+        f'[physics]\nparams = "{tmp_path / "bad.toml"}"\n',
+    )
+    code = main(["run", str(sc), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "mass.body" in err, err
+    assert not [p for p in tmp_path.iterdir() if "out" in p.name]
