@@ -114,8 +114,8 @@ def _call(policy, observation):
     return act(observation) if callable(act) else policy(observation)
 
 
-class PluginStride:
-    """A user's stride policy as a :class:`controllers.paper.StridePolicy`."""
+class _Plugin:
+    """A user's policy with the optional ``reset(observation, task)``."""
 
     def __init__(self, policy: Any, spec: str):
         self.policy = policy
@@ -125,23 +125,18 @@ class PluginStride:
         reset = getattr(self.policy, "reset", None)
         if callable(reset):
             reset(observation, task)
+
+
+class PluginStride(_Plugin):
+    """A user's stride policy as a :class:`controllers.paper.StridePolicy`."""
 
     def stride(self, observation: Observation, context: StrideContext):
         del context
         return _call(self.policy, observation), {}
 
 
-class PluginJoint:
+class PluginJoint(_Plugin):
     """A user's joint-level policy as a :class:`controllers.interface.Controller`."""
-
-    def __init__(self, policy: Any, spec: str):
-        self.policy = policy
-        self.name = f"policy {spec!r}"
-
-    def reset(self, observation: Observation, task: Task) -> None:
-        reset = getattr(self.policy, "reset", None)
-        if callable(reset):
-            reset(observation, task)
 
     def act(self, observation: Observation) -> Action:
         return checked_action(_call(self.policy, observation), self.name)
