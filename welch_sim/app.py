@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -93,9 +94,38 @@ def add_list_parser(sub) -> None:
     p.set_defaults(func=cmd_list)
 
 
+VIEW_KEYS = """keys (besides MuJoCo's own):
+  Space        pause / resume the simulation
+  - / =        half / double the speed (simulated seconds per wall second)
+  [ / ]        previous / next camera (the tracking camera follows the robot's base)
+  Esc          free camera; double-click a body, then Ctrl + double-click to track it
+  Tab          show / hide the left panel; Shift + Tab the right one
+  close the window to stop: the run's checks and summary line are printed as for 'run'
+"""
+
+
 def add_view_parser(sub) -> None:
-    p = sub.add_parser("view", help="run a scenario in MuJoCo's interactive viewer")
-    p.add_argument("scenario")
+    import argparse
+
+    p = sub.add_parser(
+        "view",
+        help="run a scenario in MuJoCo's interactive viewer",
+        description="Run a scenario (physics) in MuJoCo's interactive viewer, with the "
+        "camera following the robot and the reference path drawn on the support. Needs a "
+        "display (DISPLAY or WAYLAND_DISPLAY). Exit codes as for 'run' (no files written).",
+        epilog=VIEW_KEYS,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("scenario", help="scenario TOML file or shipped scenario name")
+    p.add_argument("--duration", type=float, help="simulated time [s] (default: the reference's)")
+    p.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        help="simulated seconds per wall second (1 = real time; 0 = as fast as possible)",
+    )
+    p.add_argument("--policy", metavar="MODULE:FACTORY", help="a user's controller, as for run")
+    p.add_argument("--level", choices=["stride", "joint"], help="what --policy returns")
     p.set_defaults(func=cmd_view)
 
 
@@ -275,6 +305,17 @@ def unsafe_reasons(summary: dict) -> list[str]:
     return why
 
 
+def print_summary(s: Scenario, summary: dict, wall_s: float) -> None:
+    """The one-line summary of a run (``run`` and ``view``)."""
+    print(
+        f"{s.name}: {summary['mode']} {summary['scene']}, {summary['duration_s']:.1f} s in "
+        f"{wall_s:.1f} s; RMS position error after "
+        f"{summary['rms_window_start_s']:.0f} s: "
+        f"{summary['rms_position_error_m'] * 100:.2f} cm; "
+        f"joint-limit violations: {summary['joint_limit_violations']}"
+    )
+
+
 def cmd_run(args) -> int:
     s = apply_flags(load_scenario(args.scenario), args)
     out = args.out if args.out is not None else Path("runs") / s.name
@@ -282,13 +323,7 @@ def cmd_run(args) -> int:
     summary, out = run_scenario(s, out, plots=not args.no_plots, force=args.force, quiet=args.quiet)
     why = unsafe_reasons(summary)
     if not args.quiet:
-        print(
-            f"{s.name}: {summary['mode']} {summary['scene']}, {summary['duration_s']:.1f} s in "
-            f"{time.perf_counter() - t0:.1f} s; RMS position error after "
-            f"{summary['rms_window_start_s']:.0f} s: "
-            f"{summary['rms_position_error_m'] * 100:.2f} cm; "
-            f"joint-limit violations: {summary['joint_limit_violations']}"
-        )
+        print_summary(s, summary, time.perf_counter() - t0)
         print(f"outputs in {out}/")
     if summary.get("interrupted"):
         print(f"welch-sim: {s.name}: interrupted; partial outputs in {out}/", file=sys.stderr)
@@ -320,23 +355,123 @@ def cmd_view(args) -> int:
             file=sys.stderr,
         )
         return EXIT_BAD_INPUT
-    import mujoco.viewer
-
-    from welch_sim.runner import run_loop
-
+    if not (math.isfinite(args.speed) and args.speed >= 0.0):
+        raise WelchSimError(f"--speed: must be >= 0, got {args.speed}")
+    run, ctrl = {"mode": "physics", "video": False}, {}
+    if args.duration is not None:
+        if not (math.isfinite(args.duration) and args.duration > 0):
+            raise WelchSimError(f"--duration: must be > 0, got {args.duration}")
+        run["duration"] = args.duration
+    if args.policy:
+        ctrl["policy"] = args.policy
+    if args.level:
+        ctrl["level"] = args.level
     s = load_scenario(args.scenario)
-    s = with_overrides(s, run={"mode": "physics", "video": False})
-    state = {}
+    changes = {"run": run, **({"controller": ctrl} if ctrl else {})}
+    s = with_overrides(s, source=f"{s.source} with command-line flags", **changes)
 
-    def on_start(plant, reference, seg):
-        state["v"] = mujoco.viewer.launch_passive(plant.model, plant.data)
+    from welch_sim.metrics import summarize
+    from welch_sim.runner import prepare, run_loop
 
-    def on_tick(plant, t):
-        v = state["v"]
-        if not v.is_running():
-            raise KeyboardInterrupt
-        v.sync()
-        time.sleep(max(0.0, plant.ts * 0.5))
-
-    run_loop(s, on_start=on_start, on_tick=on_tick)
+    prepared = prepare(s)  # bad input before a window opens
+    viewer = InteractiveView(speed=args.speed)
+    t0 = time.perf_counter()
+    try:
+        result = run_loop(s, on_start=viewer.start, on_tick=viewer.tick, prepared=prepared)
+    finally:
+        viewer.close()
+    summary = summarize(result)
+    summary["interrupted"] = False  # closing the window is how a view ends
+    print_summary(s, summary, time.perf_counter() - t0)
+    why = unsafe_reasons(summary)
+    if why:
+        print(f"welch-sim: {s.name}: " + "; ".join(why), file=sys.stderr)
+        return EXIT_UNSAFE
     return EXIT_OK
+
+
+class InteractiveView:
+    """MuJoCo's passive viewer on a run: a tracking camera on the robot's base, the
+    reference path and key points in the viewer's user scene, pause and speed keys."""
+
+    def __init__(self, speed: float = 1.0):
+        self.speed = float(speed)
+        self.paused = False
+        self.handle = None
+        self._threads = []
+        self._wall0 = 0.0
+        self._sim0 = 0.0
+
+    def _key(self, keycode: int) -> None:
+        if keycode == 32:  # Space
+            self.paused = not self.paused
+        elif keycode == ord("-"):
+            self.speed = self.speed / 2.0 if self.speed > 0 else 0.5
+        elif keycode == ord("="):
+            self.speed = self.speed * 2.0 if self.speed > 0 else 0.0
+        self._wall0, self._sim0 = time.perf_counter(), self._sim_t
+
+    def start(self, plant, reference, segmentation) -> None:
+        import mujoco
+        import mujoco.viewer
+        import numpy as np
+
+        from welch_sim.video import camera_view, draw_path, path_in_world
+
+        self.plant = plant
+        before = set(threading.enumerate())
+        h = mujoco.viewer.launch_passive(plant.model, plant.data, key_callback=self._key)
+        # The viewer's own thread: joined on close, so that the process never exits while
+        # it still tears down its window (that crashes the interpreter).
+        self._threads = [t for t in threading.enumerate() if t not in before]
+        self.handle = h
+        with h.lock():
+            h.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            h.cam.trackbodyid = plant.base
+            # The tracking camera moves its look-at point with the body: start it there.
+            h.cam.lookat[:] = plant.data.xpos[plant.base]
+            h.cam.azimuth, h.cam.elevation, h.cam.distance = camera_view(plant)
+            ts = np.linspace(reference.t_start, reference.t_end, 600)
+            draw_path(h.user_scn, path_in_world(plant, reference.sample(ts)[0][:, :2]))
+            scn = h.user_scn
+            keys = path_in_world(plant, np.asarray(segmentation.poses)[:, :2])
+            for p in keys if keys is not None else []:
+                if scn.ngeom >= scn.maxgeom:
+                    break
+                mujoco.mjv_initGeom(
+                    scn.geoms[scn.ngeom],
+                    mujoco.mjtGeom.mjGEOM_SPHERE,
+                    np.array([0.012, 0.0, 0.0]),
+                    p,
+                    np.eye(3).ravel(),
+                    np.array([0.1, 0.3, 0.9, 1.0], dtype=np.float32),
+                )
+                scn.ngeom += 1
+        h.sync()
+        self._sim_t = 0.0
+        self._wall0, self._sim0 = time.perf_counter(), 0.0
+
+    def tick(self, plant, t: float) -> None:
+        h = self.handle
+        self._sim_t = t
+        h.sync()
+        while True:
+            if not h.is_running():
+                raise KeyboardInterrupt  # the window was closed: stop with the rows so far
+            if self.paused:
+                time.sleep(0.02)
+                h.sync()
+                self._wall0, self._sim0 = time.perf_counter(), t
+                continue
+            if self.speed <= 0:
+                return
+            ahead = (t - self._sim0) / self.speed - (time.perf_counter() - self._wall0)
+            if ahead <= 0:
+                return
+            time.sleep(min(ahead, 0.02))
+
+    def close(self) -> None:
+        if self.handle is not None:
+            self.handle.close()
+            for thread in self._threads:
+                thread.join(timeout=10.0)

@@ -15,7 +15,7 @@ from welch_sim.app import add_list_parser, add_run_parser, add_view_parser
 from welch_sim.exceptions import WelchSimError
 from welch_sim.info import add_info_parser
 from welch_sim.sweep import add_sweep_parser
-from welch_sim.video import use_offscreen_gl
+from welch_sim.video import use_offscreen_gl, use_viewer_gl
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,7 +41,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
-    use_offscreen_gl()  # before any command imports mujoco (it reads MUJOCO_GL then)
+    if args.command == "view":
+        use_viewer_gl()  # the interactive viewer's own GLFW context
+    else:
+        use_offscreen_gl()  # before any command imports mujoco (it reads MUJOCO_GL then)
     try:
         return int(args.func(args))
     except WelchSimError as exc:

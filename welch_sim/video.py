@@ -39,6 +39,18 @@ def use_offscreen_gl() -> str | None:
     return os.environ.get("MUJOCO_GL")
 
 
+def use_viewer_gl() -> str | None:
+    """``MUJOCO_GL=glfw`` for the interactive viewer, if ``mujoco`` is not imported yet.
+
+    The viewer draws through GLFW on the display; an offscreen backend chosen for the
+    renderers (``egl``, as ``make`` exports) makes the process crash when the viewer's
+    window closes, so ``welch-sim view`` replaces it. Returns ``MUJOCO_GL`` as it is now.
+    """
+    if "mujoco" not in sys.modules:
+        os.environ["MUJOCO_GL"] = "glfw"
+    return os.environ.get("MUJOCO_GL")
+
+
 def gl_backend() -> str:
     """The ``MUJOCO_GL`` value in force (``""``: unset)."""
     return os.environ.get("MUJOCO_GL", "")
@@ -54,6 +66,40 @@ def _make_renderer(model, width, height):
             f"{type(exc).__name__}: {exc}".splitlines()[0]
             + f" [MUJOCO_GL={gl_backend() or '(unset)'}; MUJOCO_GL=osmesa selects OSMesa]"
         ) from exc
+
+
+def camera_view(plant) -> tuple[float, float, float]:
+    """``(azimuth [deg], elevation [deg], distance [m])`` of a camera on the robot: on
+    the floor from behind and above, on a wall facing the glass."""
+    n = plant.support_rot[:, 2]
+    if abs(n[2]) > 0.9:  # floor
+        return -60.0, -35.0, 2.2
+    return float(np.degrees(np.arctan2(-n[1], -n[0]))), -12.0, 2.6  # wall: its face
+
+
+def path_in_world(plant, path_xy):
+    """Plane points of a path (N, 2) in world coordinates just above the support."""
+    if path_xy is None or len(path_xy) < 2:
+        return None
+    return plant.plane_point_to_world(np.asarray(path_xy), height=0.004)
+
+
+def draw_path(scene, points, rgba=(0.9, 0.2, 0.1, 1.0)) -> None:
+    """Append the polyline ``points`` (N, 3) [m] to an ``mjvScene`` as line geoms."""
+    if points is None:
+        return
+    import mujoco
+
+    color = np.array(rgba, dtype=np.float32)
+    for a, b in zip(points[:-1], points[1:], strict=True):
+        if scene.ngeom >= scene.maxgeom:
+            break
+        g = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(
+            g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.zeros(9), color
+        )
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, 3.0, a, b)
+        scene.ngeom += 1
 
 
 class FrameRenderer:
@@ -74,37 +120,11 @@ class FrameRenderer:
         self.renderer = _make_renderer(plant.model, width, height)
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        self.cam.distance = 2.2
-        n = plant.support_rot[:, 2]
-        if abs(n[2]) > 0.9:  # floor
-            self.cam.azimuth, self.cam.elevation = -60.0, -35.0
-        else:  # wall: look at its face
-            self.cam.azimuth = float(np.degrees(np.arctan2(-n[1], -n[0])))
-            self.cam.elevation = -12.0
-            self.cam.distance = 2.6
-        self.path_world = None
-        if path_xy is not None and len(path_xy) > 1:
-            self.path_world = plant.plane_point_to_world(np.asarray(path_xy), height=0.004)
+        self.cam.azimuth, self.cam.elevation, self.cam.distance = camera_view(plant)
+        self.path_world = path_in_world(plant, path_xy)
 
     def _draw_path(self):
-        if self.path_world is None:
-            return
-        scn = self.renderer.scene
-        pts = self.path_world
-        for a, b in zip(pts[:-1], pts[1:], strict=True):
-            if scn.ngeom >= scn.maxgeom:
-                break
-            g = scn.geoms[scn.ngeom]
-            self.mj.mjv_initGeom(
-                g,
-                self.mj.mjtGeom.mjGEOM_LINE,
-                np.zeros(3),
-                np.zeros(3),
-                np.zeros(9),
-                np.array([0.9, 0.2, 0.1, 1.0], dtype=np.float32),
-            )
-            self.mj.mjv_connector(g, self.mj.mjtGeom.mjGEOM_LINE, 3.0, a, b)
-            scn.ngeom += 1
+        draw_path(self.renderer.scene, self.path_world)
 
     def render(self) -> np.ndarray:
         """The frame of the robot now (the camera centred on its base)."""
