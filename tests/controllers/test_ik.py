@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,9 +13,10 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from controllers.geometry import TRIPOD_A, RobotGeometry
-from controllers.ik import KinematicsError, clamp_to_limits, leg_ik
+from controllers.ik import KinematicsError, clamp_to_limits, joint_range_excess, leg_ik
 from controllers.limb import LimbBounds, stretch_yaw
 
+REPO = Path(__file__).resolve().parents[2]
 GEOM = RobotGeometry.from_params()
 LO = np.asarray(GEOM.joint_lower)
 HI = np.asarray(GEOM.joint_upper)
@@ -215,6 +218,61 @@ def test_clamp_counts_every_clamped_joint():
     assert moved.sum() == 3
     assert np.all((qc >= LO) & (qc <= HI))
     assert clamp_to_limits(qc, GEOM)[1] == 0
+
+
+# Every joint 0.01 rad inside and outside each of its limits, with the ranges read from
+# the parameter file here (not through the geometry under test). A leg configuration
+# with the cup perpendicular to the support (q4 = -(q2 + q3)), so that the IK gives the
+# same joints back from the feet; the other joints well inside their ranges.
+_RANGES = tomllib.loads((REPO / "models" / "welch" / "params.toml").read_text())["joints"]
+P_LO = np.array([_RANGES[f"q{k}_range"][0] for k in range(1, 5)])
+P_HI = np.array([_RANGES[f"q{k}_range"][1] for k in range(1, 5)])
+EDGE = 0.01
+
+
+def _leg_at_edge(k: int, side: str, outside: bool) -> np.ndarray:
+    sign = 1.0 if side == "upper" else -1.0
+    value = (P_HI[k] if side == "upper" else P_LO[k]) + sign * (EDGE if outside else -EDGE)
+    q = np.zeros(4)
+    q[k] = value
+    if k == 1:  # q2 near +-pi/2: q3 keeps q4 inside its range and the foot in front
+        q[2] = -0.5 if side == "upper" else 1.3
+    if k == 3:  # q4 near +-pi/2: q2 + q3 = -q4
+        q[1], q[2] = -sign * 1.0, -sign * (abs(value) - 1.0)
+    if k != 3:
+        q[3] = -(q[1] + q[2])
+    return q
+
+
+@pytest.mark.parametrize("outside", [True, False], ids=["outside", "inside"])
+@pytest.mark.parametrize("side", ["lower", "upper"])
+@pytest.mark.parametrize("k", range(4), ids=[f"q{k}" for k in range(1, 5)])
+def test_every_joint_at_its_limits_plus_minus_0_01_rad(k, side, outside):
+    leg = 4
+    q = np.zeros((6, 4))
+    q[leg] = _leg_at_edge(k, side, outside)
+    assert q[leg].sum() == pytest.approx(q[leg, 0], abs=1e-12)  # cup perpendicular
+    others = [i for i in range(4) if i != k]
+    assert np.all((q[leg, others] > P_LO[others] + 0.05) & (q[leg, others] < P_HI[others] - 0.05))
+    sign = 1.0 if side == "upper" else -1.0
+    want = np.zeros((6, 4))
+    if outside:
+        want[leg, k] = sign * EDGE
+    # The range check itself.
+    assert np.allclose(joint_range_excess(q, GEOM), want, rtol=0.0, atol=1e-12)
+    # The IK flags the leg it solves back from the feet of these joints.
+    rho, _ = GEOM.leg_plane_fk(q)
+    assert rho[leg] > 1e-3  # the solver's branch (foot in front of the joint-1 axis)
+    res = leg_ik(GEOM.foot_in_body(q), GEOM)
+    assert np.allclose(res.q, q, rtol=0.0, atol=1e-9)
+    assert res.in_range.tolist() == [True] * leg + [not outside] + [True] * (5 - leg)
+    assert np.allclose(res.range_excess, want, rtol=0.0, atol=1e-9)
+    # The safety layer moves exactly that joint, onto the limit.
+    qc, n = clamp_to_limits(q, GEOM)
+    assert n == int(outside)
+    limit = P_HI[k] if side == "upper" else P_LO[k]
+    assert qc[leg, k] == (limit if outside else q[leg, k])
+    assert np.array_equal(np.delete(qc.ravel(), leg * 4 + k), np.delete(q.ravel(), leg * 4 + k))
 
 
 def test_vectorised_over_time_equals_per_slice():
