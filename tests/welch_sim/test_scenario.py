@@ -54,6 +54,9 @@ def test_paper_scenario_matches_the_paper_setup():
         ("[controller]\nn_p = 3\nn_c = 4\n", ["controller.n_c", "<= controller.n_p"]),
         ("[controller]\nts = 0.0\n", ["controller.ts", "> 0"]),
         ("[controller]\nts = 0.001\n", ["physics.timestep", "<= controller.ts"]),
+        # 3.33 physics steps per 10 ms tick: the physics would run 9 ms of every 10.
+        ("[physics]\ntimestep = 0.003\n", ["physics.timestep", "divide controller.ts"]),
+        ("[controller]\nts = 0.015\n", ["physics.timestep", "whole steps", "0.002"]),
         ("[controller]\nq_weight = [10.0, 0.0, 10.0]\n", ["controller.q_weight", "positive"]),
         ("[controller]\nr_weight = [500.0, -1.0, 500.0]\n", ["controller.r_weight", ">= 0"]),
         ("[initial]\npose = [0.0, 1.0]\n", ["initial.pose", "3 numbers"]),
