@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import tomllib
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -166,6 +167,34 @@ def test_the_csv_holds_measured_and_commanded_joints_in_their_columns(tmp_path):
     assert np.allclose(command.reshape(-1, 6, 4), r.q_cmd, rtol=1e-6, atol=1e-9)
     assert np.allclose(t, np.arange(r.n) * TS, rtol=0.0, atol=1e-9)
     assert np.allclose(suction, r.suction, rtol=0.0, atol=1e-4)
+
+
+def test_a_long_csv_has_every_row_once_in_order(tmp_path):
+    """More rows than the writer's chunk: a made-up result, each row's values its index."""
+    n = 4321
+    k = np.arange(n, dtype=float)
+    result = SimpleNamespace(
+        n=n,
+        t=k * TS,
+        pose=np.repeat(k[:, None], 3, axis=1),
+        pose_ref=np.repeat(k[:, None], 3, axis=1),
+        u=np.repeat(k[:, None], 3, axis=1),
+        period=np.arange(n),
+        mpc_iters=np.arange(n),
+        mpc_status=["solved"] * n,
+        mpc_ms=k,
+        q=np.repeat(k, 24).reshape(n, 6, 4) * 1e-4,
+        q_cmd=-np.repeat(k, 24).reshape(n, 6, 4) * 1e-4,
+        suction=np.ones((n, 6)),
+    )
+    path = tmp_path / "timeseries.csv"
+    write_timeseries(result, path)
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == n
+    assert [int(r["period"]) for r in rows] == list(range(n))
+    assert np.allclose([float(r["leg6_q4"]) for r in rows], k * 1e-4, rtol=1e-6, atol=0.0)
+    assert np.allclose([float(r["leg1_q1_cmd"]) for r in rows], -k * 1e-4, rtol=1e-6, atol=0.0)
 
 
 # ---- every joint at its limits +- 0.01 rad -------------------------------------------

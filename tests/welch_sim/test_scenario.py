@@ -53,9 +53,9 @@ def test_paper_scenario_matches_the_paper_setup():
         ("[controller]\nn_c = 0\n", ["controller.n_c", ">= 1"]),
         ("[controller]\nn_p = 3\nn_c = 4\n", ["controller.n_c", "<= controller.n_p"]),
         ("[controller]\nts = 0.0\n", ["controller.ts", "> 0"]),
-        ("[controller]\nts = 0.001\n", ["physics.timestep", "<= controller.ts"]),
+        ("[controller]\nts = 0.001\n", [": physics.timestep: must be <= controller.ts"]),
         # 3.33 physics steps per 10 ms tick: the physics would run 9 ms of every 10.
-        ("[physics]\ntimestep = 0.003\n", ["physics.timestep", "divide controller.ts"]),
+        ("[physics]\ntimestep = 0.003\n", [": physics.timestep: must divide controller.ts"]),
         ("[controller]\nts = 0.015\n", ["physics.timestep", "whole steps", "0.002"]),
         ("[controller]\nq_weight = [10.0, 0.0, 10.0]\n", ["controller.q_weight", "positive"]),
         ("[controller]\nr_weight = [500.0, -1.0, 500.0]\n", ["controller.r_weight", ">= 0"]),
@@ -74,6 +74,11 @@ def test_bad_scenario_is_one_line_naming_file_and_key(tmp_path, text, fragments)
     assert str(p) in msg
     for frag in fragments:
         assert frag in msg
+
+
+def test_one_physics_step_per_control_tick_is_allowed():
+    s = scenario_from_dict({"physics": {"timestep": 0.01}, "controller": {"ts": 0.01}})
+    assert s.physics.timestep == s.controller.ts == 0.01
 
 
 def test_unknown_scenario_name_lists_shipped_ones():
