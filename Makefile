@@ -51,6 +51,13 @@ models: setup  ## Regenerate the generated model files in models/welch/
 bench: setup  ## Run the benchmarks; JSON in benchmarks/results/
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
 
+MUTATION_JOBS ?= 2
+
+.PHONY: mutation
+mutation: setup  ## Mutation testing of the safety-critical code (minutes; not in test); JSON in benchmarks/results/
+	@$(BIN)/python -c "import mutmut" 2>/dev/null || $(BIN)/python -m pip install --quiet -e '.[dev,mutation]'
+	$(BIN)/python benchmarks/mutation.py --jobs $(MUTATION_JOBS)
+
 .PHONY: clean
 clean:  ## Remove run outputs and caches (keeps .venv)
-	rm -rf runs .pytest_cache .ruff_cache .hypothesis
+	rm -rf runs .pytest_cache .ruff_cache .hypothesis mutants
