@@ -5,9 +5,14 @@ paper's controller behind ``act``, a monitor) in the commit after :data:`BEFORE`
 benchmark unpacks :data:`BEFORE` with ``git archive`` into a temporary folder and runs
 ``paper_kinematic`` (50 s, Eq. 3 plant) and ``paper`` in physics (50 s, no video) in
 fresh interpreters, before and after in turn (A B A B ...), ``ROUNDS`` times each, with
-the same Python and packages; the loop time is ``RunResult.wall_time_s`` (the control
-loop alone, as both versions report it). Result: the medians and the relative cost of
-the interface, ``after / before - 1`` (target <= 5 %), in
+the same Python and packages. Each run reports the loop's wall time
+(``RunResult.wall_time_s``, the control loop alone, as both versions report it) and the
+process's CPU time over the whole ``run_loop`` call. On a shared machine the wall time
+of a run varies by tens of percent with what else runs, so the cost is judged on the
+fastest of the rounds (the least disturbed run of each version, the usual estimator
+of a program's own cost): ``cost = min(after) / min(before) - 1`` for the CPU time
+(target <= 5 %), with one BLAS thread in both; the medians of the loop's wall time are
+reported beside it. Results in
 ``benchmarks/results/interface.json``, with the machine's load average.
 """
 
@@ -25,7 +30,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 BEFORE = "fe1c515"  # the last commit with the tick spread over runner, plant and gait
-ROUNDS = 5
+ROUNDS = 9
 TARGET = 0.05  # [-] the interface may cost at most 5 % of the loop
 RESULT = ROOT / "benchmarks" / "results" / "interface.json"
 
@@ -36,15 +41,23 @@ from welch_sim.runner import run_loop
 from welch_sim.scenario import load_scenario, with_overrides
 s = with_overrides(load_scenario({name!r}), run={{"video": False}})
 run_loop(with_overrides(s, run={{"duration": 0.5}}))  # imports and first calls
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 r = run_loop(s)
 print(json.dumps({{"loop_s": r.wall_time_s, "wall_s": time.perf_counter() - t0,
+                  "cpu_s": time.process_time() - c0,
                   "rows": int(r.n), "root": __import__("welch_sim").__file__}}))
 """
 
 
 def run(src: Path, name: str) -> dict:
-    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    # One BLAS thread in both: idle BLAS threads spinning on the second core would add
+    # CPU time and noise that belong to neither version.
+    env = dict(
+        os.environ,
+        MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"),
+        OPENBLAS_NUM_THREADS="1",
+        OMP_NUM_THREADS="1",
+    )
     out = subprocess.run(
         [sys.executable, "-c", CHILD.format(src=str(src), name=name)],
         capture_output=True,
@@ -72,17 +85,27 @@ def main() -> int:
         table = {}
         for name in ("paper_kinematic", "paper"):
             loops = {"before": [], "after": []}
+            cpus = {"before": [], "after": []}
             for _ in range(ROUNDS):
                 for label, src in versions.items():
-                    loops[label].append(run(src, name)["loop_s"])
-            med = {k: statistics.median(v) for k, v in loops.items()}
+                    r = run(src, name)
+                    loops[label].append(r["loop_s"])
+                    cpus[label].append(r["cpu_s"])
+            cost = min(cpus["after"]) / min(cpus["before"]) - 1.0
             table[name] = {
                 "loop_s_before": loops["before"],
                 "loop_s_after": loops["after"],
-                "median_before_s": med["before"],
-                "median_after_s": med["after"],
-                "cost": med["after"] / med["before"] - 1.0,
-                "met": med["after"] / med["before"] - 1.0 <= TARGET,
+                "cpu_s_before": cpus["before"],
+                "cpu_s_after": cpus["after"],
+                "min_cpu_before_s": min(cpus["before"]),
+                "min_cpu_after_s": min(cpus["after"]),
+                "median_loop_before_s": statistics.median(loops["before"]),
+                "median_loop_after_s": statistics.median(loops["after"]),
+                "median_cost": statistics.median(loops["after"])
+                / statistics.median(loops["before"])
+                - 1.0,
+                "cost": cost,
+                "met": cost <= TARGET,
             }
     out = {
         "machine": {"cpus": os.cpu_count(), "load_avg_1min_at_start": load},
@@ -96,9 +119,10 @@ def main() -> int:
     RESULT.write_text(json.dumps(out, indent=2) + "\n")
     for name, r in table.items():
         print(
-            f"{name:<16} loop before {r['median_before_s']:.3f} s, after "
-            f"{r['median_after_s']:.3f} s: {100 * r['cost']:+.1f} % (target <= "
-            f"{100 * TARGET:.0f} %: {r['met']})"
+            f"{name:<16} CPU (fastest of {ROUNDS}) before {r['min_cpu_before_s']:.3f} s, after "
+            f"{r['min_cpu_after_s']:.3f} s: {100 * r['cost']:+.1f} % (target <= "
+            f"{100 * TARGET:.0f} %: {r['met']}); loop medians {r['median_loop_before_s']:.3f}"
+            f" / {r['median_loop_after_s']:.3f} s ({100 * r['median_cost']:+.1f} %)"
         )
     print(f"-> {RESULT.relative_to(ROOT)}")
     return 0

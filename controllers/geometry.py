@@ -112,6 +112,14 @@ class RobotGeometry:
         q3max = self.joint_upper[2]
         return self.l1 + math.sqrt(self.l2**2 + 2.0 * self.l2 * self.l3 * math.sin(q3max))
 
+    @cached_property
+    def joint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lower, upper)`` limits of joints 1..4 as read-only arrays (4,) [rad]."""
+        lo, hi = np.array(self.joint_lower, dtype=float), np.array(self.joint_upper, dtype=float)
+        lo.setflags(write=False)
+        hi.setflags(write=False)
+        return lo, hi
+
     @property
     def q_lower(self) -> np.ndarray:
         """Lower joint limits, shape (6, 4)."""

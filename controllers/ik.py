@@ -65,8 +65,7 @@ def joint_range_excess(q, geom: RobotGeometry) -> np.ndarray:
     below its lower limit, zero inside the range [rad].
     """
     q = np.asarray(q, dtype=float)
-    lo = np.asarray(geom.joint_lower)
-    hi = np.asarray(geom.joint_upper)
+    lo, hi = geom.joint_bounds
     return np.maximum(q - hi, 0.0) + np.minimum(q - lo, 0.0)
 
 
@@ -105,7 +104,7 @@ def leg_ik(foot_in_body, geom: RobotGeometry) -> IkResult:
     d_min = abs(l2 - l3)
     reach_excess = np.maximum(d - d_max, 0.0) + np.maximum(d_min - d, 0.0)
     reachable = reach_excess == 0.0
-    s3 = np.clip((d * d - l2 * l2 - l3 * l3) / (2.0 * l2 * l3), -1.0, 1.0)
+    s3 = np.minimum(np.maximum((d * d - l2 * l2 - l3 * l3) / (2.0 * l2 * l3), -1.0), 1.0)
     q3 = np.arcsin(s3)
     c3 = np.sqrt(1.0 - s3 * s3)
     q2 = wrap_angle(np.arctan2(az, ax) - np.arctan2(-l3 * c3, l2 + l3 * s3))
@@ -136,8 +135,7 @@ def clamp_to_limits(q, geom: RobotGeometry) -> tuple[np.ndarray, int]:
         leading index counts once).
     """
     q = np.asarray(q, dtype=float)
-    lo = np.asarray(geom.joint_lower)
-    hi = np.asarray(geom.joint_upper)
-    q_clamped = np.clip(q, lo, hi)
+    lo, hi = geom.joint_bounds
+    q_clamped = np.minimum(np.maximum(q, lo), hi)  # np.clip's values, without its overhead
     n_clamped = int(np.count_nonzero(q_clamped != q))
     return q_clamped, n_clamped

@@ -180,27 +180,33 @@ def checked_action(action: Any, who: str) -> Action:
     )
 
 
+_F64 = np.dtype(np.float64)
+
+
 def _is_f64(a, shape) -> bool:
-    return type(a) is np.ndarray and a.dtype == np.float64 and a.shape == shape
+    return type(a) is np.ndarray and a.dtype is _F64 and a.shape == shape
 
 
 def _trusted(action: Action) -> bool:
     """Fast path of :func:`checked_action`: float64 arrays of the right shapes, all
-    finite (their sum is finite) and the suction in [0, 1]. Anything else, including a
-    sum that overflows, takes the full check."""
+    finite (their sum is finite: a NaN or an infinity makes it so) and the suction in
+    [0, 1]. Anything else, including a sum that overflows, takes the full check. Python's
+    own ``sum``/``min``/``max`` on these few values are faster than numpy's reductions."""
     q, suction, q_from, stride = action.q, action.suction, action.q_from, action.stride
     if not (_is_f64(q, (6, 4)) and _is_f64(suction, (6,))):
         return False
-    total = float(q.sum()) + float(suction.sum())
+    cups = suction.tolist()
+    total = sum(q.ravel().tolist()) + sum(cups)
     if q_from is not None:
         if not _is_f64(q_from, (6, 4)):
             return False
-        total += float(q_from.sum())
+        total += sum(q_from.ravel().tolist())
     if stride is not None:
-        if not (_is_f64(stride[0], (3,)) and type(stride[1]) is float and type(stride[2]) is float):
+        u, g, gd = stride
+        if not (_is_f64(u, (3,)) and type(g) is float and type(gd) is float):
             return False
-        total += float(stride[0].sum()) + stride[1] + stride[2]
-    return math.isfinite(total) and float(suction.min()) >= 0.0 and float(suction.max()) <= 1.0
+        total += sum(u.tolist()) + g + gd
+    return math.isfinite(total) and min(cups) >= 0.0 and max(cups) <= 1.0
 
 
 def _finite_array(value, shape, who, name, what) -> np.ndarray:

@@ -254,9 +254,7 @@ class StrideGaitController:
         """The tick's action for stride ``u`` (after :meth:`begin_tick`)."""
         u = _checked_stride(u, self.name)
         gait, t, task = self.gait, ctx.t, self.task
-        surface = observation.surface_in_body if self.surface_feedback else None
-        diagnostics = dict(diag) if diag else {}
-        diagnostics["u"] = u
+        surface = (observation.normal, observation.height) if self.surface_feedback else None
         if task.targets_at == "start":
             cmd = gait.step(t, u, surface_in_body=surface)
             q_from = None
@@ -273,9 +271,13 @@ class StrideGaitController:
             cmd = gait.step(t + task.ts, u, surface_in_body=surface)
             self._prev, self._prev_t = cmd, t + task.ts
             now = prev
-        diagnostics["ik_unreachable"] = int(np.count_nonzero(~cmd.ik.reachable))
-        diagnostics["phase"] = now.phase
-        diagnostics["plan_pose"] = cmd.body_pose
+        diagnostics = {
+            **(diag or {}),
+            "u": u,
+            "ik_unreachable": int(np.count_nonzero(~cmd.ik.reachable)),
+            "phase": now.phase,
+            "plan_pose": cmd.body_pose,
+        }
         return Action(
             q=cmd.q,
             suction=now.suction,

@@ -85,6 +85,7 @@ class KinematicPlant:
         self._qd = np.zeros(24)
         self._cups = np.ones(6)
         self._normal = np.array([0.0, 0.0, 1.0])
+        self._normal.setflags(write=False)  # shared by every observation
 
     def reset(self, pose, settle: float = 0.0) -> None:
         """Start at ``pose``; ``settle`` is accepted for the plants' common interface (the
@@ -102,10 +103,10 @@ class KinematicPlant:
         return Measurement(
             pose=self.z.copy(),
             height=self.geom.height,
-            normal=self._normal.copy(),
-            joints=self._q.copy(),
-            joint_velocities=self._qd.copy(),
-            cups=self._cups.copy(),
+            normal=self._normal,  # read-only
+            joints=self._q,  # new arrays at every apply, never changed in place
+            joint_velocities=self._qd,
+            cups=self._cups,
         )
 
     def apply(self, t: float, action: Action) -> PlantTick:

@@ -279,8 +279,11 @@ class Session:
         # The reference at every control tick and at the end, sampled once (vectorised).
         ref = task.reference
         ticks = task.t0 + np.arange(n + 1) * task.ts
-        self.ref_poses = np.asarray(ref.sample(ticks)[0], dtype=float)
-        self._key_points = np.asarray(task.segmentation.poses, dtype=float)
+        self.ref_poses = np.array(ref.sample(ticks)[0], dtype=float)
+        self._key_points = np.array(task.segmentation.poses, dtype=float)
+        # Observations hand out rows of these: read-only, so no controller can alter them.
+        self.ref_poses.setflags(write=False)
+        self._key_points.setflags(write=False)
         self.k = 0
         self._period = -1
         self._pose_true = None
@@ -330,8 +333,8 @@ class Session:
         obs = Observation(
             t=t,
             pose=z,
-            reference=self.ref_poses[self.k].copy(),
-            key_point=self._key_points[i + 1].copy(),
+            reference=self.ref_poses[self.k],
+            key_point=self._key_points[i + 1],
             period=i,
             gamma=g,
             height=m.height,
