@@ -29,8 +29,8 @@ def rot_z(a):
     return m
 
 
-def brute_force(u, geom=GEOM):
-    """Eq. 6 (stance) and Eq. 7 (swing) with Trans . Rot, then Eq. 9-11 per leg."""
+def brute_force(u, geom=GEOM, swing=TRIPOD_A):
+    """Eq. 6 (stance) and Eq. 7 (swing legs: ``swing``) with Trans . Rot, then Eq. 9-11."""
     s_l, psi, s_z = u
     t_ms = np.linalg.inv(trans(s_l / 2 * math.cos(psi), s_l / 2 * math.sin(psi)) @ rot_z(s_z / 2))
     t_se = trans(s_l * math.cos(psi), s_l * math.sin(psi)) @ rot_z(s_z)
@@ -45,7 +45,7 @@ def brute_force(u, geom=GEOM):
                 1.0,
             ]
         )
-        p = t_ms @ t_se @ p0 if j in TRIPOD_A else t_ms @ p0
+        p = t_ms @ t_se @ p0 if j in swing else t_ms @ p0
         hip = geom.body_radius * np.array([math.cos(a), math.sin(a)])
         d = p[:2] - hip
         feet.append(p[:2])
@@ -115,8 +115,35 @@ def test_limb_bounds_are_eq_10_11():
     np.testing.assert_allclose(b.lower[6:], -math.pi / 3)
     np.testing.assert_allclose(b.upper[6:], math.pi / 3)
     m = LimbBounds.from_geometry(GEOM, stretch_max=0.3, yaw_margin=0.1)
+    np.testing.assert_allclose(m.lower[:6], 0.0)
     np.testing.assert_allclose(m.upper[:6], 0.3)
+    np.testing.assert_allclose(m.lower[6:], -math.pi / 3 + 0.1)
     np.testing.assert_allclose(m.upper[6:], math.pi / 3 - 0.1)
+
+
+@pytest.mark.parametrize(
+    "swing",
+    [(), tuple(range(6)), tuple(j for j in range(6) if j not in TRIPOD_A)],
+    ids=["all-stance", "all-swing", "tripods-swapped"],
+)
+def test_limb_constraints_take_the_roles_given(swing):
+    """``lam`` reaches the constraint values and Jacobians (with and without Jacobian)."""
+    lam = np.array([1.0 if j in swing else -1.0 for j in range(6)])
+    u = np.array([0.2, 0.4, 0.3])
+    ls_bf, q1_bf, _ = brute_force(u, swing=swing)
+    g = limb_constraints(u, GEOM, jacobian=False, lam=lam)
+    np.testing.assert_allclose(g, np.concatenate([ls_bf, q1_bf]), atol=1e-12)
+    g_j, dg = limb_constraints(u, GEOM, jacobian=True, lam=lam)
+    np.testing.assert_allclose(g_j, np.concatenate([ls_bf, q1_bf]), atol=1e-12)
+    h = 1e-6
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = h
+        fd = (
+            np.concatenate(brute_force(u + e, swing=swing)[:2])
+            - np.concatenate(brute_force(u - e, swing=swing)[:2])
+        ) / (2 * h)
+        np.testing.assert_allclose(dg[:, k], fd, rtol=1e-6, atol=1e-7)
 
 
 def test_stance_feet_stay_feasible_at_every_instant():
@@ -159,3 +186,15 @@ def test_explicit_roles(lam):
     role = GEOM.tripod_sign == lam
     np.testing.assert_allclose(ls[role], ls_default[role])
     assert not np.allclose(ls[~role], ls_default[~role])
+
+
+def test_single_precision_strides_are_evaluated_in_double_precision():
+    """float32 strides give the feet, stretch, yaw and Jacobians of their float64 values."""
+    rng = np.random.default_rng(5)
+    u = rng.uniform([0, -3, -1], [0.3, 3, 1], size=(6, 3)).astype(np.float32)
+    u64 = u.astype(np.float64)
+    got = (semi_period_feet(u, GEOM), *stretch_yaw(u, GEOM, jacobian=True))
+    ref = (semi_period_feet(u64, GEOM), *stretch_yaw(u64, GEOM, jacobian=True))
+    for a, b in zip(got, ref, strict=True):
+        assert a.dtype == np.float64
+        np.testing.assert_array_equal(a, b)
