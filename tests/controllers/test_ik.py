@@ -286,9 +286,23 @@ def test_vectorised_over_time_equals_per_slice():
 
 
 def test_bad_input_raises():
-    with pytest.raises(KinematicsError, match="ik.py"):
+    with pytest.raises(KinematicsError) as err:
         leg_ik(np.zeros((5, 3)), GEOM)
-    feet = GEOM.nominal_foot_in_body.copy()
-    feet[3, 1] = np.nan
-    with pytest.raises(KinematicsError, match="non-finite"):
-        leg_ik(feet, GEOM)
+    assert str(err.value) == "controllers/ik.py: foot_in_body has shape (5, 3), allowed (..., 6, 3)"
+    for bad in (np.nan, np.inf, -np.inf):
+        feet = GEOM.nominal_foot_in_body.copy()
+        feet[3, 1] = bad
+        with pytest.raises(KinematicsError) as err:
+            leg_ik(feet, GEOM)
+        assert str(err.value) == "controllers/ik.py: foot_in_body holds non-finite values"
+
+
+def test_single_precision_targets_are_solved_in_double_precision():
+    """float32 targets (e.g. from a learned policy) give the IK of their float64 values."""
+    rng = np.random.default_rng(3)
+    feet = (GEOM.nominal_foot_in_body + rng.normal(scale=0.05, size=(4, 6, 3))).astype(np.float32)
+    got = leg_ik(feet, GEOM)
+    ref = leg_ik(feet.astype(np.float64), GEOM)
+    for name in ("q", "reachable", "reach_excess", "in_range", "range_excess"):
+        assert getattr(got, name).dtype == getattr(ref, name).dtype
+        np.testing.assert_array_equal(getattr(got, name), getattr(ref, name))
