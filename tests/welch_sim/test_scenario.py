@@ -5,7 +5,13 @@ from __future__ import annotations
 import pytest
 
 from welch_sim.exceptions import ScenarioError
-from welch_sim.scenario import load_scenario, scenario_from_dict, shipped_scenarios
+from welch_sim.scenario import (
+    PluginSpec,
+    load_scenario,
+    scenario_from_dict,
+    shipped_scenarios,
+    with_overrides,
+)
 
 
 def _write(tmp_path, text: str, name="s.toml"):
@@ -91,3 +97,142 @@ def test_unknown_scenario_name_lists_shipped_ones():
 def test_defaults_are_the_paper_controller():
     s = scenario_from_dict({"reference": {"type": "paper"}})
     assert (s.controller.mpc.n_p, s.controller.mpc.n_c) == (30, 2)
+
+
+# The documented contract of a refused scenario: exactly "<file>: <key>: <message>".
+_NO_TYPE = 'is missing (e.g. type = "paper")'
+
+
+@pytest.mark.parametrize(
+    "data, key, message",
+    [
+        (
+            {"run": {"mode": "physic"}},
+            "run.mode",
+            "must be one of kinematic, physics, got 'physic'",
+        ),
+        ({"run": {"duration": -1.0}}, "run.duration", "must be > 0, got -1.0"),
+        ({"controller": {"ts": 0.0}}, "controller.ts", "must be > 0, got 0.0"),
+        ({"physics": {"settle": -0.5}}, "physics.settle", "must be >= 0, got -0.5"),
+        ({"run": {"seed": -1}}, "run.seed", "must be >= 0, got -1"),
+        ({"controller": {"n_p": 0}}, "controller.n_p", "must be >= 1, got 0"),
+        ({"controller": {"n_p": 1, "n_c": 0}}, "controller.n_c", "must be >= 1, got 0"),
+        (
+            {"controller": {"n_p": 3, "n_c": 4}},
+            "controller.n_c",
+            "must be <= controller.n_p = 3, got 4",
+        ),
+        (
+            {"controller": {"n_c": 31}},  # the default n_p is 30
+            "controller.n_c",
+            "must be <= controller.n_p = 30, got 31",
+        ),
+        (
+            {"controller": {"q_weight": [10.0, 0.0, 10.0]}},
+            "controller.q_weight",
+            "must be > 0 (Q positive definite), got [10.0, 0.0, 10.0]",
+        ),
+        (
+            {"controller": {"r_weight": [500.0, -1e-9, 500.0]}},
+            "controller.r_weight",
+            "must be >= 0, got [500.0, -1e-09, 500.0]",
+        ),
+        ({"reference": {}}, "reference.type", _NO_TYPE),
+        ({"reference": {"speed": 0.1}}, "reference.type", _NO_TYPE),
+        ({"reference": "paper"}, "reference.type", _NO_TYPE),
+        ({"reference": ["type"]}, "reference.type", _NO_TYPE),
+        (
+            {"controller": {"level": "joint"}},
+            "controller.policy",
+            "is missing (level and options need a policy)",
+        ),
+        (
+            {"controller": {"options": {"s_l": 0.1}}},
+            "controller.policy",
+            "is missing (level and options need a policy)",
+        ),
+        ({"controller": {"policy": 5}}, "controller.policy", 'must be "module:factory", got 5'),
+        (
+            {"controller": {"policy": "const"}},
+            "controller.policy",
+            "must be \"module:factory\", got 'const'",
+        ),
+        (
+            {"controller": {"policy": ":make"}},
+            "controller.policy",
+            "must be \"module:factory\", got ':make'",
+        ),
+        (
+            {"controller": {"policy": "const:make", "level": "tick"}},
+            "controller.level",
+            "must be one of stride, joint, got 'tick'",
+        ),
+        (
+            {"controller": {"policy": "const:make", "options": 3}},
+            "controller.options",
+            "must be a table, got 3",
+        ),
+    ],
+)
+def test_refusal_names_file_key_and_rule_exactly(data, key, message):
+    with pytest.raises(ScenarioError) as err:
+        scenario_from_dict(data, source="bad.toml")
+    assert str(err.value) == f"bad.toml: {key}: {message}"
+
+
+@pytest.mark.parametrize(
+    "controller",
+    [
+        {"n_p": 1, "n_c": 1},  # the smallest horizons
+        {"n_c": 1},
+        {"n_p": 3, "n_c": 3},  # n_c = n_p
+        {"n_c": 30},  # n_c = the default n_p
+        {"q_weight": [0.5, 0.25, 1e-6]},  # > 0, below 1
+        {"r_weight": [0.0, 0.0, 0.0]},  # R = 0 is allowed
+        {"r_weight": [0.5, 0.0, 0.25]},
+    ],
+)
+def test_horizons_and_weights_on_their_boundaries_are_accepted(controller):
+    mpc = scenario_from_dict({"controller": controller}).controller.mpc
+    for k, v in controller.items():
+        got = getattr(mpc, k)
+        assert (list(got) if isinstance(got, tuple) else got) == v
+
+
+def test_non_negative_values_at_zero_are_accepted():
+    s = scenario_from_dict({"physics": {"settle": 0.0}, "run": {"seed": 0, "settle_time": 0.0}})
+    assert (s.physics.settle, s.run.seed, s.run.settle_time) == (0.0, 0, 0.0)
+
+
+def test_a_policy_alone_is_a_stride_plugin_without_options():
+    assert scenario_from_dict({}).plugin is None
+    s = scenario_from_dict({"controller": {"policy": "const:make"}})
+    assert s.plugin == PluginSpec(policy="const:make", level="stride", options={})
+
+
+def test_plugin_options_are_copied():
+    opts = {"s_l": 0.1}
+    s = scenario_from_dict({"controller": {"policy": "c:make", "level": "joint", "options": opts}})
+    assert s.plugin == PluginSpec(policy="c:make", level="joint", options={"s_l": 0.1})
+    opts["s_l"] = 0.2
+    assert s.plugin.options == {"s_l": 0.1}
+
+
+def test_an_override_keeps_the_plugin_keys_it_does_not_name():
+    s = scenario_from_dict(
+        {"controller": {"policy": "c:make", "level": "joint", "options": {"k": 1}}}
+    )
+    assert with_overrides(s, controller={"level": "stride"}).plugin == PluginSpec(
+        policy="c:make", level="stride", options={"k": 1}
+    )
+    assert with_overrides(s, controller={"options": {"k": 2}}).plugin == PluginSpec(
+        policy="c:make", level="joint", options={"k": 2}
+    )
+    assert with_overrides(s, controller={"policy": "d:make"}).plugin == PluginSpec(
+        policy="d:make", level="joint", options={"k": 1}
+    )
+    assert with_overrides(s, controller={"policy": None}).plugin is None  # back to the MPC
+    plain = scenario_from_dict({})
+    assert with_overrides(plain, controller={"policy": "d:make"}).plugin == PluginSpec(
+        policy="d:make", level="stride", options={}
+    )
