@@ -45,13 +45,70 @@ TARGETS = {
     ],
     "welch_sim/monitor.py": ["*"],
     "welch_sim/outputs.py": ["write_timeseries"],
-    "welch_sim/scenario.py": ["_check_value", "_controller_cross_checks", "_cross_checks"],
+    "welch_sim/scenario.py": [
+        "_check_value",
+        "_plugin_spec",
+        "_controller_cross_checks",
+        "_cross_checks",
+    ],
 }
 
 #: Survivors reviewed as equivalent (no input the code can get behaves differently):
 #: mutant name -> (the mutated line, why). A survivor whose mutated line is not the one
 #: recorded here (the function changed, the numbering moved) is reported as not reviewed.
+_PROMOTE = (
+    "numeric input: the subtraction from (clip against) the float64 limits promotes int "
+    "arrays, lists and float32 to float64 as the conversion does (same values, same dtype)"
+)
+_ROLES = (
+    "the roles are +-1, exact in every numeric dtype, and every product with them has a "
+    "float64 factor from the converted stride: the same float64 values"
+)
+_SLICE = (
+    "{what} has exactly {n} columns, so [..., {a}:{b}] and [..., {a}:{c}] select the same column"
+)
+
 EQUIVALENT: dict[str, tuple[str, str]] = {
+    "controllers.ik.x_joint_range_excess__mutmut_3": ("q = np.asarray(q, dtype=None)", _PROMOTE),
+    "controllers.ik.x_joint_range_excess__mutmut_5": ("q = np.asarray(q, )", _PROMOTE),
+    "controllers.ik.x_clamp_to_limits__mutmut_3": ("q = np.asarray(q, dtype=None)", _PROMOTE),
+    "controllers.ik.x_clamp_to_limits__mutmut_5": ("q = np.asarray(q, )", _PROMOTE),
+    "controllers.limb.x_semi_period_feet__mutmut_11": (
+        "lam = geom.tripod_sign if lam is None else np.asarray(lam, dtype=None)",
+        _ROLES,
+    ),
+    "controllers.limb.x_semi_period_feet__mutmut_13": (
+        "lam = geom.tripod_sign if lam is None else np.asarray(lam, )",
+        _ROLES,
+    ),
+    "controllers.limb.x_stretch_yaw__mutmut_12": (
+        "lam = geom.tripod_sign if lam is None else np.asarray(lam, dtype=None)",
+        _ROLES,
+    ),
+    "controllers.limb.x_stretch_yaw__mutmut_14": (
+        "lam = geom.tripod_sign if lam is None else np.asarray(lam, )",
+        _ROLES,
+    ),
+    "controllers.limb.x_semi_period_feet__mutmut_20": (
+        "s_l, psi, s_z = u[..., 0:1], u[..., 1:2], u[..., 2:4]",
+        _SLICE.format(what="the stride u[..., 3] (the documented shape)", n=3, a=2, b=3, c=4),
+    ),
+    "controllers.limb.x_stretch_yaw__mutmut_49": (
+        "s_l, psi, s_z = u[..., 0:1], u[..., 1:2], u[..., 2:4]",
+        _SLICE.format(what="the stride u[..., 3] (the documented shape)", n=3, a=2, b=3, c=4),
+    ),
+    "controllers.limb.x_stretch_yaw__mutmut_150": (
+        "d[..., 1:3] * dp[..., 1, :]",
+        _SLICE.format(
+            what="d (foot minus hip, [..., 6, 2], made by the function)", n=2, a=1, b=2, c=3
+        ),
+    ),
+    "controllers.limb.x_stretch_yaw__mutmut_161": (
+        "d[..., 1:3] * dp[..., 0, :]",
+        _SLICE.format(
+            what="d (foot minus hip, [..., 6, 2], made by the function)", n=2, a=1, b=2, c=3
+        ),
+    ),
     "welch_sim.monitor.x_horizontal_stretch__mutmut_3": (
         "q = np.asarray(q, dtype=None)",
         "the joints are numbers; cos and sin of an int or float array give the same floats",
