@@ -162,7 +162,10 @@ def time_controller(geom, cfg, records):
 
 def main() -> int:
     geom = RobotGeometry.from_params()
-    cfg = MpcConfig()
+    # The paper's bounds (no servo margins), as this benchmark has always measured: its
+    # stride plan is the paper's Eq. 16 stride without margins, which a controller with
+    # the shipped margins would hold at its stretch bound in most steps.
+    cfg = MpcConfig(stretch_margin=0.0, yaw_margin=0.0)
     t_start = time.perf_counter()
     records = record_states(StrideMpc(geom, cfg))
 

@@ -91,9 +91,11 @@ class Observation(Mapping):
         return self.normal, self.height
 
     def __getitem__(self, key: str) -> Any:
+        """The value as the environments give it: a float64 array of shape (n,)
+        (``obs["t"]`` is ``[t]``); the attributes keep their own types (``obs.t``)."""
         if key not in OBSERVATION_KEYS:
             raise KeyError(key)
-        return getattr(self, key)
+        return np.asarray(getattr(self, key), dtype=np.float64).reshape(-1)
 
     def __iter__(self) -> Iterator[str]:
         return iter(OBSERVATION_KEYS)
@@ -139,7 +141,7 @@ def checked_action(action: Any, who: str) -> Action:
         ControllerError: wrong type, wrong shape, a non-finite value or a suction
             command outside [0, 1]; the message names ``who``.
     """
-    if type(action) is Action and _trusted(action):
+    if type(action) is Action and _trusted(action) and isinstance(action.diagnostics, Mapping):
         return action
     if isinstance(action, Mapping) and not isinstance(action, Action):
         unknown = set(action) - {"q", "suction", "q_from", "stride", "diagnostics"}
@@ -157,27 +159,53 @@ def checked_action(action: Any, who: str) -> Action:
     q = _finite_array(action.q, (6, 4), who, "q", "24 joint targets [rad]")
     suction = _finite_array(action.suction, (6,), who, "suction", "6 values in [0, 1]")
     if np.any(suction < 0.0) or np.any(suction > 1.0):
-        raise ControllerError(f"{who}: suction must lie in [0, 1], got {suction.tolist()}")
+        raise ControllerError(f"{who}: suction must lie in [0, 1], got {_short(suction)}")
     q_from = action.q_from
     if q_from is not None:
         q_from = _finite_array(q_from, (6, 4), who, "q_from", "24 joint targets [rad]")
     stride = action.stride
     if stride is not None:
+        if not isinstance(stride, tuple | list) or len(stride) != 3:
+            raise ControllerError(
+                f"{who}: stride must be (u, gamma, gamma_dot), got {_short(stride)}"
+            )
         u = _finite_array(stride[0], (3,), who, "stride u", "(S_l, Psi, S_z)")
-        g, gd = float(stride[1]), float(stride[2])
+        try:
+            g, gd = float(stride[1]), float(stride[2])
+        except (TypeError, ValueError):
+            g = gd = math.nan
         if not (math.isfinite(g) and math.isfinite(gd)):
-            raise ControllerError(f"{who}: stride gamma must be finite, got {stride[1:]}")
+            raise ControllerError(
+                f"{who}: stride gamma and gamma_dot must be finite numbers, got "
+                f"{_short(stride[1])}, {_short(stride[2])}"
+            )
         stride = (u, g, gd)
+    diagnostics = action.diagnostics
+    if diagnostics is None:
+        diagnostics = {}
+    if not isinstance(diagnostics, Mapping):
+        raise ControllerError(
+            f"{who}: diagnostics must be a mapping, got {type(diagnostics).__name__}"
+        )
     if (
         q is action.q
         and suction is action.suction
         and q_from is action.q_from
         and stride is action.stride
+        and diagnostics is action.diagnostics
     ):
         return action
-    return Action(
-        q=q, suction=suction, q_from=q_from, stride=stride, diagnostics=action.diagnostics
-    )
+    return Action(q=q, suction=suction, q_from=q_from, stride=stride, diagnostics=diagnostics)
+
+
+def _short(value, limit: int = 120) -> str:
+    """A one-line repr of ``value``, cut at ``limit`` characters."""
+    if isinstance(value, np.ndarray):
+        text = np.array2string(value.ravel(), max_line_width=10**6, threshold=12)
+    else:
+        text = repr(value)
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 _F64 = np.dtype(np.float64)
@@ -216,14 +244,14 @@ def _finite_array(value, shape, who, name, what) -> np.ndarray:
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
-            raise ControllerError(f"{who}: {name} must be {what}, got {value!r}") from None
+            raise ControllerError(f"{who}: {name} must be {what}, got {_short(value)}") from None
         if arr.size != math.prod(shape):
             raise ControllerError(
                 f"{who}: {name} must be {what} (shape {shape}), got shape {arr.shape}"
             )
         arr = arr.reshape(shape)
     if not np.all(np.isfinite(arr)):
-        raise ControllerError(f"{who}: {name} holds a non-finite value: {arr.ravel().tolist()}")
+        raise ControllerError(f"{who}: {name} holds a non-finite value: {_short(arr)}")
     return arr
 
 

@@ -296,8 +296,9 @@ def _checked_stride(u, who: str) -> np.ndarray:
         try:
             arr = np.asarray(u, dtype=float)
         except (TypeError, ValueError):
+            text = " ".join(repr(u).split())[:120]
             raise ControllerError(
-                f"{who}: the stride must be 3 numbers (S_l [m], Psi [rad], S_z [rad]), got {u!r}"
+                f"{who}: the stride must be 3 numbers (S_l [m], Psi [rad], S_z [rad]), got {text}"
             ) from None
         if arr.shape != (3,):
             raise ControllerError(

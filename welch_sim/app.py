@@ -398,6 +398,7 @@ class InteractiveView:
         self.speed = float(speed)
         self.paused = False
         self.handle = None
+        self._sim_t = 0.0
         self._threads = []
         self._wall0 = 0.0
         self._sim0 = 0.0

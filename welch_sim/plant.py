@@ -95,6 +95,8 @@ class KinematicPlant:
         self._q = np.zeros(24)
         self._qd = np.zeros(24)
         self._cups = np.ones(6)
+        for arr in (self._qd, self._q, self._cups):  # handed out as they are: read-only
+            arr.setflags(write=False)
 
     def pose(self) -> np.ndarray:
         return self.z.copy()
@@ -132,6 +134,8 @@ class KinematicPlant:
         self._qd = (flat - self._q) / self.ts
         self._q = flat.copy()
         self._cups = (action.suction > 0.5).astype(float)
+        for arr in (self._qd, self._q, self._cups):  # handed out as they are: read-only
+            arr.setflags(write=False)
         _, clamps = clamp_to_limits(q, self.geom)
         return PlantTick(
             q_steps=q[None],

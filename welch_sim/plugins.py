@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -67,9 +68,11 @@ def _import(spec: str, mod_name: str, base_dir: Path):
             name = f"welch_sim_plugin_{file.stem}_{abs(hash(str(file.resolve())))}"
             loader = importlib.util.spec_from_file_location(name, file)
             module = importlib.util.module_from_spec(loader)
+            sys.modules[name] = module  # what dataclasses and pickling look a module up in
             try:
                 loader.loader.exec_module(module)
             except Exception as exc:  # noqa: BLE001 - any error in a user's module is bad input
+                sys.modules.pop(name, None)
                 raise PolicyError(
                     f"policy {spec!r}: importing {file} failed: {_one_line(exc)}"
                 ) from None

@@ -310,6 +310,10 @@ class Session:
         self.plant.reset(np.asarray(s.initial.pose, dtype=float), settle=s.physics.settle)
         self.monitor.reset()
         if self.physics:
+            if self.plant.diverged():  # already while settling: nothing to control
+                self.diverged = self.fell = True
+                self.events.append((self.t, "simulation diverged while settling"))
+                return None
             install_physical(self.plant, self.dist, self.events)
         return self.observe()
 
@@ -325,7 +329,8 @@ class Session:
             self.events.append((t, "simulation diverged (non-finite pose)"))
             return None
         self._pose_true = pose
-        z = self.noise(pose) if self.noise is not None else pose
+        # The controller gets its own copy: what it does to it never reaches the record.
+        z = self.noise(pose) if self.noise is not None else pose.copy()
         task = self.task
         i = task.period_at(t, self._period)
         self._period = i
@@ -362,6 +367,7 @@ class Session:
         w0 = time.perf_counter()
         try:
             action = checked_action(self.controller.act(obs), self.controller_name)
+            self.record_diagnostics(action.diagnostics)
         except Exception as exc:  # noqa: BLE001 - a controller's failure, reported
             if isinstance(exc, ControllerError):
                 text = str(exc)
@@ -375,15 +381,39 @@ class Session:
         self.timing["controller"] += time.perf_counter() - w0
         return action
 
+    def record_diagnostics(self, diag) -> None:
+        """Write the diagnostics that name record fields into the next row.
+
+        Raises:
+            ControllerError: a value of the wrong shape or type for its field.
+        """
+        rec, k = self.rec, self.k
+        for f in _DIAGNOSTIC_FIELDS:
+            value = diag.get(f.diagnostic, f.default)
+            try:
+                if f.dtype is object:
+                    value = str(value)
+                rec[f.name][k] = value
+            except (TypeError, ValueError):
+                raise ControllerError(
+                    f"{self.controller_name}: diagnostics[{f.diagnostic!r}] must be "
+                    f"{f.dtype.__name__} of shape {f.shape}, got "
+                    + " ".join(repr(value).split())[:80]
+                ) from None
+
     def stop_on_policy_error(self, text: str) -> None:
         self.policy_error = text
         self.events.append((self.t, f"policy error: {text}"))
         return None
 
     def apply(self, obs: Observation, action: Action) -> bool:
-        """Run one tick with ``action``, check and record it; whether the run goes on."""
+        """Run one tick with ``action``, check and record it; whether the run goes on.
+
+        The action's diagnostics are recorded by :meth:`act` (or
+        :meth:`record_diagnostics` for a caller that makes its own actions)."""
         w0 = time.perf_counter()
         t, k = self.t, self.k
+        action = checked_action(action, self.controller_name)  # nothing non-finite applied
         try:
             tick = self.plant.apply(t, action)
         except ControllerError as exc:  # an action this plant cannot apply
@@ -396,11 +426,8 @@ class Session:
         rec = self.rec
         rec["t"][k] = t
         rec["pose"][k] = self._pose_true
-        rec["pose_ref"][k] = obs.reference
-        rec["period"][k] = obs.period
-        diag = action.diagnostics
-        for f in _DIAGNOSTIC_FIELDS:
-            rec[f.name][k] = diag.get(f.diagnostic, f.default)
+        rec["pose_ref"][k] = self.ref_poses[k]
+        rec["period"][k] = self._period
         rec["q"][k] = tick.q_measured
         rec["q_cmd"][k] = tick.q_command
         rec["suction"][k] = tick.suction

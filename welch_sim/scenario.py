@@ -196,6 +196,12 @@ def _coerce(src: str, key: str, value: Any, field: dataclasses.Field) -> Any:
     raise _err(src, key, f"has unsupported type {_type_name(tp)}")
 
 
+def _optional(field: dataclasses.Field) -> bool:
+    """Whether None is a value of the field's type (``float | None``)."""
+    tp = field.type if not isinstance(field.type, str) else eval(field.type)  # noqa: S307
+    return type(None) in getattr(tp, "__args__", ())
+
+
 def _check_value(src: str, key: str, value: Any) -> None:
     if value is None:
         return
@@ -257,6 +263,8 @@ def _controller_tables(
             plug_kw[k] = v
             continue
         fields = _MPC_FIELDS if k in _MPC_FIELDS else _PAPER_FIELDS
+        if v is None and k in fields and not _optional(fields[k]):
+            continue  # None keeps the current value (as in [gait]) where None is no value
         if k not in fields:
             allowed = ", ".join(_CONTROLLER_KEYS)
             raise _err(
@@ -299,8 +307,9 @@ def _controller_tables(
 
 def _plugin_spec(src: str, kw: dict, base: PluginSpec | None) -> PluginSpec | None:
     policy = kw.get("policy", base.policy if base else None)
-    level = kw.get("level", base.level if base else "stride")
-    options = kw.get("options", base.options if base else {})
+    keep = base is not None and policy == base.policy  # a new policy starts from the defaults
+    level = kw.get("level", base.level if keep else "stride")
+    options = kw.get("options", base.options if keep else {})
     if policy is None:
         if "level" in kw or "options" in kw:
             raise _err(src, "controller.policy", "is missing (level and options need a policy)")

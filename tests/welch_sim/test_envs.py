@@ -93,6 +93,27 @@ def test_truncated_at_the_scenario_duration(tmp_path):
         ends.append((terminated, truncated))
     assert ends[:-1] == [(False, False)] * 9 and ends[-1] == (False, True)
     assert obs["t"][0] == pytest.approx(0.1)
+    with pytest.raises(gym.error.ResetNeeded):
+        env.unwrapped.step(np.array([0.1, 0.0, 0.0]))
+    env.reset()  # and a new episode starts
+    env.step(np.array([0.1, 0.0, 0.0]))
+
+
+def test_the_cli_observation_reads_like_the_env_observation():
+    """A plug-in sees, key by key, the arrays the environment hands out for the same tick
+    (so a policy that flattens the env's dict flattens the CLI's observation too)."""
+    from controllers.interface import OBSERVATION_KEYS
+
+    env = gym.make("WelCH-Walk-v0", mode="kinematic")
+    obs_dict, _ = env.reset()
+    typed = env.unwrapped.observation
+    for key in OBSERVATION_KEYS:
+        assert np.array_equal(np.asarray(typed[key]), obs_dict[key]), key
+        assert typed[key].shape == obs_dict[key].shape
+    flat = np.concatenate([typed[k] for k in OBSERVATION_KEYS])
+    assert flat.shape == (70,) and np.array_equal(
+        flat, np.concatenate([obs_dict[k] for k in OBSERVATION_KEYS])
+    )
 
 
 def test_letting_go_of_the_wall_terminates_the_episode():

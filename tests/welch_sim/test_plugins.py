@@ -167,6 +167,16 @@ def test_a_bad_plugin_is_bad_input_in_one_line(tmp_path, capsys, spec, source, f
             "non-finite",
         ),
         ("def make():\n    return lambda o: [0.0] * 30\n", "expected an Action"),
+        (
+            "def make():\n    return lambda o: {'q': [0.0] * 24, 'suction': [1] * 6,"
+            " 'diagnostics': [1]}\n",
+            "diagnostics must be a mapping",
+        ),
+        (
+            "def make():\n    return lambda o: {'q': [0.0] * 24, 'suction': [1] * 6,"
+            " 'diagnostics': {'u': [1.0, 2.0]}}\n",
+            "diagnostics['u']",
+        ),
     ],
 )
 def test_a_bad_joint_action_is_bad_input(tmp_path, capsys, source, fragment):
@@ -261,3 +271,57 @@ def test_a_bad_model_table_is_reported_before_any_output(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and "mass.body" in err, err
     assert not [p for p in tmp_path.iterdir() if "out" in p.name]
+
+
+def test_a_plugin_module_may_define_dataclasses(tmp_path, capsys):
+    """A plug-in file is a real module while it loads (dataclasses look it up)."""
+    (tmp_path / "dc.py").write_text(
+        "from __future__ import annotations\n"
+        "import dataclasses\n\n"
+        "@dataclasses.dataclass\n"
+        "class Straight:\n"
+        "    s_l: float = 0.1\n\n"
+        "    def act(self, observation):\n"
+        "        return [self.s_l, 0.0, 0.0]\n\n"
+        "def make():\n"
+        "    return Straight()\n"
+    )
+    sc = _scenario(
+        tmp_path, '[run]\nmode = "kinematic"\nduration = 0.5\n[controller]\npolicy = "dc:make"\n'
+    )
+    assert main(["run", str(sc), "--out", str(tmp_path / "out"), "--quiet"]) == 0, (
+        capsys.readouterr().err
+    )
+
+
+def test_what_a_policy_does_to_its_observation_never_reaches_the_record(tmp_path):
+    """A policy that overwrites the arrays it is handed (where it may) records the same
+    rows as one that does not; the reference rows it cannot write at all."""
+    from welch_sim.runner import run_loop
+    from welch_sim.scenario import load_scenario, with_overrides
+
+    (tmp_path / "rude.py").write_text(
+        "import numpy as np\n"
+        "def make(rude=True):\n"
+        "    def act(o):\n"
+        "        if rude:\n"
+        "            o.pose[:] = 0.0\n"
+        "            o['pose'][:] = 0.0\n"
+        "            try:\n"
+        "                o.reference[:] = 0.0\n"
+        "            except ValueError:\n"
+        "                pass\n"
+        "        return [0.1, 0.0, 0.0]\n"
+        "    return act\n"
+    )
+    base = with_overrides(load_scenario("paper_kinematic"), run={"duration": 1.0})
+    runs = []
+    for rude in (True, False):
+        s = with_overrides(
+            base,
+            controller={"policy": f"{tmp_path / 'rude.py'}:make", "options": {"rude": rude}},
+        )
+        runs.append(run_loop(s))
+    a, b = runs
+    assert np.array_equal(a.pose, b.pose) and np.array_equal(a.pose_ref, b.pose_ref)
+    assert a.pose[0, 1] == -1.0  # the start pose, not the zeros the policy wrote

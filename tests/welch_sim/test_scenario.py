@@ -218,7 +218,7 @@ def test_plugin_options_are_copied():
     assert s.plugin.options == {"s_l": 0.1}
 
 
-def test_an_override_keeps_the_plugin_keys_it_does_not_name():
+def test_an_override_keeps_the_plugin_keys_it_does_not_name_for_the_same_policy():
     s = scenario_from_dict(
         {"controller": {"policy": "c:make", "level": "joint", "options": {"k": 1}}}
     )
@@ -228,9 +228,11 @@ def test_an_override_keeps_the_plugin_keys_it_does_not_name():
     assert with_overrides(s, controller={"options": {"k": 2}}).plugin == PluginSpec(
         policy="c:make", level="joint", options={"k": 2}
     )
+    # Another policy starts from the defaults (the old one's level and options are its own).
     assert with_overrides(s, controller={"policy": "d:make"}).plugin == PluginSpec(
-        policy="d:make", level="joint", options={"k": 1}
+        policy="d:make", level="stride", options={}
     )
+    assert with_overrides(s, controller={"policy": "c:make"}).plugin == s.plugin
     assert with_overrides(s, controller={"policy": None}).plugin is None  # back to the MPC
     plain = scenario_from_dict({})
     assert with_overrides(plain, controller={"policy": "d:make"}).plugin == PluginSpec(

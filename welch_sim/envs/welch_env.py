@@ -27,7 +27,10 @@ Spaces (SI units, radians):
 Reward: ``-(|p - p_ref| + 0.1 m/rad |theta - theta_ref|)`` of the pose after the step
 against the reference at that instant [m]: the tracking error, heading weighted as 10 cm
 per radian. Terminated: the robot fell, a cup detached, or the simulation diverged.
-Truncated: the scenario's duration is over. ``info``: ``t``, the joint-limit
+Truncated: the scenario's duration is over; ``step`` then needs a ``reset``. A
+``reset(seed=s)`` runs the episode with ``run.seed = s`` (the sensing noise and
+disturbances); ``reset()`` uses the scenario's own seed first and then draws the next
+seeds from the environment's random stream. ``info``: ``t``, the joint-limit
 ``violations`` and ``clamps`` so far, ``max_excess_rad``, ``detachments``,
 ``position_error_m``, and ``fell`` / ``diverged``.
 
@@ -161,6 +164,7 @@ class WelchEnv(gymnasium.Env):
         self.observation = None  # the typed observation of the last reset/step
         self.stride_context = None  # the gait's context for the next stride (stride level)
         self._frames = None
+        self._episodes = 0
 
     # ---- the controller the session runs ------------------------------------------
     def _controller(self):
@@ -173,8 +177,11 @@ class WelchEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         s = self.scenario
+        if seed is None and self._episodes:  # the episodes go on with the env's own stream
+            seed = int(self.np_random.integers(0, 2**31 - 1))
         if seed is not None:
             s = with_overrides(s, source=s.source, run={"seed": int(seed)})
+        self._episodes += 1
         ctrl = self._controller()
         self.session = sess = Session(s, prepared=self.prepared, controller=ctrl or _NoController())
         obs = sess.start()
@@ -205,6 +212,7 @@ class WelchEnv(gymnasium.Env):
                 raise ControllerError(f"WelchEnv: a joint action has 30 values, got {a.shape}")
             act = Action(q=a[:24].reshape(6, 4), suction=a[24:])
         act = checked_action(act, "WelchEnv action")
+        sess.record_diagnostics(act.diagnostics)
         detached_before = sess.totals["detachments"]
         go_on = sess.apply(obs, act)
         detached = sess.totals["detachments"] > detached_before
@@ -219,6 +227,8 @@ class WelchEnv(gymnasium.Env):
         self.observation = nxt
         reward = -_tracking_error(nxt)
         info = self._info()
+        if terminated or truncated:
+            self.observation = None  # the episode is over: step() needs a reset first
         return nxt.as_dict(), float(reward), terminated, truncated, info
 
     def _info(self) -> dict:
@@ -226,7 +236,7 @@ class WelchEnv(gymnasium.Env):
         tot = sess.totals
         obs = self.observation
         return {
-            "t": float(obs.t) if obs is not None else sess.t,
+            "t": float(obs.t),
             "violations": int(tot["violations"]),
             "max_excess_rad": float(tot["max_excess"]),
             "clamps": int(tot["clamps"]),
