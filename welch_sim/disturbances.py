@@ -185,10 +185,12 @@ def install_physical(plant, d: Disturbances, events: list) -> None:
         j = leg - 1
         # The stance phase of a cup is the span its suction command is on: wait for the
         # first rising edge at or after t_fail, hold the cup off until the command drops.
-        st = {"phase": "wait", "prev": float(data.ctrl[plant.act_s[j]])}
+        st = {"phase": "wait", "prev": float(plant.suction_command[j])}
 
         def cup_failure(p, t):
-            cmd = float(data.ctrl[p.act_s[j]])  # what the gait asked for this step
+            # What the controller asked for this tick (not data.ctrl, which this hook
+            # overwrites while the cup fails).
+            cmd = float(p.suction_command[j])
             rising = cmd > 0.5 and st["prev"] <= 0.5
             if st["phase"] == "wait" and t >= t_fail and rising:
                 st["phase"] = "failing"

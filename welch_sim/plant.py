@@ -221,6 +221,7 @@ class PhysicsPlant:
         self._theta_prev = 0.0
         self.t_sim = 0.0
         self.disturbance_hooks = []  # callables (plant, t) run before every physics step
+        self.suction_command = np.ones(6)  # the cup commands of the current tick
 
     # ---- frames ------------------------------------------------------------------
     def plane_point_to_world(self, xy, height=0.0):
@@ -242,6 +243,7 @@ class PhysicsPlant:
         d.ctrl[self.act_q.ravel()] = 0.0
         d.ctrl[self.act_s] = 1.0
         self._q_prev = np.zeros((6, 4))
+        self.suction_command = np.ones(6)
         self._theta_prev = float(pose[2])
         self.mj.mj_forward(m, d)
         n = int(round(settle / m.opt.timestep))
@@ -339,6 +341,7 @@ class PhysicsPlant:
         else:
             q0 = self._q_prev
         suction = action.suction
+        self.suction_command = suction  # the tick's cup commands (disturbance hooks read it)
         d.ctrl[self.act_s] = suction
         ramp = (q0 + self._ramp * (qc - q0)).reshape(nsub, -1)  # (nsub, 24)
         ramp[-1] = qc.ravel()  # exactly the targets at the tick end
