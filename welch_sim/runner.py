@@ -289,6 +289,7 @@ class Session:
         self._pose_true = None
         self.fell = self.diverged = self.interrupted = False
         self.policy_error: str | None = None
+        self._checked = None  # the last action act() checked
         self.timing = {"sense": 0.0, "controller": 0.0, "plant": 0.0, "record": 0.0}
         # Running totals of the monitor's counts (what an environment's info reports).
         self.totals = {"violations": 0, "max_excess": 0.0, "clamps": 0, "detachments": 0}
@@ -368,6 +369,7 @@ class Session:
         try:
             action = checked_action(self.controller.act(obs), self.controller_name)
             self.record_diagnostics(action.diagnostics)
+            self._checked = action
         except Exception as exc:  # noqa: BLE001 - a controller's failure, reported
             if isinstance(exc, ControllerError):
                 text = str(exc)
@@ -413,7 +415,8 @@ class Session:
         :meth:`record_diagnostics` for a caller that makes its own actions)."""
         w0 = time.perf_counter()
         t, k = self.t, self.k
-        action = checked_action(action, self.controller_name)  # nothing non-finite applied
+        if action is not self._checked:  # nothing unchecked is applied
+            action = checked_action(action, self.controller_name)
         try:
             tick = self.plant.apply(t, action)
         except ControllerError as exc:  # an action this plant cannot apply
