@@ -1,4 +1,5 @@
-"""A baseline stride policy to compare the paper's MPC with: proportional, unconstrained.
+"""Baselines to compare the paper's MPC with: a proportional stride without limb
+constraints, and a controller that holds the home posture.
 
 :class:`KeyPointStride` steers the body straight at the key point the current stride
 period ends on (Eq. 17), from the pose measured at every tick, with no prediction and
@@ -27,6 +28,7 @@ import numpy as np
 
 from controllers.exceptions import WelchError
 from controllers.frames import wrap_angle
+from controllers.interface import Action
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,3 +81,20 @@ class KeyPointStride:
 def key_point_stride(**options) -> KeyPointStride:
     """Plug-in factory: ``[controller.options]`` are the fields of KeyPointStrideConfig."""
     return KeyPointStride(KeyPointStrideConfig(**options))
+
+
+class HoldHome:
+    """A joint-level controller that holds the home posture with every cup on.
+
+    The reference a robot standing still is measured against (the disturbance and limit
+    tests use it: whatever moves the robot then comes from outside).
+    """
+
+    name = "hold home"
+
+    def reset(self, observation, task) -> None:
+        del observation, task
+
+    def act(self, observation) -> Action:
+        del observation
+        return Action(q=np.zeros((6, 4)), suction=np.ones(6))

@@ -5,24 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.interface import Action
+from controllers.baselines import HoldHome
 from welch_sim.runner import run_loop
 from welch_sim.scenario import load_scenario, with_overrides
 
 TS = 0.01
 T_PUSH, DURATION = 0.05, 0.05
-
-
-class Hold:
-    """Holds the home posture (all joints 0, every cup on)."""
-
-    name = "hold"
-
-    def reset(self, observation, task):
-        pass
-
-    def act(self, observation):
-        return Action(q=np.zeros((6, 4)), suction=np.ones(6))
 
 
 def _standing(scenario: str, disturbance: dict):
@@ -32,7 +20,7 @@ def _standing(scenario: str, disturbance: dict):
         physics={"settle": 0.2},
         disturbance=disturbance,
     )
-    return run_loop(s, controller=Hold())
+    return run_loop(s, controller=HoldHome())
 
 
 @pytest.mark.parametrize("scenario", ["paper", "wall_climb"], ids=["floor", "wall"])

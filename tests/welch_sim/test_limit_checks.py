@@ -21,6 +21,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from controllers.baselines import HoldHome
 from controllers.geometry import RobotGeometry
 from controllers.interface import Action
 from welch_sim.metrics import summarize
@@ -38,18 +39,6 @@ GEOM = RobotGeometry.from_params()
 TS = 0.01
 TIMESTEP = 0.002
 NSUB = 5  # physics steps per control tick (ts / timestep)
-
-
-class Hold:
-    """Holds the home posture (all joints 0, every cup on)."""
-
-    name = "hold"
-
-    def reset(self, observation, task):
-        pass
-
-    def act(self, observation):
-        return Action(q=np.zeros((6, 4)), suction=np.ones(6))
 
 
 def _short_physics(duration: float, **changes):
@@ -113,7 +102,7 @@ def perturbed_run():
         plants.append((plant, leg_adr))
         return plant
 
-    r = run_loop(_short_physics(N_TICKS * TS), plant_factory=factory, controller=Hold())
+    r = run_loop(_short_physics(N_TICKS * TS), plant_factory=factory, controller=HoldHome())
     plant, leg_adr = plants[0]
     steps = np.array(seen[1:] + [plant.data.qpos[leg_adr].reshape(6, 4).copy()])
     return r, steps
