@@ -7,12 +7,13 @@ benchmark unpacks :data:`BEFORE` with ``git archive`` into a temporary folder an
 fresh interpreters, before and after in turn (A B A B ...), ``ROUNDS`` times each, with
 the same Python and packages. Each run reports the loop's wall time
 (``RunResult.wall_time_s``, the control loop alone, as both versions report it) and the
-process's CPU time over the whole ``run_loop`` call. On a shared machine the wall time
-of a run varies by tens of percent with what else runs, so the cost is judged on the
-fastest of the rounds (the least disturbed run of each version, the usual estimator
-of a program's own cost): ``cost = min(after) / min(before) - 1`` for the CPU time
-(target <= 5 %), with one BLAS thread in both; the medians of the loop's wall time are
-reported beside it. Results in
+process's CPU time over the whole ``run_loop`` call. The fastest of the rounds would be
+the usual estimator of a program's own cost, but on this machine even the CPU time of
+the same run varies by a factor of 1.5 over minutes (the virtual machine's speed
+drifts), so the cost is the median of the rounds' paired ratios:
+``cost = median(after_i / before_i) - 1`` of the loop times, each pair run back to
+back under the same conditions (target <= 5 %). One BLAS thread in both. The fastest
+CPU times and the medians are reported beside it. Results in
 ``benchmarks/results/interface.json``, with the machine's load average.
 """
 
@@ -91,7 +92,9 @@ def main() -> int:
                     r = run(src, name)
                     loops[label].append(r["loop_s"])
                     cpus[label].append(r["cpu_s"])
-            cost = min(cpus["after"]) / min(cpus["before"]) - 1.0
+            # Paired: the two runs of a round saw the same state of the machine.
+            ratios = [a / b for a, b in zip(loops["after"], loops["before"], strict=True)]
+            cost = statistics.median(ratios) - 1.0
             table[name] = {
                 "loop_s_before": loops["before"],
                 "loop_s_after": loops["after"],
@@ -104,6 +107,8 @@ def main() -> int:
                 "median_cost": statistics.median(loops["after"])
                 / statistics.median(loops["before"])
                 - 1.0,
+                "fastest_cpu_cost": min(cpus["after"]) / min(cpus["before"]) - 1.0,
+                "paired_ratios": ratios,
                 "cost": cost,
                 "met": cost <= TARGET,
             }
@@ -119,10 +124,10 @@ def main() -> int:
     RESULT.write_text(json.dumps(out, indent=2) + "\n")
     for name, r in table.items():
         print(
-            f"{name:<16} CPU (fastest of {ROUNDS}) before {r['min_cpu_before_s']:.3f} s, after "
-            f"{r['min_cpu_after_s']:.3f} s: {100 * r['cost']:+.1f} % (target <= "
-            f"{100 * TARGET:.0f} %: {r['met']}); loop medians {r['median_loop_before_s']:.3f}"
-            f" / {r['median_loop_after_s']:.3f} s ({100 * r['median_cost']:+.1f} %)"
+            f"{name:<16} paired median {100 * r['cost']:+.1f} % (target <= "
+            f"{100 * TARGET:.0f} %: {r['met']}); fastest CPU {r['min_cpu_before_s']:.3f} / "
+            f"{r['min_cpu_after_s']:.3f} s ({100 * r['fastest_cpu_cost']:+.1f} %); loop "
+            f"medians {r['median_loop_before_s']:.3f} / {r['median_loop_after_s']:.3f} s"
         )
     print(f"-> {RESULT.relative_to(ROOT)}")
     return 0

@@ -271,13 +271,11 @@ class StrideGaitController:
             cmd = gait.step(t + task.ts, u, surface_in_body=surface)
             self._prev, self._prev_t = cmd, t + task.ts
             now = prev
-        diagnostics = {
-            **(diag or {}),
-            "u": u,
-            "ik_unreachable": int(np.count_nonzero(~cmd.ik.reachable)),
-            "phase": now.phase,
-            "plan_pose": cmd.body_pose,
-        }
+        diagnostics = dict(diag) if diag else {}
+        diagnostics["u"] = u
+        diagnostics["ik_unreachable"] = int(np.count_nonzero(~cmd.ik.reachable))
+        diagnostics["phase"] = now.phase
+        diagnostics["plan_pose"] = cmd.body_pose
         return Action(
             q=cmd.q,
             suction=now.suction,

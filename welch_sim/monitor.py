@@ -73,7 +73,10 @@ class Monitor:
             contacts: (6,) bool, cups touching at the tick's end (None: no contact model,
                 no detachment check).
         """
-        exc = limit_excess(q_steps, self.geom)
+        lo, hi = self.geom.joint_bounds
+        # |excess| as limit_excess gives it, in fewer array operations: q - hi above the
+        # range, lo - q below it (exactly -(q - lo)), 0 inside.
+        exc = np.maximum(np.maximum(q_steps - hi, lo - q_steps), 0.0)
         viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))
         max_stretch = float(horizontal_stretch(q_steps, self.geom).max())
         detached = 0

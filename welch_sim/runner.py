@@ -390,18 +390,18 @@ class Session:
             ControllerError: a value of the wrong shape or type for its field.
         """
         rec, k = self.rec, self.k
-        for f in _DIAGNOSTIC_FIELDS:
-            value = diag.get(f.diagnostic, f.default)
-            try:
-                if f.dtype is object:
+        f = value = None
+        try:
+            for f in _DIAGNOSTIC_FIELDS:
+                value = diag.get(f.diagnostic, f.default)
+                if f.dtype is object and type(value) is not str:
                     value = str(value)
                 rec[f.name][k] = value
-            except (TypeError, ValueError):
-                raise ControllerError(
-                    f"{self.controller_name}: diagnostics[{f.diagnostic!r}] must be "
-                    f"{f.dtype.__name__} of shape {f.shape}, got "
-                    + " ".join(repr(value).split())[:80]
-                ) from None
+        except (TypeError, ValueError):
+            raise ControllerError(
+                f"{self.controller_name}: diagnostics[{f.diagnostic!r}] must be "
+                f"{f.dtype.__name__} of shape {f.shape}, got " + " ".join(repr(value).split())[:80]
+            ) from None
 
     def stop_on_policy_error(self, text: str) -> None:
         self.policy_error = text
