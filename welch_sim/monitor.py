@@ -15,14 +15,20 @@ import dataclasses
 import numpy as np
 
 from controllers.geometry import RobotGeometry
-from controllers.ik import joint_range_excess
 
 LIMIT_TOLERANCE = 1e-3  # [rad] a measured joint counts as violating beyond this
 
 
 def limit_excess(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
-    """Per-joint excess over the joint range [rad] (0 inside), any leading shape."""
-    return np.abs(joint_range_excess(q, geom))
+    """Per-joint excess over the joint range [rad] (0 inside), any leading shape.
+
+    ``|controllers.ik.joint_range_excess|`` in fewer array operations (the monitor runs
+    it every tick): ``q - hi`` above the range, ``lo - q`` below it (exactly
+    ``-(q - lo)``), 0 inside.
+    """
+    lo, hi = geom.joint_bounds
+    q = np.asarray(q, dtype=float)
+    return np.maximum(np.maximum(q - hi, lo - q), 0.0)
 
 
 def horizontal_stretch(q: np.ndarray, geom: RobotGeometry) -> np.ndarray:
@@ -73,10 +79,7 @@ class Monitor:
             contacts: (6,) bool, cups touching at the tick's end (None: no contact model,
                 no detachment check).
         """
-        lo, hi = self.geom.joint_bounds
-        # |excess| as limit_excess gives it, in fewer array operations: q - hi above the
-        # range, lo - q below it (exactly -(q - lo)), 0 inside.
-        exc = np.maximum(np.maximum(q_steps - hi, lo - q_steps), 0.0)
+        exc = limit_excess(q_steps, self.geom)
         viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))
         max_stretch = float(horizontal_stretch(q_steps, self.geom).max())
         detached = 0

@@ -158,3 +158,12 @@ def test_several_cups_lost_in_one_tick_count_each():
     partly = ON.copy()
     partly[[0, 2]] = 0.0
     assert mon.check(q, partly, _contacts(1, 3, 4, 5)).detached == 0
+
+
+def test_limit_excess_is_the_size_of_the_iks_signed_excess_bit_for_bit():
+    """The monitor's excess is |controllers.ik.joint_range_excess|, exactly, on joints in
+    range, on either side of it and far out."""
+    from controllers.ik import joint_range_excess
+
+    q = np.random.default_rng(3).uniform(-3.0, 3.0, size=(50, 6, 4))
+    assert np.array_equal(limit_excess(q, GEOM), np.abs(joint_range_excess(q, GEOM)))
