@@ -156,20 +156,20 @@ def checked_action(action: Any, who: str) -> Action:
             f"{who}: returned {type(action).__name__}, expected an Action or a mapping with "
             "q and suction"
         )
-    q = _finite_array(action.q, (6, 4), who, "q", "24 joint targets [rad]")
-    suction = _finite_array(action.suction, (6,), who, "suction", "6 values in [0, 1]")
+    q = finite_array(action.q, (6, 4), who, "q", "24 joint targets [rad]")
+    suction = finite_array(action.suction, (6,), who, "suction", "6 values in [0, 1]")
     if np.any(suction < 0.0) or np.any(suction > 1.0):
-        raise ControllerError(f"{who}: suction must lie in [0, 1], got {_short(suction)}")
+        raise ControllerError(f"{who}: suction must lie in [0, 1], got {short_repr(suction)}")
     q_from = action.q_from
     if q_from is not None:
-        q_from = _finite_array(q_from, (6, 4), who, "q_from", "24 joint targets [rad]")
+        q_from = finite_array(q_from, (6, 4), who, "q_from", "24 joint targets [rad]")
     stride = action.stride
     if stride is not None:
         if not isinstance(stride, tuple | list) or len(stride) != 3:
             raise ControllerError(
-                f"{who}: stride must be (u, gamma, gamma_dot), got {_short(stride)}"
+                f"{who}: stride must be (u, gamma, gamma_dot), got {short_repr(stride)}"
             )
-        u = _finite_array(stride[0], (3,), who, "stride u", "(S_l, Psi, S_z)")
+        u = finite_array(stride[0], (3,), who, "stride u", "(S_l, Psi, S_z)")
         try:
             g, gd = float(stride[1]), float(stride[2])
         except (TypeError, ValueError):
@@ -177,7 +177,7 @@ def checked_action(action: Any, who: str) -> Action:
         if not (math.isfinite(g) and math.isfinite(gd)):
             raise ControllerError(
                 f"{who}: stride gamma and gamma_dot must be finite numbers, got "
-                f"{_short(stride[1])}, {_short(stride[2])}"
+                f"{short_repr(stride[1])}, {short_repr(stride[2])}"
             )
         stride = (u, g, gd)
     diagnostics = action.diagnostics
@@ -198,7 +198,7 @@ def checked_action(action: Any, who: str) -> Action:
     return Action(q=q, suction=suction, q_from=q_from, stride=stride, diagnostics=diagnostics)
 
 
-def _short(value, limit: int = 120) -> str:
+def short_repr(value, limit: int = 120) -> str:
     """A one-line repr of ``value``, cut at ``limit`` characters."""
     if isinstance(value, np.ndarray):
         text = np.array2string(value.ravel(), max_line_width=10**6, threshold=12)
@@ -237,21 +237,29 @@ def _trusted(action: Action) -> bool:
     return math.isfinite(total) and min(cups) >= 0.0 and max(cups) <= 1.0
 
 
-def _finite_array(value, shape, who, name, what) -> np.ndarray:
-    if isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == shape:
+def finite_array(value, shape, who, name, what, exact: bool = False) -> np.ndarray:
+    """``value`` as a finite float64 array of ``shape``, or a one-line ControllerError.
+
+    ``exact``: the value must have that shape already (else any shape of that size).
+    """
+    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == shape:
+        if math.isfinite(float(value.sum())):  # a NaN or infinity makes the sum so
+            return value
         arr = value
     else:
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
-            raise ControllerError(f"{who}: {name} must be {what}, got {_short(value)}") from None
-        if arr.size != math.prod(shape):
+            raise ControllerError(
+                f"{who}: {name} must be {what}, got {short_repr(value)}"
+            ) from None
+        if arr.shape != shape if exact else arr.size != math.prod(shape):
             raise ControllerError(
                 f"{who}: {name} must be {what} (shape {shape}), got shape {arr.shape}"
             )
         arr = arr.reshape(shape)
     if not np.all(np.isfinite(arr)):
-        raise ControllerError(f"{who}: {name} holds a non-finite value: {_short(arr)}")
+        raise ControllerError(f"{who}: {name} holds a non-finite value: {short_repr(arr)}")
     return arr
 
 

@@ -46,7 +46,7 @@ from controllers.exceptions import WelchError
 from controllers.frames import wrap_angle
 from controllers.gait import GaitConfig, TripodGait
 from controllers.geometry import RobotGeometry
-from controllers.interface import Action, ControllerError, Observation, Task
+from controllers.interface import Action, ControllerError, Observation, Task, finite_array
 from controllers.limb import PeriodLimbKernel
 from controllers.mpc import MpcConfig, StrideMpc
 
@@ -286,26 +286,9 @@ class StrideGaitController:
 
 
 def _checked_stride(u, who: str) -> np.ndarray:
-    if type(u) is np.ndarray and u.shape == (3,) and u.dtype == np.float64:
-        if math.isfinite(float(u.sum())):
-            return u
-        arr = u
-    else:
-        try:
-            arr = np.asarray(u, dtype=float)
-        except (TypeError, ValueError):
-            text = " ".join(repr(u).split())[:120]
-            raise ControllerError(
-                f"{who}: the stride must be 3 numbers (S_l [m], Psi [rad], S_z [rad]), got {text}"
-            ) from None
-        if arr.shape != (3,):
-            raise ControllerError(
-                f"{who}: the stride must be 3 numbers (S_l [m], Psi [rad], S_z [rad]), "
-                f"got shape {arr.shape}"
-            )
-    if not np.all(np.isfinite(arr)):
-        raise ControllerError(f"{who}: the stride holds a non-finite value: {arr.tolist()}")
-    return arr
+    return finite_array(
+        u, (3,), who, "the stride", "3 numbers (S_l [m], Psi [rad], S_z [rad])", exact=True
+    )
 
 
 def paper_controller(

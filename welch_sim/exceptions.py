@@ -5,6 +5,12 @@ from controllers.exceptions import ParameterError, SolverError, TrajectoryError,
 WelchSimError = WelchError
 
 
+def one_line(exc: BaseException) -> str:
+    """``"Type: message"`` of an exception on one line (whitespace runs collapsed)."""
+    msg = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
+
+
 class ScenarioError(WelchSimError):
     """A scenario file, flag or output directory is unusable."""
 
@@ -20,4 +26,5 @@ __all__ = [
     "SolverError",
     "TrajectoryError",
     "WelchSimError",
+    "one_line",
 ]

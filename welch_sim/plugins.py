@@ -34,7 +34,7 @@ from typing import Any
 
 from controllers.interface import Action, Observation, Task, checked_action
 from controllers.paper import StrideContext, StrideGaitController
-from welch_sim.exceptions import WelchSimError
+from welch_sim.exceptions import WelchSimError, one_line
 
 
 class PolicyError(WelchSimError):
@@ -74,7 +74,7 @@ def _import(spec: str, mod_name: str, base_dir: Path):
             except Exception as exc:  # noqa: BLE001 - any error in a user's module is bad input
                 sys.modules.pop(name, None)
                 raise PolicyError(
-                    f"policy {spec!r}: importing {file} failed: {_one_line(exc)}"
+                    f"policy {spec!r}: importing {file} failed: {one_line(exc)}"
                 ) from None
             return module
     if path.suffix == ".py":
@@ -84,13 +84,8 @@ def _import(spec: str, mod_name: str, base_dir: Path):
     except Exception as exc:  # noqa: BLE001
         where = f"{base_dir / (mod_name + '.py')} or sys.path"
         raise PolicyError(
-            f"policy {spec!r}: cannot import {mod_name!r} from {where}: {_one_line(exc)}"
+            f"policy {spec!r}: cannot import {mod_name!r} from {where}: {one_line(exc)}"
         ) from None
-
-
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
 
 
 def make_plugin(spec: str, level: str, options: dict, base_dir: Path | None, geom, gait_config):
@@ -99,7 +94,7 @@ def make_plugin(spec: str, level: str, options: dict, base_dir: Path | None, geo
     try:
         policy = factory(**options)
     except Exception as exc:  # noqa: BLE001
-        raise PolicyError(f"policy {spec!r}: the factory raised {_one_line(exc)}") from None
+        raise PolicyError(f"policy {spec!r}: the factory raised {one_line(exc)}") from None
     if not (callable(policy) or callable(getattr(policy, "act", None))):
         raise PolicyError(
             f"policy {spec!r}: the factory returned {type(policy).__name__}, which has no "

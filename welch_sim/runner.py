@@ -32,6 +32,7 @@ from controllers.interface import (
     Observation,
     Task,
     checked_action,
+    short_repr,
 )
 from controllers.limb import LimbBounds
 from controllers.paper import paper_controller
@@ -39,7 +40,7 @@ from controllers.params import load_params
 from controllers.planning import Segmentation, segment
 from controllers.references import reference_from_config
 from welch_sim.disturbances import PoseNoise, install_physical, parse_disturbances
-from welch_sim.exceptions import ScenarioError
+from welch_sim.exceptions import ScenarioError, one_line
 from welch_sim.monitor import Monitor
 from welch_sim.plugins import PolicyError, make_plugin
 from welch_sim.scenario import Scenario
@@ -357,7 +358,7 @@ class Session:
         try:
             self.controller.reset(obs, self.task)
         except Exception as exc:  # noqa: BLE001 - a controller's failure, reported
-            raise PolicyError(f"{self.controller_name}: reset() failed: {_one_line(exc)}") from None
+            raise PolicyError(f"{self.controller_name}: reset() failed: {one_line(exc)}") from None
 
     def act(self, obs: Observation) -> Action | None:
         """The controller's action, checked (finite, right shapes).
@@ -374,7 +375,7 @@ class Session:
             if isinstance(exc, ControllerError):
                 text = str(exc)
             else:
-                text = f"{self.controller_name}: act() raised {_one_line(exc)}"
+                text = f"{self.controller_name}: act() raised {one_line(exc)}"
                 if self.k == 0:
                     text += f" ({_where(exc)})"
             if self.k == 0:
@@ -400,7 +401,7 @@ class Session:
         except (TypeError, ValueError):
             raise ControllerError(
                 f"{self.controller_name}: diagnostics[{f.diagnostic!r}] must be "
-                f"{f.dtype.__name__} of shape {f.shape}, got " + " ".join(repr(value).split())[:80]
+                f"{f.dtype.__name__} of shape {f.shape}, got {short_repr(value, 80)}"
             ) from None
 
     def stop_on_policy_error(self, text: str) -> None:
@@ -534,11 +535,6 @@ def run_loop(
         sess.events.append((t0 + sess.k * ts, "interrupted"))
     sess.wall_time_s = time.perf_counter() - start_wall
     return sess.result()
-
-
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
 
 
 def _where(exc: BaseException) -> str:

@@ -90,7 +90,7 @@ from typing import Any
 import numpy as np
 
 from welch_sim import scenario as scn
-from welch_sim.exceptions import ScenarioError
+from welch_sim.exceptions import ScenarioError, one_line
 from welch_sim.scenario import Scenario, load_scenario, read_toml, with_overrides
 
 DEFAULT_METRIC = "rms_position_error_m"
@@ -400,11 +400,6 @@ def _fingerprint(base: Scenario, params: dict) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _one_line(exc: BaseException) -> str:
-    msg = " ".join(str(exc).split())
-    return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
-
-
 def _row(status: str, summary: dict | None, error: str = "", seconds: float = 0.0) -> dict:
     return {"status": status, "summary": summary or {}, "error": error, "seconds": seconds}
 
@@ -427,7 +422,7 @@ def execute_run(base: Scenario, params: dict, out_dir: str, plots: bool, video: 
             s = with_overrides(s, run={"video": False})
         summary, _ = run_scenario(s, Path(out_dir), plots=plots, force=False, quiet=True)
     except Exception as exc:  # noqa: BLE001 - a failed run is a result of the sweep
-        return _row("failed", None, _one_line(exc), time.perf_counter() - t0)
+        return _row("failed", None, one_line(exc), time.perf_counter() - t0)
     if summary.get("interrupted"):
         return _row("failed", summary, "interrupted", time.perf_counter() - t0)
     status = "unsafe" if unsafe_reasons(summary) else "ok"
@@ -534,7 +529,7 @@ def _ray_backend(tasks, workers: int | None, on_done, address: str | None) -> No
                 try:
                     row, files = ray.get(ref)
                 except Exception as exc:  # noqa: BLE001 - a lost worker or node
-                    row, files = _row("failed", None, _one_line(exc)), {}
+                    row, files = _row("failed", None, one_line(exc)), {}
                 _unpack(files, Path(task[3]))
                 on_done(task[0], row)
     finally:
