@@ -227,7 +227,7 @@ class StrideGaitController:
         if task is None:
             raise ControllerError(f"{self.name}: act() called before reset()")
         t = observation.t
-        i = task.period_at(t, self._period)
+        i = observation.period  # the task's period at t (the observation carries it)
         new = i != self._period
         start, length = task.period_window(i)
         if new:

@@ -409,7 +409,7 @@ class Session:
         self.events.append((self.t, f"policy error: {text}"))
         return None
 
-    def apply(self, obs: Observation, action: Action) -> bool:
+    def apply(self, action: Action) -> bool:
         """Run one tick with ``action``, check and record it; whether the run goes on.
 
         The action's diagnostics are recorded by :meth:`act` (or
@@ -519,7 +519,7 @@ def run_loop(
             action = sess.act(obs)
             if action is None:
                 break
-            go_on = sess.apply(obs, action)
+            go_on = sess.apply(action)
             if not (go_on or sess.k == sess.n) or sess.fell or sess.policy_error:
                 break  # stopped inside the run: no frame, no progress for this tick
             t_done = sess.t - t0

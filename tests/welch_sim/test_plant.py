@@ -81,15 +81,16 @@ def _task(period_times, targets_at="end") -> Task:
     )
 
 
-def _observe(plant, t, pose=None) -> Observation:
+def _observe(plant, t, task, pose=None) -> Observation:
     m = plant.sense()
+    i = task.period_at(t)
     return Observation(
         t=t,
         pose=m.pose if pose is None else pose,
         reference=np.zeros(3),
         key_point=np.zeros(3),
-        period=0,
-        gamma=0.0,
+        period=i,
+        gamma=task.gamma(t, i)[0],
         height=m.height,
         normal=m.normal,
         joints=m.joints,
@@ -114,7 +115,8 @@ def test_physics_plant_ramps_to_the_gaits_targets_of_every_physics_step():
     period = 0.8
     policy = _Fixed()
     ctrl = StrideGaitController(GEOM, policy, surface_feedback=False)
-    ctrl.reset(_observe(plant, 0.0, np.zeros(3)), _task([0.0, period]))
+    task = _task([0.0, period])
+    ctrl.reset(_observe(plant, 0.0, task, np.zeros(3)), task)
     sent = []
     plant.disturbance_hooks.append(
         lambda p, t: sent.append(p.data.ctrl[p.act_q.ravel()].reshape(6, 4).copy())
@@ -125,7 +127,7 @@ def test_physics_plant_ramps_to_the_gaits_targets_of_every_physics_step():
     worst = 0.0
     for k in range(int(round(period / TS))):
         t = k * TS
-        obs = _observe(plant, t, np.zeros(3) if k == 0 else None)
+        obs = _observe(plant, t, task, np.zeros(3) if k == 0 else None)
         ctx = ctrl.begin_tick(obs)
         twin = copy.deepcopy(ctrl.gait)
         action = ctrl.finish_tick(obs, ctx, u)
@@ -150,7 +152,8 @@ def test_physics_plant_moves_the_plan_with_the_stride_of_the_tick():
     plant.reset(np.zeros(3), settle=0.2)
     policy = _Fixed()
     ctrl = StrideGaitController(GEOM, policy)
-    ctrl.reset(_observe(plant, 0.0, np.zeros(3)), _task([0.0, 0.6, 1.3]))
+    task = _task([0.0, 0.6, 1.3])
+    ctrl.reset(_observe(plant, 0.0, task, np.zeros(3)), task)
     gait = ctrl.gait
     rng = np.random.default_rng(7)
     t = 0.0
@@ -158,7 +161,7 @@ def test_physics_plant_moves_the_plan_with_the_stride_of_the_tick():
         t0 = t
         for k in range(int(round(period / TS))):
             u = np.array([0.15, 0.2, 0.05]) + rng.normal(scale=[0.02, 0.05, 0.02])
-            obs = _observe(plant, t, np.zeros(3) if t == 0.0 else None)
+            obs = _observe(plant, t, task, np.zeros(3) if t == 0.0 else None)
             ctx = ctrl.begin_tick(obs)
             assert ctx.new_period == (k == 0)
             b = gait.planned_body_pose(t, u)  # the plan at t (the last call was at t)

@@ -214,7 +214,7 @@ class WelchEnv(gymnasium.Env):
         act = checked_action(act, "WelchEnv action")
         sess.record_diagnostics(act.diagnostics)
         detached_before = sess.totals["detachments"]
-        go_on = sess.apply(obs, act)
+        go_on = sess.apply(act)
         detached = sess.totals["detachments"] > detached_before
         terminated = bool(sess.fell or sess.diverged or detached)
         truncated = bool(not terminated and not go_on)
