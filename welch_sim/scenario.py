@@ -214,19 +214,34 @@ def _check_value(src: str, key: str, value: Any) -> None:
         raise _err(src, key, f"must be >= 0, got {value!r}")
 
 
-def _build_table(src: str, name: str, table: Any, cls):
+def _table_values(src: str, name: str, table: Any, fields: dict, allowed=None) -> dict:
+    """The validated values of ``table`` (type, range, choices of every key).
+
+    A ``None`` value keeps the current one, except where ``None`` is a value of the
+    field (``run.duration``, ``controller.reference_stride_m``). ``allowed``: the keys an
+    unknown key's message lists (default ``fields``).
+    """
     if not isinstance(table, dict):
         raise _err(src, name, f"must be a table ([{name}]), got {table!r}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
+    allowed = list(fields) if allowed is None else list(allowed)
     values = {}
     for k, v in table.items():
         key = f"{name}.{k}"
         if k not in fields:
-            allowed = ", ".join(fields)
-            raise _err(src, key, f"unknown key{_did_you_mean(k, fields)}; allowed: {allowed}")
-        values[k] = _coerce(src, key, v, fields[k])
+            raise _err(
+                src, key, f"unknown key{_did_you_mean(k, allowed)}; allowed: {', '.join(allowed)}"
+            )
+        if v is None:
+            if _optional(fields[k]):
+                values[k] = None
+            continue
+        values[k] = _coerce(src, key, list(v) if isinstance(v, tuple) else v, fields[k])
         _check_value(src, key, values[k])
-    return cls(**values)
+    return values
+
+
+def _build_table(src: str, name: str, table: Any, cls):
+    return cls(**_table_values(src, name, table, table_fields(name)))
 
 
 def table_fields(table: str) -> dict[str, dataclasses.Field] | None:
@@ -253,40 +268,19 @@ def _controller_tables(
     ``[gait]`` table) to ``base.gait``, the others to :class:`PaperControllerConfig`;
     ``policy``, ``level`` and ``options`` make the :class:`PluginSpec`.
     """
-    for name, table in (("controller", controller), ("gait", gait)):
-        if not isinstance(table, dict):
-            raise _err(src, name, f"must be a table ([{name}]), got {table!r}")
-    mpc_kw, paper_kw, plug_kw = {}, {}, {}
-    for k, v in controller.items():
-        key = f"controller.{k}"
-        if k in _PLUGIN_KEYS:
-            plug_kw[k] = v
-            continue
-        fields = _MPC_FIELDS if k in _MPC_FIELDS else _PAPER_FIELDS
-        if v is None and k in fields and not _optional(fields[k]):
-            continue  # None keeps the current value (as in [gait]) where None is no value
-        if k not in fields:
-            allowed = ", ".join(_CONTROLLER_KEYS)
-            raise _err(
-                src, key, f"unknown key{_did_you_mean(k, _CONTROLLER_KEYS)}; allowed: {allowed}"
-            )
-        value = (
-            None
-            if v is None
-            else _coerce(src, key, list(v) if isinstance(v, tuple) else v, fields[k])
-        )
-        _check_value(src, key, value)
-        (mpc_kw if fields is _MPC_FIELDS else paper_kw)[k] = value
-    gait_kw = {}
-    for k, v in gait.items():
-        key = f"gait.{k}"
-        if k not in _GAIT_FIELDS:
-            allowed = ", ".join(_GAIT_FIELDS)
-            raise _err(src, key, f"unknown key{_did_you_mean(k, _GAIT_FIELDS)}; allowed: {allowed}")
-        if v is None:  # None keeps the gait's default
-            continue
-        gait_kw[k] = _coerce(src, key, v, _GAIT_FIELDS[k])
-        _check_value(src, key, gait_kw[k])
+    if not isinstance(controller, dict):
+        raise _err(src, "controller", f"must be a table ([controller]), got {controller!r}")
+    plug_kw = {k: v for k, v in controller.items() if k in _PLUGIN_KEYS}
+    values = _table_values(
+        src,
+        "controller",
+        {k: v for k, v in controller.items() if k not in _PLUGIN_KEYS},
+        table_fields("controller"),
+        allowed=_CONTROLLER_KEYS,
+    )
+    mpc_kw = {k: v for k, v in values.items() if k in _MPC_FIELDS}
+    paper_kw = {k: v for k, v in values.items() if k not in _MPC_FIELDS}
+    gait_kw = _table_values(src, "gait", gait, _GAIT_FIELDS)
     _controller_cross_checks(src, base.mpc, mpc_kw)
     try:
         mpc = dataclasses.replace(base.mpc, **mpc_kw)
@@ -453,18 +447,8 @@ def with_overrides(s: Scenario, source: str = "<override>", **changes: dict[str,
     kwargs = {}
     for table, fields in changes.items():
         if table in _TABLES:
-            cur = dataclasses.asdict(getattr(s, table))
-            for k, v in fields.items():
-                key = f"{table}.{k}"
-                f = {f.name: f for f in dataclasses.fields(_TABLES[table])}
-                if k not in f:
-                    raise _err(source, key, f"unknown key{_did_you_mean(k, f)}")
-                if v is not None:
-                    raw = list(v) if isinstance(v, tuple) else v
-                    v = _coerce(source, key, raw, f[k])
-                    _check_value(source, key, v)
-                cur[k] = v
-            kwargs[table] = _TABLES[table](**cur)
+            values = _table_values(source, table, fields, table_fields(table))
+            kwargs[table] = dataclasses.replace(getattr(s, table), **values)
         elif table in ("controller", "gait"):
             kwargs["controller"], kwargs["plugin"] = _controller_tables(
                 source,
