@@ -130,34 +130,38 @@ def add_view_parser(sub) -> None:
 
 
 def apply_flags(s: Scenario, args) -> Scenario:
-    """Scenario with the command-line overrides applied (validated like the file)."""
+    """Scenario with the command-line overrides applied (validated like the file).
+
+    Every flag is optional on ``args`` (``view`` has a subset of ``run``'s).
+    """
+    flag = args.__dict__.get
     run, ctrl, initial = {}, {}, {}
-    if args.mode:
-        run["mode"] = args.mode
-    if args.scene:
-        run["scene"] = args.scene
-    if args.duration is not None:
-        if not (math.isfinite(args.duration) and args.duration > 0):
-            raise WelchSimError(f"--duration: must be > 0, got {args.duration}")
-        run["duration"] = args.duration
-    if getattr(args, "seed", None) is not None:
-        run["seed"] = args.seed
-    if args.video is not None:
-        run["video"] = args.video
-    if args.no_limb_constraints:
+    if flag("mode"):
+        run["mode"] = flag("mode")
+    if flag("scene"):
+        run["scene"] = flag("scene")
+    if flag("duration") is not None:
+        if not (math.isfinite(flag("duration")) and flag("duration") > 0):
+            raise WelchSimError(f"--duration: must be > 0, got {flag('duration')}")
+        run["duration"] = flag("duration")
+    if flag("seed") is not None:
+        run["seed"] = flag("seed")
+    if flag("video") is not None:
+        run["video"] = flag("video")
+    if flag("no_limb_constraints"):
         ctrl["limb_constraints"] = False
-    if args.reference_stride:
-        ctrl["reference_stride"] = args.reference_stride
-    if getattr(args, "policy", None):
-        ctrl["policy"] = args.policy
-    if getattr(args, "level", None):
-        ctrl["level"] = args.level
-    if args.initial_pose is not None:
-        if not all(math.isfinite(v) for v in args.initial_pose):
+    if flag("reference_stride"):
+        ctrl["reference_stride"] = flag("reference_stride")
+    if flag("policy"):
+        ctrl["policy"] = flag("policy")
+    if flag("level"):
+        ctrl["level"] = flag("level")
+    if flag("initial_pose") is not None:
+        if not all(math.isfinite(v) for v in flag("initial_pose")):
             raise WelchSimError(
-                f"--initial-pose: must be 3 finite numbers, got {args.initial_pose}"
+                f"--initial-pose: must be 3 finite numbers, got {flag('initial_pose')}"
             )
-        initial["pose"] = tuple(args.initial_pose)
+        initial["pose"] = tuple(flag("initial_pose"))
     changes = {}
     if run:
         changes["run"] = run
@@ -165,8 +169,8 @@ def apply_flags(s: Scenario, args) -> Scenario:
         changes["controller"] = ctrl
     if initial:
         changes["initial"] = initial
-    if args.reference_csv is not None:
-        changes["reference"] = {"type": "csv", "path": str(Path(args.reference_csv).resolve())}
+    if flag("reference_csv") is not None:
+        changes["reference"] = {"type": "csv", "path": str(Path(flag("reference_csv")).resolve())}
     return (
         with_overrides(s, source=f"{s.source} with command-line flags", **changes) if changes else s
     )
@@ -357,18 +361,8 @@ def cmd_view(args) -> int:
         return EXIT_BAD_INPUT
     if not (math.isfinite(args.speed) and args.speed >= 0.0):
         raise WelchSimError(f"--speed: must be >= 0, got {args.speed}")
-    run, ctrl = {"mode": "physics", "video": False}, {}
-    if args.duration is not None:
-        if not (math.isfinite(args.duration) and args.duration > 0):
-            raise WelchSimError(f"--duration: must be > 0, got {args.duration}")
-        run["duration"] = args.duration
-    if args.policy:
-        ctrl["policy"] = args.policy
-    if args.level:
-        ctrl["level"] = args.level
-    s = load_scenario(args.scenario)
-    changes = {"run": run, **({"controller": ctrl} if ctrl else {})}
-    s = with_overrides(s, source=f"{s.source} with command-line flags", **changes)
+    s = apply_flags(load_scenario(args.scenario), args)
+    s = with_overrides(s, source=s.source, run={"mode": "physics", "video": False})
 
     from welch_sim.metrics import summarize
     from welch_sim.runner import prepare, run_loop
