@@ -22,6 +22,7 @@ start: the previous solution shifted by one move). Results go to
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -161,6 +162,7 @@ def time_controller(geom, cfg, records):
 
 
 def main() -> int:
+    load_at_start = os.getloadavg()[0]
     geom = RobotGeometry.from_params()
     # The paper's bounds (no servo margins), as this benchmark has always measured: its
     # stride plan is the paper's Eq. 16 stride without margins, which a controller with
@@ -194,6 +196,7 @@ def main() -> int:
     statuses, counts = np.unique([r.status for r in results], return_counts=True)
     sqp_iters = np.asarray([r.sqp_iters for r in results])
     out = {
+        "machine": {"cpus": os.cpu_count(), "load_avg_1min_at_start": load_at_start},
         "n_steps": len(records),
         "step_ms_median": float(np.median(step_ms)),
         "step_ms_p99": float(np.percentile(step_ms, 99)),
