@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_reliability import FaultySolver  # tests/welch_sim is on the path (rootdir prepend)
 
 from controllers.exceptions import TrajectoryError
 from controllers.limb import stretch_yaw
@@ -141,15 +140,13 @@ def test_a_csv_longer_than_the_row_limit_is_refused(tmp_path):
 
 # ---- MPC fallbacks -------------------------------------------------------------------
 @pytest.mark.parametrize("every, flagged", [(1, True), (40, False)])
-def test_a_run_that_mostly_falls_back_is_flagged(tmp_path, every, flagged):
+def test_a_run_that_mostly_falls_back_is_flagged(tmp_path, every, flagged, inject_solver_faults):
     s = with_overrides(load_scenario("paper_kinematic"), run={"duration": 1.0})
     geom, _ = make_geometry(s)
     controller = make_controller(s, geom)
     mpc = controller.policy.mpc
-    # every every-th solve raises (the fault injection of test_reliability.py)
-    mpc._solver = FaultySolver(
-        mpc._solver, dict.fromkeys(range(every, 100_000, every), "exception")
-    )
+    # every every-th solve raises
+    inject_solver_faults(mpc, dict.fromkeys(range(every, 100_000, every), "exception"))
     summary, _ = run_scenario(s, tmp_path / "out", plots=False, controller=controller)
     share = summary["mpc_fallbacks"] / 100
     assert summary["mpc_fallback_share"] == pytest.approx(share)

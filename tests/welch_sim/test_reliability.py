@@ -11,11 +11,9 @@ import signal
 import subprocess
 import sys
 import time
-import types
 from pathlib import Path
 
 import numpy as np
-import osqp
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
@@ -41,45 +39,15 @@ def _in_range(q, tol=1e-3):
 
 
 # ---- solver faults ---------------------------------------------------------------
-class FaultySolver:
-    """Wraps the controller's OSQP object and spoils chosen solves."""
-
-    def __init__(self, real, faults: dict[int, str]):
-        self.real, self.faults, self.calls = real, faults, 0
-
-    def update(self, **kw):
-        return self.real.update(**kw)
-
-    def warm_start(self, **kw):
-        return self.real.warm_start(**kw)
-
-    def solve(self, **kw):
-        self.calls += 1
-        fault = self.faults.get(self.calls)
-        res = self.real.solve(**kw)
-        if fault is None:
-            return res
-        if fault == "exception":
-            raise RuntimeError("injected solver crash")
-        info = types.SimpleNamespace(iter=res.info.iter, status=fault, status_val=None)
-        x = np.array(res.x, dtype=float)
-        if fault == "infeasible":
-            info.status_val = int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE)
-        elif fault == "max_iter":
-            info.status_val = int(osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
-        elif fault == "nan":
-            info.status_val = int(osqp.SolverStatus.OSQP_SOLVED)
-            x[:] = np.nan
-        return types.SimpleNamespace(x=x, y=res.y, info=info)
 
 
-def test_injected_solver_faults_fall_back_and_the_run_continues():
+def test_injected_solver_faults_fall_back_and_the_run_continues(inject_solver_faults):
     s = with_overrides(load_scenario("paper_kinematic"), run={"duration": 3.0})
     geom, _ = make_geometry(s)
     controller = make_controller(s, geom)
     mpc = controller.policy.mpc  # the paper's MPC behind the interface
     faults = {20: "infeasible", 60: "max_iter", 100: "nan", 140: "exception"}
-    mpc._solver = FaultySolver(mpc._solver, faults)
+    inject_solver_faults(mpc, faults)
     r = run_loop(s, controller=controller)
     assert r.n == 300
     statuses = [st_ for st_ in r.mpc_status if st_.startswith("fallback")]
