@@ -152,11 +152,32 @@ def open_output_dir(out: Path, force: bool = False) -> OutputDir:
         p = p.parent
     try:
         path.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=path))
+        _remove_abandoned(path)
+        tmp = Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{os.getpid()}-", dir=path))
     except OSError as exc:
         _remove_empty(missing)
         raise ScenarioError(f"{out}: --out: cannot write there ({exc.strerror or exc})") from None
     return OutputDir(out=out, path=path, tmp=tmp, created=tuple(missing))
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def _remove_abandoned(path: Path) -> None:
+    """Delete hidden directories that runs killed while writing (``kill -9``, a power cut)
+    left in ``path``: those whose name carries the id of a process that no longer exists.
+    A live run's directory, and one whose name has no id, are left alone."""
+    for p in path.glob(TMP_PREFIX + "*"):
+        pid = p.name[len(TMP_PREFIX) :].split("-", 1)[0]
+        if p.is_dir() and not p.is_symlink() and pid.isdigit() and not _pid_alive(int(pid)):
+            shutil.rmtree(p, ignore_errors=True)
 
 
 def _remove_empty(dirs) -> None:

@@ -5,6 +5,9 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -304,3 +307,29 @@ def test_a_sweep_name_that_leaves_runs_sweeps_is_refused(name):
 
     with pytest.raises(ScenarioError, match="sweep.toml: name: must be one directory name"):
         sweep_from_dict({"name": name, "base": "paper_kinematic"}, source="sweep.toml")
+
+
+def test_a_killed_runs_hidden_directory_is_removed_by_the_next_run(tmp_path):
+    """A run killed while writing leaves its hidden directory; the next run into the same
+    --out deletes it once its process is gone, and leaves a live run's alone."""
+    from welch_sim.outputs import TMP_PREFIX, discard_output_dir, open_output_dir
+
+    child = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    dead = int(child.stdout)  # that process has exited
+    abandoned = tmp_path / f"{TMP_PREFIX}{dead}-x1"
+    live = tmp_path / f"{TMP_PREFIX}{os.getpid()}-x2"
+    unnamed = tmp_path / f"{TMP_PREFIX}x3"
+    for d in (abandoned, live, unnamed):
+        d.mkdir()
+        (d / "timeseries.csv").write_text("t\n")
+    od = open_output_dir(tmp_path)
+    assert not abandoned.exists()
+    assert live.is_dir() and unnamed.is_dir()
+    assert od.tmp.name.startswith(f"{TMP_PREFIX}{os.getpid()}-")
+    discard_output_dir(od)
+    assert not od.tmp.exists() and live.is_dir()
