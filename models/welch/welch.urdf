@@ -49,7 +49,7 @@
     <parent link="base"/>
     <child link="leg1_coxa"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3"/>
+    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg1_femur">
@@ -71,7 +71,7 @@
     <parent link="leg1_coxa"/>
     <child link="leg1_femur"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg1_tibia">
@@ -93,7 +93,7 @@
     <parent link="leg1_femur"/>
     <child link="leg1_tibia"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3"/>
+    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg1_shank">
@@ -115,7 +115,7 @@
     <parent link="leg1_tibia"/>
     <child link="leg1_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3.4872"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg1_cup">
@@ -168,7 +168,7 @@
     <parent link="base"/>
     <child link="leg2_coxa"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3"/>
+    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg2_femur">
@@ -190,7 +190,7 @@
     <parent link="leg2_coxa"/>
     <child link="leg2_femur"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg2_tibia">
@@ -212,7 +212,7 @@
     <parent link="leg2_femur"/>
     <child link="leg2_tibia"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3"/>
+    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg2_shank">
@@ -234,7 +234,7 @@
     <parent link="leg2_tibia"/>
     <child link="leg2_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3.4872"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg2_cup">
@@ -287,7 +287,7 @@
     <parent link="base"/>
     <child link="leg3_coxa"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3"/>
+    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg3_femur">
@@ -309,7 +309,7 @@
     <parent link="leg3_coxa"/>
     <child link="leg3_femur"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg3_tibia">
@@ -331,7 +331,7 @@
     <parent link="leg3_femur"/>
     <child link="leg3_tibia"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3"/>
+    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg3_shank">
@@ -353,7 +353,7 @@
     <parent link="leg3_tibia"/>
     <child link="leg3_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3.4872"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg3_cup">
@@ -406,7 +406,7 @@
     <parent link="base"/>
     <child link="leg4_coxa"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3"/>
+    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg4_femur">
@@ -428,7 +428,7 @@
     <parent link="leg4_coxa"/>
     <child link="leg4_femur"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg4_tibia">
@@ -450,7 +450,7 @@
     <parent link="leg4_femur"/>
     <child link="leg4_tibia"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3"/>
+    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg4_shank">
@@ -472,7 +472,7 @@
     <parent link="leg4_tibia"/>
     <child link="leg4_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3.4872"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg4_cup">
@@ -525,7 +525,7 @@
     <parent link="base"/>
     <child link="leg5_coxa"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3"/>
+    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg5_femur">
@@ -547,7 +547,7 @@
     <parent link="leg5_coxa"/>
     <child link="leg5_femur"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg5_tibia">
@@ -569,7 +569,7 @@
     <parent link="leg5_femur"/>
     <child link="leg5_tibia"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3"/>
+    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg5_shank">
@@ -591,7 +591,7 @@
     <parent link="leg5_tibia"/>
     <child link="leg5_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3.4872"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg5_cup">
@@ -644,7 +644,7 @@
     <parent link="base"/>
     <child link="leg6_coxa"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3"/>
+    <limit lower="-1.0471975511966" upper="1.0471975511966" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg6_femur">
@@ -666,7 +666,7 @@
     <parent link="leg6_coxa"/>
     <child link="leg6_femur"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg6_tibia">
@@ -688,7 +688,7 @@
     <parent link="leg6_femur"/>
     <child link="leg6_tibia"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3"/>
+    <limit lower="-0.785398163397448" upper="1.39626340159546" effort="25" velocity="3.4662"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg6_shank">
@@ -710,7 +710,7 @@
     <parent link="leg6_tibia"/>
     <child link="leg6_shank"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3"/>
+    <limit lower="-1.5707963267949" upper="1.5707963267949" effort="12" velocity="3.4872"/>
     <dynamics damping="0.5" friction="0.05"/>
   </joint>
   <link name="leg6_cup">

@@ -107,3 +107,27 @@ def test_urdf_uses_the_same_meshes_and_masses_as_the_mjcf():
     mjcf_mass = model.body_subtreemass[model.body("base").id]
     assert urdf_mass == pytest.approx(mjcf_mass, rel=1e-12)
     assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "leg6_cup") > 0
+
+
+def test_urdf_joint_limits_are_the_mjcf_ranges_forces_and_the_servo_speeds():
+    """Each URDF joint's range and effort equal the MJCF joint range and actuator force
+    range, and its velocity the no-load speed params.toml gives its servo."""
+    import mujoco
+    import yourdfpy
+
+    urdf = yourdfpy.URDF.load(str(wm.MODEL_DIR / "welch.urdf"), load_meshes=False)
+    model = wm.load_scene("floor")
+    raw = tomllib.loads(DEFAULT_PARAMS_PATH.read_text())["actuator"]
+    for j in range(1, 7):
+        for k in range(1, 5):
+            name = f"leg{j}_q{k}"
+            limit = urdf.joint_map[name].limit
+            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            joint_trn = model.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT
+            aid = [i for i in range(model.nu) if joint_trn[i] and model.actuator_trnid[i, 0] == jid]
+            assert len(aid) == 1
+            lo, hi = model.jnt_range[jid]
+            assert (limit.lower, limit.upper) == pytest.approx((lo, hi), abs=1e-9)
+            assert limit.effort == pytest.approx(model.actuator_forcerange[aid[0], 1], abs=1e-9)
+            speed = raw["cup_no_load_speed"] if k == 4 else raw["no_load_speed"]
+            assert limit.velocity == pytest.approx(speed, abs=1e-9)

@@ -9,7 +9,6 @@ from welch_sim.model import mjcf
 from welch_sim.model.layout import build_tree, com_height, total_mass
 from welch_sim.model.meshes import CUP_SECTIONS
 from welch_sim.model.params import ModelParams
-from welch_sim.model.urdf import URDF_VELOCITY_LIMIT
 
 GRAVITY = 9.81  # [m/s^2]
 
@@ -182,8 +181,8 @@ def readme_text(params: ModelParams) -> str:
         "the continuous torque 44.7 / 25.3 N m, no-load speed 33.1 / 33.3 rev/min. The "
         "continuous speed is the profile velocity of `physics.servo_model = "
         '"speed_limited"` (off in the paper scenarios); the no-load speed is the check |',
-        f"| URDF velocity limit | {URDF_VELOCITY_LIMIT} rad/s | no-load speed of the servo "
-        "class (~29 rpm) |",
+        f"| URDF velocity limit | q1-q3 {a.no_load_speed} rad/s, q4 {a.cup_no_load_speed} "
+        "rad/s | the servos' no-load speeds (the row above) |",
         f"| cup | face radius {c.radius} m, top radius {c.top_radius} m, height {c.height} m "
         f"| {CUP_SECTIONS}-facet frustum: a 70 mm suction cup |",
         f"| suction force | {c.adhesion_force} N per cup at ctrl = 1 | a 70 mm cup at "

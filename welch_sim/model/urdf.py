@@ -14,8 +14,6 @@ from welch_sim.model.params import ModelParams
 from welch_sim.model.xmltext import Element, document, num
 
 URDF_FILE = "welch.urdf"
-#: No-load speed of the assumed servo (Dynamixel-Pro-class, ~29 rpm) [rad/s]; URDF needs one.
-URDF_VELOCITY_LIMIT = 3.0  # [rad/s]
 
 
 def _inertial(parent: Element, mass: float, com, diag) -> None:
@@ -77,6 +75,7 @@ def urdf_text(params: ModelParams) -> str:
         else:
             jn = link.joint
             limit = a.cup_force_limit if jn.k == 4 else a.force_limit
+            speed = a.joint_no_load_speeds[jn.k - 1]  # no joint of the servo moves faster
             joint = robot.add("joint", ("name", jn.name), ("type", "revolute"))
             joint.add("origin", *origin)
             joint.add("parent", ("link", link.parent))
@@ -87,7 +86,7 @@ def urdf_text(params: ModelParams) -> str:
                 ("lower", jn.range[0]),
                 ("upper", jn.range[1]),
                 ("effort", limit),
-                ("velocity", URDF_VELOCITY_LIMIT),
+                ("velocity", speed),
             )
             joint.add("dynamics", ("damping", a.damping), ("friction", a.frictionloss))
         if link.role == "cup":
