@@ -75,8 +75,9 @@ def add_run_parser(sub) -> None:
     p.add_argument(
         "--scene",
         metavar="SCENE",
-        help="physics scene: floor, wall, ceiling or incline:DEG (DEG in [0, 180]; "
-        "0 = floor, 90 = wall, 180 = ceiling)",
+        help="physics scene: floor, wall, ceiling, incline:DEG (DEG in [0, 180]; "
+        "0 = floor, 90 = wall, 180 = ceiling), corner or corner:DIST (the floor and a "
+        "glass wall DIST m ahead, DIST in [0.5, 100], default 1)",
     )
     p.add_argument(
         "--gait",

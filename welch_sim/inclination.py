@@ -1,4 +1,4 @@
-"""Scene names and the support plane's inclination.
+"""Scene names, the support plane's inclination and the corner's wall distance.
 
 ``floor`` and ``wall`` are the shipped scenes (``models/welch/scene_*.xml``). ``ceiling``
 and ``incline:DEG`` are generated at load time: the floor scene with gravity turned by DEG
@@ -6,6 +6,11 @@ about the support frame's x axis, so that gravity in the support frame is
 ``g (0, -sin DEG, -cos DEG)`` (0 = floor, 90 = a wall with gravity along -y, the plane's
 "down", 180 = a ceiling: gravity pulls the robot away from the plane). The controller
 works in the support frame and is unchanged; only the direction of gravity differs.
+
+``corner`` and ``corner:DIST`` are generated at load time too: the floor scene with a
+glass wall ahead of the robot, its face the plane x = DIST [m] of the floor's support
+frame (default :data:`CORNER_DISTANCE`), meeting the floor at an inside 90-degree edge
+(:mod:`welch_sim.model.generated`).
 """
 
 from __future__ import annotations
@@ -14,9 +19,18 @@ import math
 import re
 
 SHIPPED_SCENES = ("floor", "wall")
-#: The forms ``--scene`` and ``[run] scene`` accept, for error messages.
-SCENE_FORMS = "floor, wall, ceiling, incline:DEG with DEG in [0, 180]"
 INCLINE_RANGE = (0.0, 180.0)  # [deg]
+#: Corner: distance of the wall's face ahead of the floor's support origin (the robot's
+#: home) [m]. The lower bound keeps the robot at home clear of the wall: its farthest
+#: collision geom (a cup's rim) reaches 0.47 m from the base axis (tests/welch_sim/
+#: test_corner.py checks it against the model).
+CORNER_DISTANCE = 1.0  # [m]
+CORNER_RANGE = (0.5, 100.0)  # [m]
+#: The forms ``--scene`` and ``[run] scene`` accept, for error messages.
+SCENE_FORMS = (
+    "floor, wall, ceiling, incline:DEG with DEG in [0, 180], corner, "
+    "corner:DIST with DIST in [0.5, 100] m"
+)
 _DECIMAL = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)")
 
 
@@ -26,18 +40,35 @@ def scene_inclination(name: str) -> float | None:
     Raises:
         ValueError: ``name`` is none of :data:`SCENE_FORMS` (message says which forms).
     """
-    if name in SHIPPED_SCENES:
+    if name in SHIPPED_SCENES or corner_distance(name) is not None:
         return None
     if name == "ceiling":
         return 180.0
-    if isinstance(name, str) and name.startswith("incline:"):
-        text = name[len("incline:") :]
-        if _DECIMAL.fullmatch(text):
-            deg = float(text)
-            lo, hi = INCLINE_RANGE
-            if lo <= deg <= hi:
-                return deg
+    deg = _suffix_in(name, "incline:", INCLINE_RANGE)
+    if deg is not None:
+        return deg
     raise ValueError(f"must be one of {SCENE_FORMS}, got {name!r}")
+
+
+def corner_distance(name: str) -> float | None:
+    """Distance [m] of the corner's wall ahead of the robot's home (``corner``:
+    :data:`CORNER_DISTANCE`, ``corner:DIST``: DIST in :data:`CORNER_RANGE`), or None
+    for any other name (including a malformed ``corner:...``, which
+    :func:`scene_inclination` rejects)."""
+    if name == "corner":
+        return CORNER_DISTANCE
+    return _suffix_in(name, "corner:", CORNER_RANGE)
+
+
+def _suffix_in(name: str, prefix: str, bounds: tuple[float, float]) -> float | None:
+    """The plain decimal after ``prefix`` if it lies in ``bounds``, else None."""
+    if isinstance(name, str) and name.startswith(prefix):
+        text = name[len(prefix) :]
+        if _DECIMAL.fullmatch(text):
+            value = float(text)
+            if bounds[0] <= value <= bounds[1]:
+                return value
+    return None
 
 
 def gravity_in_support_frame(deg: float, g: float) -> tuple[float, float, float]:

@@ -33,7 +33,7 @@ SCENARIO_DIR = data_root() / "scenarios"  # the shipped scenarios
 @dataclasses.dataclass(frozen=True)
 class RunConfig:
     mode: str = "physics"  # "kinematic" | "physics"
-    scene: str = "floor"  # "floor" | "wall" | "ceiling" | "incline:DEG" (welch_sim.inclination)
+    scene: str = "floor"  # floor | wall | ceiling | incline:DEG | corner[:DIST] (inclination.py)
     duration: float | None = None  # [s]; None = until the reference ends
     seed: int = 0
     video: bool = False

@@ -9,7 +9,11 @@ Public API:
 * :func:`build_model_files` ``(params=None, out_dir=None) -> dict[Path, str]`` and
   :func:`write_model_files` ``(files) -> None`` (CLI: ``python -m welch_sim.model.build``);
 * :func:`scene_path` ``(name) -> Path`` and :func:`load_scene` ``(name, params=None) ->
-  mujoco.MjModel`` for ``name`` in ``"floor"``, ``"wall"``;
+  mujoco.MjModel`` for ``name`` in ``"floor"``, ``"wall"``, ``"ceiling"``,
+  ``"incline:DEG"``, ``"corner"``, ``"corner:DIST"``;
+* :func:`support_planes` ``(model) -> dict[str, SupportPlane]``: each plane the cups can
+  hold (the corner's floor and wall), its frame (origin, axes, normal) in the world;
+  :func:`video_camera_id` ``(model) -> int | None``: the generated scenes' camera ``video``;
 * index helpers in (leg, joint) order: :func:`joint_qpos_adr`, :func:`joint_dof_adr`,
   :func:`position_actuator_ids` (6, 4); :func:`suction_actuator_ids`,
   :func:`foot_site_ids`, :func:`cup_body_ids` (6,); :func:`base_body_id`,
@@ -22,6 +26,7 @@ from welch_sim.model.generate import MODEL_DIR, build_model_files, write_model_f
 from welch_sim.model.params import ModelParams, load_model_params, model_params
 from welch_sim.model.scene import (
     HOME_KEY,
+    SupportPlane,
     base_body_id,
     base_qpos_from_plane_pose,
     cup_body_ids,
@@ -38,12 +43,15 @@ from welch_sim.model.scene import (
     scene_path,
     suction_actuator_ids,
     support_frame,
+    support_planes,
+    video_camera_id,
 )
 
 __all__ = [
     "HOME_KEY",
     "MODEL_DIR",
     "ModelParams",
+    "SupportPlane",
     "base_body_id",
     "base_qpos_from_plane_pose",
     "build_model_files",
@@ -63,5 +71,7 @@ __all__ = [
     "scene_path",
     "suction_actuator_ids",
     "support_frame",
+    "support_planes",
+    "video_camera_id",
     "write_model_files",
 ]

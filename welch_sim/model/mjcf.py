@@ -38,6 +38,10 @@ MULLION = 0.05  # [m] width of a mullion
 #: Rotation taking the world frame to the wall's support frame: x along the wall,
 #: y up, z out of the wall (towards -y of the world): a rotation by +pi/2 about x.
 WALL_QUAT = (math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0)
+#: The glass pane's look (its collision face is a plane with MuJoCo's default contact
+#: parameters: the cups' class has priority) and the frame's behind it.
+GLASS_MATERIAL = {"rgba": "0.55 0.75 0.9 0.3", "specular": 0.8, "shininess": 0.9}
+FRAME_MATERIAL = {"rgba": "0.6 0.62 0.65 1", "specular": 0.4}
 
 #: Tracking cameras ``track`` (mode trackcom in the world body: they follow the centre of
 #: mass of the whole model, i.e. the robot, at a fixed offset in the world and a fixed
@@ -458,14 +462,8 @@ def _wall_scene(params: ModelParams) -> Element:
     root = Element("mujoco", [("model", "welch on a glass wall")])
     base = wall_home_base_pos(params)
     asset = _scene_common(root, (base[0], base[1] / 2, base[2]), 1.2, 90.0, -10.0, COMMON_FILE)
-    asset.add(
-        "material",
-        ("name", "glass"),
-        ("rgba", "0.55 0.75 0.9 0.3"),
-        ("specular", 0.8),
-        ("shininess", 0.9),
-    )
-    asset.add("material", ("name", "frame"), ("rgba", "0.6 0.62 0.65 1"), ("specular", 0.4))
+    asset.add("material", ("name", "glass"), *GLASS_MATERIAL.items())
+    asset.add("material", ("name", "frame"), *FRAME_MATERIAL.items())
     world = root.add("worldbody")
     _track_camera(world, (0.0, -com_height(params), WALL_ORIGIN_HEIGHT), TRACK_CAMERA_WALL)
     _placed_robot(world, base, WALL_QUAT)
@@ -480,7 +478,7 @@ def _wall_scene(params: ModelParams) -> Element:
         ("quat", WALL_QUAT),
         ("size", ((x1 - x0) / 2, WALL_HEIGHT / 2, 0.05)),
         ("group", 3),
-        ("rgba", "0.55 0.75 0.9 0.3"),
+        ("rgba", GLASS_MATERIAL["rgba"]),
         comment="Collision face of the wall (plane at world y = 0, normal towards -y).",
     )
     world.add(

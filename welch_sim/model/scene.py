@@ -6,6 +6,7 @@ row j-1, joint k = 1..4 in column k-1 (names ``leg{j}_q{k}``).
 
 from __future__ import annotations
 
+import dataclasses
 import tempfile
 from pathlib import Path
 
@@ -15,7 +16,8 @@ import numpy as np
 from controllers.geometry import N_JOINTS_PER_LEG, N_LEGS, joint_name
 from controllers.params import WelchParams
 from welch_sim.exceptions import ModelBuildError
-from welch_sim.inclination import gravity_in_support_frame, scene_inclination
+from welch_sim.inclination import corner_distance, gravity_in_support_frame, scene_inclination
+from welch_sim.model import generated
 from welch_sim.model.generate import MODEL_DIR, build_model_files, write_model_files
 from welch_sim.model.mjcf import SCENE_FILES
 from welch_sim.model.params import ModelParams
@@ -26,22 +28,52 @@ HOME_KEY = "home"
 
 def scene_path(name: str) -> Path:
     """Path of the scene file ``name`` is built from: ``"floor"`` or ``"wall"``, and the
-    floor's for the generated ``"ceiling"`` and ``"incline:DEG"``
-    (:mod:`welch_sim.inclination`)."""
+    floor's for the generated ``"ceiling"``, ``"incline:DEG"``, ``"corner"`` and
+    ``"corner:DIST"`` (:mod:`welch_sim.inclination`, :mod:`welch_sim.model.generated`)."""
     try:
         deg = scene_inclination(name)
     except ValueError as exc:
         raise ModelBuildError(f"{MODEL_DIR}: scene: {exc}") from None
-    return MODEL_DIR / SCENE_FILES["floor" if deg is not None else name]
+    generated_scene = deg is not None or corner_distance(name) is not None
+    return MODEL_DIR / SCENE_FILES["floor" if generated_scene else name]
+
+
+def _edit(name: str):
+    """The MjSpec edit that generates scene ``name`` from its file, or None (shipped)."""
+    deg, dist = scene_inclination(name), corner_distance(name)
+    if deg is None and dist is None:
+        return None
+
+    def edit(spec: mujoco.MjSpec) -> None:
+        base_home = np.array(list(spec.keys[0].qpos)[:3], dtype=float)
+        if dist is not None:
+            generated.add_corner_wall(spec, dist)
+            generated.add_edge_camera(spec, base_home)
+        else:
+            generated.add_upright_camera(spec, deg, base_home)
+
+    return edit
+
+
+def _compile(path: Path, edit) -> mujoco.MjModel:
+    if edit is None:
+        return mujoco.MjModel.from_xml_path(str(path))
+    spec = mujoco.MjSpec.from_file(str(path))
+    edit(spec)
+    return spec.compile()
 
 
 def load_scene(name: str, params: WelchParams | ModelParams | None = None) -> mujoco.MjModel:
     """Compile a scene.
 
     Args:
-        name: ``"floor"``, ``"wall"``, ``"ceiling"`` or ``"incline:DEG"`` (DEG in
-            [0, 180]); the last two are the floor scene with gravity turned by DEG about
-            the support's x axis (:func:`welch_sim.inclination.gravity_in_support_frame`).
+        name: ``"floor"``, ``"wall"``, ``"ceiling"``, ``"incline:DEG"`` (DEG in
+            [0, 180]), ``"corner"`` or ``"corner:DIST"`` (DIST in [0.5, 100] m).
+            ``ceiling`` and ``incline:DEG`` are the floor scene with gravity turned by
+            DEG about the support's x axis
+            (:func:`welch_sim.inclination.gravity_in_support_frame`) and a camera
+            ``video`` whose image down is gravity's; the corner is the floor scene with a
+            glass wall DIST ahead (:mod:`welch_sim.model.generated`).
         params: If given, the model files are generated from these parameters (as
             :func:`build_model_files` takes them) into a temporary folder and compiled
             from there; otherwise the committed files in ``models/welch`` are used.
@@ -50,12 +82,13 @@ def load_scene(name: str, params: WelchParams | ModelParams | None = None) -> mu
         The compiled model (keyframe ``home`` holds the scene's home pose and controls).
     """
     path = scene_path(name)
+    edit = _edit(name)
     if params is None:
-        model = mujoco.MjModel.from_xml_path(str(path))
+        model = _compile(path, edit)
     else:
         with tempfile.TemporaryDirectory(prefix="welch_model_") as tmp:
             write_model_files(build_model_files(params, tmp))
-            model = mujoco.MjModel.from_xml_path(str(Path(tmp) / path.name))
+            model = _compile(Path(tmp) / path.name, edit)
     deg = scene_inclination(name)
     if deg is not None:
         # The floor's support frame is the world frame, so gravity in the support frame
@@ -141,6 +174,83 @@ def support_frame(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     mujoco.mju_quat2Mat(rot, np.asarray(model.site_quat[sid], dtype=float))
     # The support site is a child of the world body, so its local frame is its world frame.
     return pos, rot.reshape(3, 3)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SupportPlane:
+    """A plane of the scene the cups can hold: its support frame in the world.
+
+    ``rotation``'s columns are the frame's x, y and z axes; xy is the surface, z its
+    outward normal (into the free space). Plane coordinates (x, y, height) of a point
+    ``p`` are ``rotation.T @ (p - origin)``.
+    """
+
+    name: str  # the plane geom's name: "floor" or "wall"
+    site: str  # the support site: "support" (where the robot starts) or "support_<name>"
+    origin: np.ndarray  # (3,) [m] world
+    rotation: np.ndarray  # (3, 3) world <- plane
+
+    @property
+    def normal(self) -> np.ndarray:
+        """Outward unit normal (3,) in the world."""
+        return self.rotation[:, 2].copy()
+
+    def to_world(self, xy, height: float = 0.0) -> np.ndarray:
+        """World points (..., 3) of plane points ``xy`` (..., 2) at ``height`` [m] above it."""
+        p = np.asarray(xy, dtype=float)
+        local = np.concatenate([p[..., :2], np.full(p.shape[:-1] + (1,), float(height))], -1)
+        return self.origin + local @ self.rotation.T
+
+    def to_plane(self, points) -> np.ndarray:
+        """Plane coordinates (..., 3) = (x, y, height) of world points (..., 3)."""
+        return (np.asarray(points, dtype=float) - self.origin) @ self.rotation
+
+
+def support_planes(model: mujoco.MjModel) -> dict[str, SupportPlane]:
+    """The scene's support planes by name, the start plane (site ``support``) first.
+
+    Every support site (``support``, ``support_<name>``) lies on a plane geom of the world
+    body with the same outward normal; the plane is named after that geom (``floor``,
+    ``wall``; the generated ``ceiling`` and ``incline:DEG`` have the floor's geom). The
+    corner scene has ``floor`` (start) and ``wall``; the others one plane.
+
+    Raises:
+        ModelBuildError: a support site lies on no such plane geom.
+    """
+    planes: dict[str, SupportPlane] = {}
+    sites = [i for i in range(model.nsite) if model.site(i).name.startswith("support")]
+    sites.sort(key=lambda i: model.site(i).name != "support")
+    geoms = [
+        g
+        for g in range(model.ngeom)
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE and model.geom_bodyid[g] == 0
+    ]
+    for sid in sites:
+        site = model.site(sid).name
+        pos = np.array(model.site_pos[sid], dtype=float)
+        rot = _quat_mat(model.site_quat[sid])
+        for g in geoms:
+            grot = _quat_mat(model.geom_quat[g])
+            on_plane = abs((pos - model.geom_pos[g]) @ grot[:, 2]) < 1e-9
+            if on_plane and grot[:, 2] @ rot[:, 2] > 1.0 - 1e-9:
+                name = model.geom(g).name
+                planes[name] = SupportPlane(name, site, pos, rot)
+                break
+        else:
+            raise ModelBuildError(f"model: support site '{site}' lies on no plane geom")
+    return planes
+
+
+def _quat_mat(quat) -> np.ndarray:
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, np.asarray(quat, dtype=float))
+    return rot.reshape(3, 3)
+
+
+def video_camera_id(model: mujoco.MjModel) -> int | None:
+    """Id of the scene's camera ``video`` (generated scenes), or None (free camera)."""
+    cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, generated.VIDEO_CAMERA)
+    return int(cid) if cid >= 0 else None
 
 
 def nominal_height(model: mujoco.MjModel) -> float:
