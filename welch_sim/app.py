@@ -513,11 +513,16 @@ class InteractiveView:
         self._threads = [t for t in threading.enumerate() if t not in before]
         self.handle = h
         with h.lock():
-            h.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-            h.cam.trackbodyid = plant.base
-            # The tracking camera moves its look-at point with the body: start it there.
-            h.cam.lookat[:] = plant.data.xpos[plant.base]
-            h.cam.azimuth, h.cam.elevation, h.cam.distance = camera_view(plant)
+            view = camera_view(plant)
+            if isinstance(view, int):  # the scene's camera `video` (generated scenes)
+                h.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+                h.cam.fixedcamid = view
+            else:
+                h.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+                h.cam.trackbodyid = plant.base
+                # The tracking camera moves its look-at point with the body: start it there.
+                h.cam.lookat[:] = plant.data.xpos[plant.base]
+                h.cam.azimuth, h.cam.elevation, h.cam.distance = view
             ts = np.linspace(reference.t_start, reference.t_end, 600)
             draw_path(h.user_scn, path_in_world(plant, reference.sample(ts)[0][:, :2]))
             scn = h.user_scn

@@ -78,12 +78,24 @@ def _make_renderer(model, width, height):
         ) from exc
 
 
-def camera_view(plant) -> tuple[float, float, float]:
-    """``(azimuth [deg], elevation [deg], distance [m])`` of a camera on the robot: on
-    the floor from behind and above, on a wall facing the glass."""
+#: ``(azimuth [deg], elevation [deg], distance [m])`` of the floor's free camera.
+FLOOR_VIEW = (-60.0, -35.0, 2.2)
+
+
+def camera_view(plant) -> tuple[float, float, float] | int:
+    """``(azimuth [deg], elevation [deg], distance [m])`` of a free camera on the robot:
+    on the floor from behind and above, on a wall facing the glass; or, in a scene with
+    a camera ``video`` (the generated ``ceiling``, ``incline:DEG`` and ``corner``: image
+    down along gravity, or the corner's edge from the side; ``welch_sim/model/
+    generated.py``), that camera's id."""
+    from welch_sim.model.scene import video_camera_id  # the plant imported MuJoCo already
+
+    cid = video_camera_id(plant.model)
+    if cid is not None:
+        return cid
     n = plant.support_rot[:, 2]
     if abs(n[2]) > 0.9:  # floor
-        return -60.0, -35.0, 2.2
+        return FLOOR_VIEW
     return float(np.degrees(np.arctan2(-n[1], -n[0]))), -12.0, 2.6  # wall: its face
 
 
@@ -141,8 +153,9 @@ def load_scene_state(data, state: dict) -> None:
 class SceneRenderer:
     """The camera, path and flags of the videos on one model, drawing any ``MjData``.
 
-    ``view`` = ``(azimuth, elevation, distance)`` (:func:`camera_view`), ``base`` the
-    body the camera looks at, ``path_world`` the polyline drawn (or None).
+    ``view`` = ``(azimuth, elevation, distance)`` of a free camera looking at the body
+    ``base``, or the id of a camera of the model (:func:`camera_view`); ``path_world``
+    the polyline drawn (or None).
     """
 
     def __init__(self, model, width, height, view, base, path_world=None, shadows=False):
@@ -154,12 +167,19 @@ class SceneRenderer:
         self.path_world = path_world
         self.renderer = _make_renderer(model, width, height)
         self.cam = mujoco.MjvCamera()
-        self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        self.cam.azimuth, self.cam.elevation, self.cam.distance = view
+        self.follow = not isinstance(view, (int, np.integer))
+        if self.follow:
+            self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            self.cam.azimuth, self.cam.elevation, self.cam.distance = view
+        else:
+            self.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            self.cam.fixedcamid = int(view)
 
     def render(self, data) -> np.ndarray:
-        """The frame of ``data`` (the camera centred on the base), (height, width, 3) uint8."""
-        self.cam.lookat[:] = data.xpos[self.base]
+        """The frame of ``data`` (the free camera centred on the base), (height, width, 3)
+        uint8."""
+        if self.follow:
+            self.cam.lookat[:] = data.xpos[self.base]
         self.renderer.update_scene(data, self.cam)
         # Shadows halve the frame rate of CPU rendering (llvmpipe); off by default.
         self.renderer.scene.flags[self.mj.mjtRndFlag.mjRND_SHADOW] = int(self.shadows)
@@ -174,7 +194,8 @@ class FrameRenderer:
     """Frames of a :class:`welch_sim.plant.PhysicsPlant` from a camera that follows its body.
 
     On the floor the camera looks down at the robot from behind and above; on a wall it
-    faces the glass. ``path_xy`` (plane points) is drawn as a line just above the support.
+    faces the glass; a scene's camera ``video`` takes their place (:func:`camera_view`).
+    ``path_xy`` (plane points) is drawn as a line just above the support.
     ``render()`` returns an RGB frame (height, width, 3) of uint8. Shared by the videos and
     the Gymnasium environments' ``render()``.
     """

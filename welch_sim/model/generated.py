@@ -38,21 +38,21 @@ from welch_sim.model.mjcf import (
     WALL_THICKNESS,
     WALL_X_RANGE,
 )
+from welch_sim.video import FLOOR_VIEW
 
 VIDEO_CAMERA = "video"
-#: The floor's video camera (:func:`welch_sim.video.camera_view`): azimuth [deg],
-#: elevation [deg] and distance [m] of MuJoCo's free camera, looking at the base.
-FLOOR_VIEW = (-60.0, -35.0, 2.2)
 #: Rotation (columns = support axes x, y, z in the world) of the corner's wall:
 #: x along the wall (-y), y up (+z), z out of the glass towards the floor side (-x).
 CORNER_WALL_ROT = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 CORNER_HALF_WIDTH = (WALL_X_RANGE[1] - WALL_X_RANGE[0]) / 2  # [m] along the edge, each side
 #: The edge camera: distance beside the robot's centre of mass (world -y) [m], pitch
 #: below the horizon [rad], and its aim's shift from the centre of mass towards the wall
-#: [m] (the edge then stays in the picture while the robot is within ~1.3 m of it).
-EDGE_CAMERA_DISTANCE = 2.6  # [m]
+#: [m]. With MuJoCo's default 45-degree fovy in a 4:3 frame (the videos' 640 x 480) the
+#: picture spans 1.66 m either side of the aim at that distance: the edge is in it while
+#: the centre of mass is within 2 m of the wall.
+EDGE_CAMERA_DISTANCE = 3.0  # [m]
 EDGE_CAMERA_PITCH = math.radians(12.0)
-EDGE_CAMERA_AIM = 0.3  # [m]
+EDGE_CAMERA_AIM = 0.4  # [m]
 
 
 def mat_quat(rot: np.ndarray) -> np.ndarray:
@@ -95,9 +95,9 @@ def _add_camera(spec: mujoco.MjSpec, pos, rot: np.ndarray) -> None:
 
 def add_upright_camera(spec: mujoco.MjSpec, deg: float, base_home) -> None:
     """The camera ``video`` of a plane inclined by ``deg``: the floor's view
-    (:data:`FLOOR_VIEW`, fixed in the support frame, so the robot is seen from the same
-    side of its plane at any inclination) rolled about its viewing axis so that image
-    up is the part of -gravity normal to the view. It follows the centre of mass
+    (:data:`welch_sim.video.FLOOR_VIEW`, fixed in the support frame, so the robot is
+    seen from the same side of its plane at any inclination) rolled about its viewing
+    axis so that image up is the part of -gravity normal to the view. It follows the centre of mass
     (trackcom) from where the floor's video camera is at home (``base_home``, the base's
     position in the home keyframe)."""
     az, el, dist = FLOOR_VIEW
