@@ -125,3 +125,48 @@ def test_picture_takes_every_scene_form(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--scene" in err[0] and "[0, 180]" in err[0]
     assert not (tmp_path / "x.png").exists()
+
+
+class _FakeViewer:
+    """What InteractiveView.start uses of MuJoCo's passive viewer handle."""
+
+    def __init__(self, model):
+        self.cam = mujoco.MjvCamera()
+        self.user_scn = mujoco.MjvScene(model, maxgeom=1000)
+
+    def lock(self):
+        import contextlib
+
+        return contextlib.nullcontext()
+
+    def sync(self):
+        pass
+
+
+@pytest.mark.parametrize("scene", ["incline:60", "corner", "floor"])
+def test_view_uses_the_scenes_video_camera(monkeypatch, scene):
+    """``welch-sim view`` puts the viewer on the scene's camera ``video`` where there is
+    one, and on a camera tracking the base otherwise."""
+    import types
+
+    import mujoco.viewer
+
+    from controllers.geometry import RobotGeometry
+    from welch_sim.app import InteractiveView
+    from welch_sim.plant import PhysicsPlant
+
+    plant = PhysicsPlant(RobotGeometry.from_params(), 0.01, scene, 0.002)
+    plant.reset((0.0, 0.0, 0.0), settle=0.0)
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", lambda m, d, **kw: _FakeViewer(m))
+    reference = types.SimpleNamespace(
+        t_start=0.0, t_end=1.0, sample=lambda ts: (np.column_stack([ts, 0 * ts, 0 * ts]),)
+    )
+    view = InteractiveView()
+    view.start(plant, reference, types.SimpleNamespace(poses=[(0.0, 0.0, 0.0)]))
+    cid = wm.video_camera_id(plant.model)
+    if cid is None:
+        assert view.handle.cam.type == mujoco.mjtCamera.mjCAMERA_TRACKING
+        assert view.handle.cam.trackbodyid == plant.base
+    else:
+        assert view.handle.cam.type == mujoco.mjtCamera.mjCAMERA_FIXED
+        assert view.handle.cam.fixedcamid == cid
