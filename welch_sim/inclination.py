@@ -35,7 +35,9 @@ _DECIMAL = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)")
 
 
 def scene_inclination(name: str) -> float | None:
-    """Inclination [deg] of a generated scene, or None for a shipped one.
+    """Inclination [deg] of ``ceiling`` and ``incline:DEG``, or None for the shipped
+    scenes and the corner (the floor's gravity). It validates every scene form, so the
+    scenario and the CLIs check a scene name with it.
 
     Raises:
         ValueError: ``name`` is none of :data:`SCENE_FORMS` (message says which forms).
