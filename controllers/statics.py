@@ -32,39 +32,70 @@ class LegMasses:
     com: tuple[tuple[float, float, float], ...]  # 5 points
 
 
-def _rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+def _float_or_complex(x) -> np.ndarray:
+    """``x`` as a float array, or as a complex one if it is complex (the complex-step
+    derivatives of :mod:`controllers.loads_model` pass through these functions)."""
+    x = np.asarray(x)
+    return x.astype(complex if np.iscomplexobj(x) else float, copy=False)
 
 
-def _rot_minus_y(a: float) -> np.ndarray:
-    """Rotation by ``a`` about -y."""
+def _rot_z(a) -> np.ndarray:
+    """Rotations by ``a[...]`` about z, ``[..., 3, 3]``."""
     c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+    o, z = np.ones_like(c), np.zeros_like(c)
+    return np.stack([c, -s, z, s, c, z, z, z, o], axis=-1).reshape(np.shape(a) + (3, 3))
+
+
+def _rot_minus_y(a) -> np.ndarray:
+    """Rotations by ``a[...]`` about -y, ``[..., 3, 3]``."""
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(c), np.zeros_like(c)
+    return np.stack([c, z, -s, z, o, z, s, z, c], axis=-1).reshape(np.shape(a) + (3, 3))
+
+
+def all_leg_frames(geom: RobotGeometry, q: np.ndarray):
+    """Frames of all six legs at joints ``q[..., 6, 4]`` in the body frame.
+
+    Returns ``(origins [..., 6, 5, 3], rotations [..., 6, 5, 3, 3], axes [..., 6, 4, 3])``:
+    the origins and orientations of coxa, femur, tibia, shank and cup (the cup's origin
+    is the centre of its face, the foot of :meth:`RobotGeometry.foot_in_body`), and the
+    joint axes. Real or complex ``q`` (complex-step derivatives).
+    """
+    q = _float_or_complex(q)
+    r1 = _rot_z(geom.alpha + q[..., 0])
+    r2 = r1 @ _rot_minus_y(q[..., 1])
+    r3 = r2 @ _rot_minus_y(q[..., 2])
+    r4 = r3 @ _rot_minus_y(q[..., 3])
+    p1 = np.broadcast_to(geom.hip_in_body.astype(float), r1.shape[:-1])
+    p2 = p1 + geom.l1 * r1[..., :, 0]
+    p3 = p2 + geom.l2 * r2[..., :, 0]
+    p4 = p3 - geom.l3 * r3[..., :, 2]
+    p5 = p4 - geom.l4 * r4[..., :, 2]
+    origins = np.stack([p1, p2, p3, p4, p5], axis=-2)
+    rots = np.stack([r1, r2, r3, r4, r4], axis=-3)
+    axes = np.stack([r1[..., :, 2], -r2[..., :, 1], -r3[..., :, 1], -r4[..., :, 1]], axis=-2)
+    return origins, rots, axes
 
 
 def leg_frames(geom: RobotGeometry, leg: int, q: np.ndarray):
     """Frames of leg ``leg`` (0..5) at joints ``q`` (4,) in the body frame.
 
-    Returns ``(origins (5, 3), rotations (5, 3, 3), axes (4, 3))``: the origins and
-    orientations of coxa, femur, tibia, shank and cup (the cup's origin is the centre of
-    its face, the foot of :meth:`RobotGeometry.foot_in_body`), and the joint axes.
+    Returns ``(origins (5, 3), rotations (5, 3, 3), axes (4, 3))`` of
+    :func:`all_leg_frames`.
     """
-    q = np.asarray(q, dtype=float)
-    r1 = _rot_z(geom.alpha[leg] + q[0])
-    p1 = geom.hip_in_body[leg].astype(float)
-    r2 = r1 @ _rot_minus_y(q[1])
-    p2 = p1 + r1 @ np.array([geom.l1, 0.0, 0.0])
-    r3 = r2 @ _rot_minus_y(q[2])
-    p3 = p2 + r2 @ np.array([geom.l2, 0.0, 0.0])
-    r4 = r3 @ _rot_minus_y(q[3])
-    p4 = p3 + r3 @ np.array([0.0, 0.0, -geom.l3])
-    p5 = p4 + r4 @ np.array([0.0, 0.0, -geom.l4])
-    origins = np.stack([p1, p2, p3, p4, p5])
-    rots = np.stack([r1, r2, r3, r4, r4])
-    minus_y = np.array([0.0, -1.0, 0.0])
-    axes = np.stack([r1[:, 2], r2 @ minus_y, r3 @ minus_y, r4 @ minus_y])
-    return origins, rots, axes
+    qq = np.zeros((6, 4), dtype=_float_or_complex(q).dtype)
+    qq[leg] = q
+    origins, rots, axes = all_leg_frames(geom, qq)
+    return origins[leg], rots[leg], axes[leg]
+
+
+def part_centres(geom: RobotGeometry, masses: LegMasses, q: np.ndarray):
+    """``(frames, centres [..., 6, 5, 3])``: :func:`all_leg_frames` at ``q[..., 6, 4]`` and
+    the centres of mass of the legs' five parts in the body frame."""
+    frames = all_leg_frames(geom, q)
+    origins, rots, _ = frames
+    com = np.asarray(masses.com, dtype=float)
+    return frames, origins + np.einsum("...pij,pj->...pi", rots, com)
 
 
 def servo_torques(
@@ -74,31 +105,31 @@ def servo_torques(
     gravity: np.ndarray,
     cup_wrench: np.ndarray,
 ) -> np.ndarray:
-    """Static servo torques (6, 4) [N m] that hold the legs.
+    """Static servo torques ``[..., 6, 4]`` [N m] that hold the legs.
 
     Args:
-        q: (6, 4) joint angles [rad].
-        gravity: (3,) gravitational acceleration in the body frame [m/s^2].
-        cup_wrench: (6, 6) per leg the force [N] and moment [N m] (about the cup face's
-            centre) that everything outside the leg but its body (the surface, the
+        q: ``[..., 6, 4]`` joint angles [rad].
+        gravity: ``[..., 3]`` gravitational acceleration in the body frame [m/s^2].
+        cup_wrench: ``[..., 6, 6]`` per leg the force [N] and moment [N m] (about the cup
+            face's centre) that everything outside the leg but its body (the surface, the
             suction) puts on the cup, in the body frame.
+
+    Real or complex inputs (complex-step derivatives).
     """
-    q = np.asarray(q, dtype=float).reshape(6, 4)
-    gravity = np.asarray(gravity, dtype=float)
-    wrench = np.asarray(cup_wrench, dtype=float).reshape(6, 6)
+    q = _float_or_complex(q)
+    gravity = _float_or_complex(gravity)
+    wrench = _float_or_complex(cup_wrench)
+    (origins, _, axes), x = part_centres(geom, masses, q)
     m = np.asarray(masses.mass, dtype=float)
-    com = np.asarray(masses.com, dtype=float)
-    tau = np.zeros((6, 4))
-    for j in range(6):
-        origins, rots, axes = leg_frames(geom, j, q[j])
-        x = origins + np.einsum("pij,pj->pi", rots, com)  # (5, 3) centres of mass
-        f = m[:, None] * gravity[None]  # (5, 3) gravity on each part
-        foot, fc, mc = origins[4], wrench[j, :3], wrench[j, 3:]
-        for k in range(4):
-            o = origins[k]  # joint k sits at the origin of part k
-            moment = np.cross(x[k:] - o, f[k:]).sum(axis=0) + np.cross(foot - o, fc) + mc
-            tau[j, k] = -axes[k] @ moment
-    return tau
+    f = m[:, None] * gravity[..., None, None, :]  # [..., 1, 5, 3] gravity on each part
+    # sum over the parts distal to joint k (k..4) of x_p x f_p and of f_p
+    xf = np.cross(x, f)[..., ::-1, :].cumsum(axis=-2)[..., ::-1, :][..., :4, :]
+    fs = np.broadcast_to(f, x.shape)[..., ::-1, :].cumsum(axis=-2)[..., ::-1, :][..., :4, :]
+    o = origins[..., :4, :]  # joint k sits at the origin of part k
+    foot = origins[..., 4:5, :]
+    fc, mc = wrench[..., None, :3], wrench[..., None, 3:]
+    moment = xf - np.cross(o, fs) + np.cross(foot - o, fc) + mc
+    return -np.einsum("...i,...i->...", axes, moment)
 
 
 def leg_segments(geom: RobotGeometry, q: np.ndarray, cup_height: float) -> np.ndarray:
@@ -108,7 +139,7 @@ def leg_segments(geom: RobotGeometry, q: np.ndarray, cup_height: float) -> np.nd
     Links 1-3 run joint to joint, the shank from joint 4 to the cup's top, the cup from
     its face to its top (``cup_height`` above the face).
     """
-    q = np.asarray(q, dtype=float)
+    q = _float_or_complex(q)
     a = geom.alpha + q[..., 0]
     ca, sa = np.cos(a), np.sin(a)
     p2, p3 = q[..., 1], q[..., 1] + q[..., 2]
@@ -135,6 +166,12 @@ def _dot(x, y):
 
 def segment_distance(p0, p1, q0, q1) -> np.ndarray:
     """Smallest distance between segments p0-p1 and q0-q1 (arrays ``[..., 3]``) [m]."""
+    return segment_closest(p0, p1, q0, q1)[0]
+
+
+def segment_closest(p0, p1, q0, q1):
+    """``(distance, s, t)``: the smallest distance between segments p0-p1 and q0-q1
+    (arrays ``[..., 3]``) [m], reached at ``p0 + s (p1 - p0)`` and ``q0 + t (q1 - q0)``."""
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
     a, e, b = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2)
     c, f = _dot(d1, r), _dot(d2, r)
@@ -145,7 +182,7 @@ def segment_distance(p0, p1, q0, q1) -> np.ndarray:
         t_c = np.clip(t, 0.0, 1.0)
         s = np.where(t != t_c, np.clip((b * t_c - c) / a, 0.0, 1.0), s)
     diff = r + s[..., None] * d1 - t_c[..., None] * d2
-    return np.sqrt(_dot(diff, diff))
+    return np.sqrt(_dot(diff, diff)), s, t_c
 
 
 def adjacent_leg_separation(

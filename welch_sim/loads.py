@@ -472,3 +472,46 @@ def write_loads(result, path) -> None:
         fh.write(",".join(LOADS_HEADER) + "\n")
         for row in table:
             fh.write(",".join("" if not math.isfinite(v) else f"{v:.6g}" for v in row) + "\n")
+
+
+def controller_load_model(params, scene: str, payload_kg: float = 0.0, payload_offset=(0, 0, 0)):
+    """The quasi-static load model of :mod:`controllers.loads_model` for the robot of
+    ``params`` (a :class:`controllers.params.WelchParams`) on ``scene``, a payload fixed
+    to the body: the parts' masses as the model builder lays them out, the cups' adhesion
+    and friction, the servos' limits and gains, the parts' collision radii."""
+    from controllers.geometry import RobotGeometry
+    from controllers.loads_model import LoadModel
+    from controllers.statics import PARTS, LegMasses
+    from welch_sim.inclination import gravity_in_support_frame, scene_inclination
+    from welch_sim.model.layout import build_tree
+    from welch_sim.model.params import model_params
+    from welch_sim.model.scene import load_scene
+
+    mp = model_params(params)
+    tree = build_tree(mp)
+    links = {lk.role: lk for lk in tree if lk.leg == 1}
+    base = next(lk for lk in tree if lk.role == "base")
+    m0, c0 = float(base.inertial.mass), np.asarray(base.inertial.com, dtype=float)
+    mass = m0 + float(payload_kg)
+    com = (m0 * c0 + float(payload_kg) * np.asarray(payload_offset, dtype=float)) / mass
+    deg = scene_inclination(scene)
+    if deg is None:
+        deg = 90.0 if scene == "wall" else 0.0
+    radii, cup_height = part_radii(load_scene("floor", params))
+    a = mp.actuator
+    return LoadModel(
+        geom=RobotGeometry.from_params(params),
+        legs=LegMasses(
+            mass=tuple(float(links[p].inertial.mass) for p in PARTS),
+            com=tuple(tuple(float(v) for v in links[p].inertial.com) for p in PARTS),
+        ),
+        body_mass=mass,
+        body_com=tuple(float(v) for v in com),
+        gravity=gravity_in_support_frame(deg, GRAVITY),
+        adhesion=float(mp.cup.adhesion_force),
+        friction=float(mp.contact.friction),
+        torque_limit=(a.force_limit, a.force_limit, a.force_limit, a.cup_force_limit),
+        joint_stiffness=(a.kp, a.kp, a.kp, a.cup_kp),
+        radii=tuple(float(r) for r in radii),
+        cup_height=float(cup_height),
+    )
