@@ -296,7 +296,10 @@ class LoadKernel:
     the pyramid's four faces ``(+-F_1 +- F_2 + (1 - m_s) mu T) / (mu F_a) <= 1 - m_s``
     (i.e. ``|F_1| + |F_2| <= (1 - m_s) mu N`` with ``N = F_a - T``; for elliptic cones the
     same pyramid lies inside the circle); the four servo torques ``-r <= tau / limit <= r``.
-    Per event phase: the six adjacent pairs' clearance ``>= c_min``. Interface of the
+    Per event phase: the six adjacent pairs' clearance ``>= c_min``. A row whose bound
+    the ``anchor`` stride (the one applied now; default the zero stride) already violates
+    is shifted to hold the anchor's value instead: the stride may not make it worse, and
+    the linearised rows keep a feasible QP. Interface of the
     MPC's kernels: ``values(u)``, ``with_jacobian(u)`` for ``u`` (3,) or (N, 3);
     ``bounds`` = (lower, upper) of the rows.
     """
@@ -308,6 +311,7 @@ class LoadKernel:
         bounds: LoadBounds = LoadBounds(),
         gamma: float = 0.0,
         heading: float = 0.0,
+        anchor=None,
     ):
         self.model = model
         self.pattern = pattern
@@ -328,6 +332,13 @@ class LoadKernel:
         self.n_rows = len(lo)
         self._slack = 1.0 - b.min_slip_margin
         self._sign = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]])
+        # Where the anchor (the stride applied now; default the zero stride) already
+        # violates a bound, the row is shifted so that it holds the anchor's value
+        # instead: no stride may make it worse, and the QP stays feasible.
+        self._shift = 0.0
+        a = np.zeros(3) if anchor is None else np.asarray(anchor, dtype=float).reshape(3)
+        g0 = self._eval(a, jac=False)
+        self._shift = np.maximum(g0 - self.bounds[1], 0.0) + np.minimum(g0 - self.bounds[0], 0.0)
 
     def _rows(self, loads: Loads) -> np.ndarray:
         m = self.model
@@ -376,7 +387,7 @@ class LoadKernel:
             q, dq, _, _ = by_phase[s]
             c, dc = clearance_with_tangent(m, q, dq)
             parts.append(c + 1j * _H * dc if jac else c)
-        g = np.concatenate(parts, axis=-1)
+        g = np.concatenate(parts, axis=-1) - self._shift
         if not jac:
             return g[0] if one else g
         g = g.reshape(n, 3, -1)
@@ -411,3 +422,23 @@ class StackedKernel:
         g1, j1 = self.limb.with_jacobian(u)
         g2, j2 = self.loads.with_jacobian(u)
         return np.concatenate([g1, g2], axis=-1), np.concatenate([j1, j2], axis=-2)
+
+
+def feasible_fraction(kernel: LoadKernel, u, points: int = 16, rounds: int = 2) -> float:
+    """The largest ``alpha`` in [0, 1] found (bisection, ``points`` per round) with every
+    row of ``kernel`` within its bounds at ``alpha u`` (``kernel`` anchored at the zero
+    stride, which is then feasible)."""
+    u = np.asarray(u, dtype=float).reshape(3)
+    lo_b, hi_b = kernel.bounds
+    lo, hi = 0.0, 1.0
+    for _ in range(rounds):
+        alphas = np.linspace(lo, hi, points + 1)[1:]
+        g = kernel.values(alphas[:, None] * u)
+        ok = ((g >= lo_b - 1e-9) & (g <= hi_b + 1e-9)).all(axis=-1)
+        if ok[-1] and rounds and hi == 1.0 and ok.all():
+            return 1.0
+        bad = np.flatnonzero(~ok)
+        first_bad = bad[0]
+        hi = float(alphas[first_bad])
+        lo = float(alphas[first_bad - 1]) if first_bad > 0 else lo
+    return lo

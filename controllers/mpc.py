@@ -471,9 +471,7 @@ class StrideMpc:
             self._limb = limb
             self._row_legs = np.asarray(limb.legs, dtype=int)
             row_lo, row_hi = row_bounds(self.limb_bounds, self._row_legs)
-            g0 = limb.values(np.zeros(3))
-        self._ng = row_lo.shape[0]  # limb rows per move
-        self._row_lo, self._row_hi = row_lo, row_hi
+            g0 = limb.values(np.zeros(3))[: row_lo.shape[0]]
         if not np.all((g0 >= row_lo) & (g0 <= row_hi)):
             raise SolverError(
                 "controllers/mpc.py MpcConfig.stretch_margin/yaw_margin: the zero stride "
@@ -481,6 +479,15 @@ class StrideMpc:
                 f"{geom.s_hor_max - geom.nominal_stretch:.4f} m, yaw_margin <= "
                 f"{min(geom.joint_upper[0], -geom.joint_lower[0]):.4f} rad"
             )
+        # A kernel's own rows after the limb rows (controllers.loads_model.StackedKernel:
+        # the load constraints), with their constant bounds; only the limb rows are
+        # reported in MpcResult.active.
+        extra = getattr(limb, "extra_bounds", None)
+        if extra is not None:
+            row_lo = np.concatenate([row_lo, np.asarray(extra[0], dtype=float)])
+            row_hi = np.concatenate([row_hi, np.asarray(extra[1], dtype=float)])
+        self._ng = row_lo.shape[0]  # constrained rows per move
+        self._row_lo, self._row_hi = row_lo, row_hi
         self._lo_tol = row_lo - c.feas_tol
         self._hi_tol = row_hi + c.feas_tol
         self._tile_nu = np.tile(np.arange(_NU), n_c)  # index that tiles a (3,) over N_c
@@ -674,7 +681,7 @@ class StrideMpc:
         out = np.zeros(_NG, dtype=bool)
         m = self._row_legs.shape[0]
         np.logical_or.at(out, self._row_legs, flags[:m])
-        np.logical_or.at(out, self._row_legs + 6, flags[m:])
+        np.logical_or.at(out, self._row_legs + 6, flags[m : 2 * m])
         return out
 
     def _solve(self, xi, z_ref, u_ref, gamma, gamma_dot, ups_prev, t0) -> MpcResult:

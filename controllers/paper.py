@@ -48,7 +48,14 @@ from controllers.gait import Gait, GaitConfig
 from controllers.gait_pattern import GaitPattern, make_pattern
 from controllers.geometry import RobotGeometry
 from controllers.interface import Action, ControllerError, Observation, Task, finite_array
-from controllers.limb import GaitLimbKernel, PeriodLimbKernel
+from controllers.limb import GaitLimbKernel, PeriodLimbKernel, PeriodState
+from controllers.loads_model import (
+    LoadBounds,
+    LoadKernel,
+    LoadModel,
+    StackedKernel,
+    feasible_fraction,
+)
 from controllers.mpc import MpcConfig, StrideMpc
 
 REFERENCE_STRIDES = ("common", "replanned")
@@ -79,6 +86,12 @@ class PaperControllerConfig:
     # turn_with_stride), so a turn on the spot is cut into strides; false = Eq. 17 as
     # printed (distance only). The shipped references never turn that much in a period.
     segment_by_turn: bool = True
+    # Not in the paper (README, "Load constraints"): the MPC also bounds the stance cups'
+    # pull-off and slip margins, the stance servos' torque ratios and the adjacent legs'
+    # clearance of a quasi-static load model (controllers/loads_model.py) at the gait's
+    # events, linearised each step like the limb constraints; the margins in ``loads``.
+    load_constraints: bool = False
+    loads: LoadBounds = LoadBounds()
 
     def __post_init__(self):
         src = "controllers/paper.py: PaperControllerConfig"
@@ -135,13 +148,24 @@ class PaperStridePolicy:
         config: the controller's settings.
         mpc: the MPC to use (default: a new :class:`StrideMpc` of ``config.mpc``; tests
             pass one with injected faults).
+        load_model: the robot's load model (required with ``config.load_constraints``).
     """
 
     def __init__(
-        self, geom: RobotGeometry, config: PaperControllerConfig, mpc: StrideMpc | None = None
+        self,
+        geom: RobotGeometry,
+        config: PaperControllerConfig,
+        mpc: StrideMpc | None = None,
+        load_model: LoadModel | None = None,
     ):
         self.geom = geom
         self.config = config
+        if config.load_constraints and load_model is None:
+            raise ControllerError(
+                "controllers/paper.py: PaperControllerConfig.load_constraints = true needs "
+                "a load model (PaperStridePolicy(load_model=...))"
+            )
+        self.load_model = load_model if config.load_constraints else None
         pattern = config.gait.pattern
         self.mpc = mpc if mpc is not None else self._new_mpc(pattern)
         # One MPC per gait pattern (their limb rows differ); a gait switch picks its own.
@@ -153,11 +177,26 @@ class PaperStridePolicy:
         self._last_mpc: StrideMpc | None = None
 
     def _new_mpc(self, pattern: GaitPattern) -> StrideMpc:
+        if self.load_model is not None:
+            limb = self._loaded(self._period_start_limb(pattern), pattern, 0.0, 0.0)
+            return StrideMpc(self.geom, self.config.mpc, limb)
         if pattern.name == "tripod":
             return StrideMpc(self.geom, self.config.mpc)
         return StrideMpc(
             self.geom, self.config.mpc, GaitLimbKernel.period_start(self.geom, pattern)
         )
+
+    def _period_start_limb(self, pattern: GaitPattern):
+        """The limb functions of Eq. 8-11 (their generalisation for other gaits)."""
+        if pattern.name == "tripod":
+            return PeriodLimbKernel(self.geom, PeriodState.period_start(self.geom))
+        return GaitLimbKernel.period_start(self.geom, pattern)
+
+    def _loaded(self, limb, pattern: GaitPattern, gamma: float, heading: float, anchor=None):
+        """``limb``'s rows followed by the load constraints of this step."""
+        bounds = self.config.loads
+        loads = LoadKernel(self.load_model, pattern, bounds, gamma, heading, anchor)
+        return StackedKernel(limb, loads)
 
     def mpc_for(self, pattern: GaitPattern) -> StrideMpc:
         """The MPC whose limb rows are those of ``pattern``."""
@@ -210,6 +249,17 @@ class PaperStridePolicy:
                 if turns:
                     self._u_ref[2] += turns
             self._upsilon = np.zeros(3)
+            if self.load_model is not None:
+                # The period's reference stride shortened (along itself) to the largest
+                # fraction whose loads the constraints admit (README, "Load constraints").
+                kernel = LoadKernel(
+                    self.load_model,
+                    context.gait.pattern,
+                    self.config.loads,
+                    context.gamma,
+                    float(z[2]),
+                )
+                self._u_ref = feasible_fraction(kernel, self._u_ref) * self._u_ref
         z_ref = observation.reference
         xi = z - z_ref
         xi[2] = wrap_angle(xi[2])
@@ -227,6 +277,11 @@ class PaperStridePolicy:
                 limb = PeriodLimbKernel(self.geom, gait.limb_state(context.t))
             else:
                 limb = GaitLimbKernel(self.geom, gait.gait_state(context.t))
+        if self.load_model is not None:
+            if limb is None:
+                limb = self._period_start_limb(gait.pattern)
+            anchor = self._u_ref + self._upsilon  # the stride applied now
+            limb = self._loaded(limb, gait.pattern, context.gamma, float(z[2]), anchor)
         res = mpc.step(
             xi, z_ref, self._u_ref, context.gamma, context.gamma_dot, self._upsilon, limb=limb
         )
@@ -387,9 +442,10 @@ def paper_controller(
     config: PaperControllerConfig | None = None,
     mpc: StrideMpc | None = None,
     servo=None,
+    load_model: LoadModel | None = None,
 ) -> StrideGaitController:
     """The paper's controller: :class:`PaperStridePolicy` through the tripod gait (with the
-    servo-speed governor when ``servo`` is given)."""
+    servo-speed governor when ``servo`` is given; ``load_model`` for the load constraints)."""
     config = config if config is not None else PaperControllerConfig()
-    policy = PaperStridePolicy(geom, config, mpc=mpc)
+    policy = PaperStridePolicy(geom, config, mpc=mpc, load_model=load_model)
     return StrideGaitController(geom, policy, config.gait, name="paper MPC", servo=servo)

@@ -167,13 +167,22 @@ def make_geometry(s: Scenario) -> tuple[RobotGeometry, object]:
     return RobotGeometry.from_params(params), params
 
 
-def make_controller(s: Scenario, geom: RobotGeometry, servo=None) -> Controller:
+def make_controller(s: Scenario, geom: RobotGeometry, servo=None, params=None) -> Controller:
     """The scenario's controller: a plug-in (``[controller] policy``) or the paper's
-    (with the servo-speed governor of ``servo``, a :class:`controllers.servo.ServoSpeeds`)."""
+    (with the servo-speed governor of ``servo``, a :class:`controllers.servo.ServoSpeeds`;
+    with ``controller.load_constraints`` the load model of ``params``, default the
+    scenario's)."""
     if s.plugin is not None:
         p = s.plugin
         return make_plugin(p.policy, p.level, p.options, s.base_dir, geom, s.controller.gait)
-    return paper_controller(geom, s.controller, servo=servo)
+    load_model = None
+    if s.controller.load_constraints:
+        from welch_sim.loads import controller_load_model
+
+        params = params if params is not None else make_geometry(s)[1]
+        ph = s.physics
+        load_model = controller_load_model(params, s.run.scene, ph.payload_kg, ph.payload_offset)
+    return paper_controller(geom, s.controller, servo=servo, load_model=load_model)
 
 
 def servo_speeds(s: Scenario, params):
@@ -388,7 +397,7 @@ class Session:
             task = dataclasses.replace(task, targets_at=self.plant.targets_at)
         self.task = task
         if controller is None:
-            controller = make_controller(s, p.geom, servo=p.servo)
+            controller = make_controller(s, p.geom, servo=p.servo, params=p.params)
             self.controller_name = controller_name(s)
         else:
             self.controller_name = getattr(controller, "name", type(controller).__name__)

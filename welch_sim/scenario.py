@@ -20,6 +20,7 @@ from controllers.exceptions import WelchError
 from controllers.gait import GaitConfig
 from controllers.gait_pattern import GAIT_TYPES
 from controllers.mpc import MpcConfig
+from controllers.loads_model import LoadBounds
 from controllers.paper import PaperControllerConfig
 from controllers.params import data_root
 from controllers.qp import QP_SOLVERS
@@ -126,12 +127,15 @@ _TABLES = {
 # [controller] and [gait] override the controllers' own frozen dataclasses: the keys of
 # PaperControllerConfig (but its mpc and gait), of MpcConfig, and of the plug-in spec.
 _PAPER_FIELDS = {
-    f.name: f for f in dataclasses.fields(PaperControllerConfig) if f.name not in ("mpc", "gait")
+    f.name: f
+    for f in dataclasses.fields(PaperControllerConfig)
+    if f.name not in ("mpc", "gait", "loads")
 }
+_LOAD_FIELDS = {f.name: f for f in dataclasses.fields(LoadBounds)}
 _MPC_FIELDS = {f.name: f for f in dataclasses.fields(MpcConfig)}
 _GAIT_FIELDS = {f.name: f for f in dataclasses.fields(GaitConfig)}
 _PLUGIN_KEYS = ("policy", "level", "options")
-_CONTROLLER_KEYS = (*_MPC_FIELDS, *_PAPER_FIELDS, *_PLUGIN_KEYS)
+_CONTROLLER_KEYS = (*_MPC_FIELDS, *_PAPER_FIELDS, *_LOAD_FIELDS, *_PLUGIN_KEYS)
 
 _CHOICES = {
     "run.mode": ("kinematic", "physics"),
@@ -190,6 +194,11 @@ _RANGES = {
     "video.width": (16, 8192, "px"),
     "video.height": (16, 8192, "px"),
     "video.fps": (1, 240, "1/s"),
+    # the load constraints' margins (controllers/loads_model.py LoadBounds)
+    "controller.min_pull_off_margin": (0.0, 0.95, ""),
+    "controller.min_slip_margin": (0.0, 0.95, ""),
+    "controller.max_torque_ratio": (0.05, 1.0, ""),
+    "controller.min_leg_clearance": (0.0, 0.1, "m"),
 }
 _TOP_KEYS = {"name", "description", "reference", "disturbance", "controller", "gait", *_TABLES}
 
@@ -318,7 +327,7 @@ def table_fields(table: str) -> dict[str, dataclasses.Field] | None:
     if table in _TABLES:
         return {f.name: f for f in dataclasses.fields(_TABLES[table])}
     if table == "controller":
-        return {**_MPC_FIELDS, **_PAPER_FIELDS}
+        return {**_MPC_FIELDS, **_PAPER_FIELDS, **_LOAD_FIELDS}
     if table == "gait":
         return dict(_GAIT_FIELDS)
     return None
@@ -350,7 +359,8 @@ def _controller_tables(
     """``[controller]`` and ``[gait]`` applied to ``base`` (``dataclasses.replace``).
 
     Keys of :class:`MpcConfig` go to ``base.mpc``, those of :class:`GaitConfig` (the
-    ``[gait]`` table) to ``base.gait``, the others to :class:`PaperControllerConfig`;
+    ``[gait]`` table) to ``base.gait``, those of :class:`controllers.loads_model.LoadBounds`
+    to ``base.loads``, the others to :class:`PaperControllerConfig`;
     ``policy``, ``level`` and ``options`` make the :class:`PluginSpec`.
     """
     if not isinstance(controller, dict):
@@ -364,7 +374,8 @@ def _controller_tables(
         allowed=_CONTROLLER_KEYS,
     )
     mpc_kw = {k: v for k, v in values.items() if k in _MPC_FIELDS}
-    paper_kw = {k: v for k, v in values.items() if k not in _MPC_FIELDS}
+    load_kw = {k: v for k, v in values.items() if k in _LOAD_FIELDS}
+    paper_kw = {k: v for k, v in values.items() if k not in _MPC_FIELDS and k not in _LOAD_FIELDS}
     gait = dict(gait) if isinstance(gait, dict) else gait
     switch = gait.pop("switch", None) if isinstance(gait, dict) else None
     gait_kw = _table_values(src, "gait", gait, _GAIT_FIELDS)
@@ -380,7 +391,8 @@ def _controller_tables(
     except WelchError as exc:
         raise _err(src, "gait", str(exc)) from None
     try:
-        paper = dataclasses.replace(base, mpc=mpc, gait=gait_cfg, **paper_kw)
+        loads = dataclasses.replace(base.loads, **load_kw)
+        paper = dataclasses.replace(base, mpc=mpc, gait=gait_cfg, loads=loads, **paper_kw)
     except WelchError as exc:
         raise _err(src, "controller", str(exc)) from None
     if plug_kw:
@@ -429,6 +441,13 @@ def _cross_checks(src: str, s: Scenario) -> None:
             src,
             "physics.timestep",
             f"must divide controller.ts = {c.ts} into whole steps, got {s.physics.timestep}",
+        )
+    if c.load_constraints and not c.mpc.limb_constraints:
+        raise _err(
+            src,
+            "controller.load_constraints",
+            "needs controller.limb_constraints = true (the load rows are linearised with "
+            "the limb rows), got load_constraints = true with limb_constraints = false",
         )
     if not isinstance(s.reference, dict) or "type" not in s.reference:
         raise _err(src, "reference.type", 'is missing (e.g. type = "paper")')

@@ -137,3 +137,59 @@ def test_rows_respond_to_a_payload_and_the_margins():
     assert np.abs(heavy[torques]).max() > 1.5 * np.abs(light[torques]).max()
     tight = LoadKernel(_model(), TRIPOD, LoadBounds(min_pull_off_margin=0.5))
     assert np.all(tight.bounds[1][:k] == 0.5)
+
+
+def _tight_kernel(anchor=None) -> LoadKernel:
+    """The wall's loads with a torque bound that a long stride along x crosses."""
+    m = _model()
+    u_long = np.array([0.15, 0.0, 0.0])
+    free = LoadKernel(m, TRIPOD, LoadBounds(max_torque_ratio=1.0))
+    rows = slice(15, 27)  # torque ratios of the first case's three stance legs
+    r0 = np.abs(free.values(np.zeros(3))[rows]).max()
+    r1 = np.abs(free.values(u_long)[rows]).max()
+    assert r1 > r0 + 0.02  # the stride does load the servos
+    bounds = LoadBounds(max_torque_ratio=0.5 * (r0 + r1))
+    return LoadKernel(m, TRIPOD, bounds, anchor=anchor)
+
+
+def test_mpc_with_load_rows_keeps_them_and_without_does_not():
+    from controllers.limb import PeriodLimbKernel, PeriodState
+    from controllers.loads_model import StackedKernel
+    from controllers.mpc import StrideMpc
+
+    from controllers.loads_model import feasible_fraction
+
+    limb = PeriodLimbKernel(GEOM, PeriodState.period_start(GEOM))
+    u_long = np.array([0.15, 0.0, 0.0])
+    # the policy's reference at a period start: shortened to what the loads admit
+    alpha = feasible_fraction(_tight_kernel(), u_long)
+    assert 0.0 < alpha < 1.0
+    u_ref = alpha * u_long
+    xi = np.array([-0.3, 0.0, 0.0])  # far behind: the MPC lengthens the stride
+    plain = StrideMpc(GEOM)
+    loaded = StrideMpc(GEOM, limb=StackedKernel(limb, _tight_kernel()))
+    lo, hi = _tight_kernel().bounds
+    u_plain = u_load = None
+    for _ in range(30):
+        r1 = plain.step(
+            xi, np.zeros(3), u_ref, 0.0, 1.0, np.zeros(3) if u_plain is None else u_plain - u_ref
+        )
+        u_plain = r1.u
+        kern = StackedKernel(limb, _tight_kernel(anchor=u_ref if u_load is None else u_load))
+        r2 = loaded.step(
+            xi,
+            np.zeros(3),
+            u_ref,
+            0.0,
+            1.0,
+            np.zeros(3) if u_load is None else u_load - u_ref,
+            limb=kern,
+        )
+        assert not r2.fallback
+        u_load = r2.u
+    g_plain = _tight_kernel().values(u_plain)
+    g_load = _tight_kernel().values(u_load)
+    assert np.any((g_plain > hi + 1e-6) | (g_plain < lo - 1e-6))
+    assert np.all((g_load <= hi + 1e-6) & (g_load >= lo - 1e-6))
+    assert u_load[0] < u_plain[0]  # held back: a shorter stride
+    assert np.abs(_tight_kernel().values(u_load)[15:27]).max() == pytest.approx(hi[15], abs=1e-4)
