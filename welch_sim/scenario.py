@@ -19,8 +19,8 @@ from typing import Any
 from controllers.exceptions import WelchError
 from controllers.gait import GaitConfig
 from controllers.gait_pattern import GAIT_TYPES
-from controllers.mpc import MpcConfig
 from controllers.loads_model import LoadBounds
+from controllers.mpc import MpcConfig
 from controllers.paper import PaperControllerConfig
 from controllers.params import data_root
 from controllers.qp import QP_SOLVERS

@@ -154,10 +154,8 @@ def _tight_kernel(anchor=None) -> LoadKernel:
 
 def test_mpc_with_load_rows_keeps_them_and_without_does_not():
     from controllers.limb import PeriodLimbKernel, PeriodState
-    from controllers.loads_model import StackedKernel
+    from controllers.loads_model import StackedKernel, feasible_fraction
     from controllers.mpc import StrideMpc
-
-    from controllers.loads_model import feasible_fraction
 
     limb = PeriodLimbKernel(GEOM, PeriodState.period_start(GEOM))
     u_long = np.array([0.15, 0.0, 0.0])
