@@ -24,11 +24,17 @@ joints come from the closed-form IK (:func:`controllers.ik.leg_ik`), the body's 
 
 **Statics.** The body stands level on the support (its z axis the support normal), so
 gravity in the body frame is the support-frame gravity turned by -theta. The cups are
-point contacts: the wrench on cup i is a force ``f_i`` at the cup face's centre (the
-moment a flat cup can also take is left out). The whole robot's equilibrium,
-``sum f_i = -sum m g`` and ``sum r_i x f_i = -sum x_p x m_p g`` over the stance cups and
-every part (body, payload, the 30 leg parts), is 6 equations in 3 k unknowns: for
-k >= 3 cups it is statically indeterminate. Resolution (``split``):
+a force ``f_i`` at the cup face's centre and, with ``clamped_cups`` (default), a moment
+``M_i`` about the leg's pitch axis ``a4`` (joints 2-4 are parallel): the cup, flat on the
+surface and much stiffer there than its pitch servo, takes the whole moment joint 4
+would otherwise hold, ``M_i = mu_i a4`` with ``mu_i = -a4 . (G4 + (r_i - o4) x f_i)``
+(``G4`` the moment of the shank's and cup's gravity about joint 4), which is linear in
+``f_i``. (MuJoCo agrees: on the wall the q4 servos hold under 0.08 N m in a static
+stance, where a point contact would load them with ~1.6 N m.) The whole robot's
+equilibrium, ``sum f_i = -sum m g`` and ``sum (r_i x f_i + M_i) = -sum x_p x m_p g``
+over the stance cups and every part (body, payload, the 30 leg parts), is 6 equations
+in 3 k unknowns: for k >= 3 cups it is statically indeterminate. Resolution
+(``split``):
 
 * ``"min_norm"`` (default): the minimum-norm forces (``C_i = I``), the distribution
   with no internal forces; it depends on the geometry alone.
@@ -80,6 +86,7 @@ from controllers.statics import (
 
 SPLITS = ("min_norm", "stiffness")
 _H = 1e-30  # complex step
+IK_DAMPING = 1e-4  # [m] damping of the IK's tangent solve (ik_with_tangent)
 
 
 class LoadModelError(WelchError):
@@ -102,6 +109,7 @@ class LoadModel:
     radii: tuple[float, float, float, float, float]  # [m] parts' radii, coxa .. cup
     cup_height: float  # [m] the cup's height (face to top)
     split: str = "min_norm"  # "min_norm" | "stiffness"
+    clamped_cups: bool = True  # the flat cup takes the pitch moment q4 would hold
 
     def __post_init__(self):
         where = "controllers/loads_model.py LoadModel"
@@ -131,6 +139,7 @@ class Loads:
     shear: np.ndarray  # [..., 6, 2] [N] (f . t1, f . t2) along the support's x, y axes
     torque: np.ndarray  # [..., 6, 4] [N m] servo torques
     stance: np.ndarray  # (6,) bool
+    moment: np.ndarray  # [..., 6, 3] [N m] moment on each cup (clamped cups; else 0)
 
 
 def _turn(v, theta):
@@ -173,11 +182,24 @@ def stance_loads(model: LoadModel, q, heading, stance) -> Loads:
     weight = model.total_mass * g_body
     first = np.einsum("...jpi,p->...i", x, m_parts)  # sum of m_p x_p over the legs' parts
     moment = np.cross(first + model.body_mass * com_b, g_body)
-    r = frames[0][..., idx, 4, :]  # [..., k, 3] stance cups
+    origins, _, axes = frames
+    r = origins[..., idx, 4, :]  # [..., k, 3] stance cups
+    rot_rows = _skew(r)  # [..., k, 3, 3]: the moment r x f of each cup force
+    if model.clamped_cups:
+        # M_i = mu_i a4 with mu_i = -a4 . (G4 + (r - o4) x f): the moment that leaves
+        # joint 4 nothing to hold, linear in f_i (module docstring)
+        a4 = axes[..., idx, 3, :]
+        o4 = origins[..., idx, 3, :]
+        j4 = np.cross(a4, r - o4)  # [..., k, 3]
+        m_p = m_parts[3:, None] * g_body[..., None, None, :]  # shank and cup
+        g4 = np.cross(x[..., idx, 3:, :] - o4[..., None, :], m_p).sum(axis=-2)
+        g4a = (a4 * g4).sum(-1)  # [..., k]
+        rot_rows = rot_rows - a4[..., :, None] * j4[..., None, :]
+        moment = moment - (g4a[..., None] * a4).sum(axis=-2)
     a_mat = np.concatenate(
         [
             np.broadcast_to(np.tile(np.eye(3), (1, k)), shape + (3, 3 * k)),
-            np.concatenate(list(np.moveaxis(_skew(r), -3, 0)), axis=-1),
+            np.concatenate(list(np.moveaxis(rot_rows, -3, 0)), axis=-1),
         ],
         axis=-2,
     )  # [..., 6, 3k]
@@ -196,12 +218,16 @@ def stance_loads(model: LoadModel, q, heading, stance) -> Loads:
     f_k = (ca_t @ y)[..., 0].reshape(shape + (k, 3))
     force = np.zeros(shape + (6, 3), dtype=f_k.dtype)
     force[..., idx, :] = f_k
-    wrench = np.concatenate([force, np.zeros_like(force)], axis=-1)
+    cup_moment = np.zeros_like(force)
+    if model.clamped_cups:
+        mu = -g4a - (j4 * f_k).sum(-1)
+        cup_moment[..., idx, :] = mu[..., None] * a4
+    wrench = np.concatenate([force, cup_moment], axis=-1)
     torque = servo_torques(geom, model.legs, q, g_body, wrench)
     t1 = _turn(np.array([1.0, 0.0, 0.0]), heading)[..., None, :]
     t2 = _turn(np.array([0.0, 1.0, 0.0]), heading)[..., None, :]
     shear = np.stack([(force * t1).sum(-1), (force * t2).sum(-1)], axis=-1)
-    return Loads(force, -force[..., 2], shear, torque, stance)
+    return Loads(force, -force[..., 2], shear, torque, stance, cup_moment)
 
 
 # ---- configurations of a stride ------------------------------------------------------
@@ -248,7 +274,14 @@ def ik_with_tangent(geom: RobotGeometry, feet, dfeet):
     row = np.broadcast_to(np.array([0.0, 1.0, 1.0, 1.0]), jac.shape[:-2] + (1, 4))
     m = np.concatenate([jac, row], axis=-2)
     rhs = np.concatenate([dfeet, np.zeros(dfeet.shape[:-1] + (1,))], axis=-1)
-    return q, np.linalg.solve(m, rhs[..., None])[..., 0]
+    # Damped least squares (Tikhonov, IK_DAMPING): the exact solve wherever the leg is
+    # away from its stretched singularity (relative error (damping / sigma_min)^2, under
+    # 1e-6 in the reachable workspace), bounded where a linearisation point of the MPC
+    # lies beyond the leg's reach.
+    u_, sig, vt = np.linalg.svd(m)
+    gain = sig / (sig * sig + IK_DAMPING**2)
+    ut_rhs = np.einsum("...ji,...j->...i", u_, rhs)
+    return q, np.einsum("...ji,...j->...i", vt, gain * ut_rhs)
 
 
 def clearance_with_tangent(model: LoadModel, q, dq):

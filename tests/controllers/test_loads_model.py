@@ -65,13 +65,34 @@ def test_cup_forces_balance_the_whole_robot(split):
 
     (origins, _, _), x = part_centres(GEOM, LEGS, q)
     force = loads.force.sum(axis=0) + m.total_mass * g
-    moment = np.cross(origins[:, 4], loads.force).sum(axis=0)
+    moment = np.cross(origins[:, 4], loads.force).sum(axis=0) + loads.moment.sum(axis=0)
     moment += np.cross(x, np.asarray(LEGS.mass)[:, None] * g).sum(axis=(0, 1))
     moment += np.cross(np.asarray(m.body_com), m.body_mass * g)
     assert np.abs(force).max() < 1e-9
     assert np.abs(moment).max() < 1e-9
     assert np.all(loads.force[~STANCE_B] == 0.0)
     assert loads.tension == pytest.approx(-loads.force[:, 2])
+
+
+@pytest.mark.parametrize("clamped", [True, False])
+def test_clamped_cups_leave_joint_4_nothing_to_hold(clamped):
+    """A clamped cup takes the pitch moment: q4's torque is 0 on the stance legs, and
+    the moment is about the leg's pitch axis; a point contact loads q4 with l4 x shear."""
+    m = dataclasses.replace(_model(), clamped_cups=clamped)
+    u = np.array([0.1, 0.3, 0.1])
+    q = leg_ik(event_feet(GEOM, TRIPOD, u, 0.5), GEOM).q
+    loads = stance_loads(m, q, 0.2, STANCE_B)
+    tau4 = np.abs(loads.torque[STANCE_B, 3])
+    if clamped:
+        assert tau4.max() < 1e-12
+        from controllers.statics import all_leg_frames
+
+        a4 = all_leg_frames(GEOM, q)[2][:, 3]
+        assert np.abs(np.cross(loads.moment[STANCE_B], a4[STANCE_B])).max() < 1e-12
+        assert np.abs(loads.moment[STANCE_B]).max() > 0.5
+    else:
+        assert tau4.min() > 0.5
+        assert np.all(loads.moment == 0.0)
 
 
 def test_min_norm_split_on_level_ground_is_the_lever_rule():
@@ -90,7 +111,7 @@ def test_torques_are_the_leg_statics_of_the_predicted_cup_forces():
     q = leg_ik(GEOM.nominal_foot_in_body, GEOM).q
     loads = stance_loads(m, q, 0.3, STANCE_B)
     g = np.array([np.sin(0.3) * -9.81, np.cos(0.3) * -9.81, 0.0])
-    wrench = np.concatenate([loads.force, np.zeros((6, 3))], axis=1)
+    wrench = np.concatenate([loads.force, loads.moment], axis=1)
     assert loads.torque == pytest.approx(servo_torques(GEOM, LEGS, q, g, wrench), abs=1e-12)
 
 
@@ -144,7 +165,7 @@ def _tight_kernel(anchor=None) -> LoadKernel:
     m = _model()
     u_long = np.array([0.15, 0.0, 0.0])
     free = LoadKernel(m, TRIPOD, LoadBounds(max_torque_ratio=1.0))
-    rows = slice(15, 27)  # torque ratios of the first case's three stance legs
+    rows = np.r_[15:27, 42:54]  # torque ratios of both cases' three stance legs
     r0 = np.abs(free.values(np.zeros(3))[rows]).max()
     r1 = np.abs(free.values(u_long)[rows]).max()
     assert r1 > r0 + 0.02  # the stride does load the servos
@@ -190,4 +211,5 @@ def test_mpc_with_load_rows_keeps_them_and_without_does_not():
     assert np.any((g_plain > hi + 1e-6) | (g_plain < lo - 1e-6))
     assert np.all((g_load <= hi + 1e-6) & (g_load >= lo - 1e-6))
     assert u_load[0] < u_plain[0]  # held back: a shorter stride
-    assert np.abs(_tight_kernel().values(u_load)[15:27]).max() == pytest.approx(hi[15], abs=1e-4)
+    torques = np.abs(_tight_kernel().values(u_load)[np.r_[15:27, 42:54]])
+    assert torques.max() == pytest.approx(hi[15], abs=1e-4)  # the torque bound binds
