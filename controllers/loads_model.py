@@ -163,17 +163,18 @@ def foot_jacobian(frames) -> np.ndarray:
     return np.cross(axes, origins[..., 4:5, :] - origins[..., :4, :]).swapaxes(-1, -2)
 
 
-def stance_loads(model: LoadModel, q, heading, stance) -> Loads:
+def stance_loads(model: LoadModel, q, heading, stance, centres=None) -> Loads:
     """The quasi-static loads at joints ``q[..., 6, 4]`` and heading ``heading[...]``
     [rad] (the body's in the support frame) with the legs ``stance`` (6,) bool on the
-    surface (module docstring). Real or complex ``q`` and ``heading``."""
+    surface (module docstring). Real or complex ``q`` and ``heading``; ``centres``:
+    :func:`controllers.statics.part_centres` at ``q``, if the caller has it."""
     stance = np.asarray(stance, dtype=bool)
     idx = np.flatnonzero(stance)
     k = idx.size
     if k < 3:
         raise LoadModelError(f"controllers/loads_model.py: {k} stance legs, allowed >= 3")
     geom = model.geom
-    frames, x = part_centres(geom, model.legs, q)
+    frames, x = part_centres(geom, model.legs, q) if centres is None else centres
     shape = x.shape[:-3]
     heading = np.broadcast_to(heading, shape)
     g_body = _turn(np.asarray(model.gravity, dtype=float), heading)  # [..., 3]
@@ -223,7 +224,7 @@ def stance_loads(model: LoadModel, q, heading, stance) -> Loads:
         mu = -g4a - (j4 * f_k).sum(-1)
         cup_moment[..., idx, :] = mu[..., None] * a4
     wrench = np.concatenate([force, cup_moment], axis=-1)
-    torque = servo_torques(geom, model.legs, q, g_body, wrench)
+    torque = servo_torques(geom, model.legs, q, g_body, wrench, centres=(frames, x))
     t1 = _turn(np.array([1.0, 0.0, 0.0]), heading)[..., None, :]
     t2 = _turn(np.array([0.0, 1.0, 0.0]), heading)[..., None, :]
     shear = np.stack([(force * t1).sum(-1), (force * t2).sum(-1)], axis=-1)
@@ -411,11 +412,12 @@ class LoadKernel:
                 q = leg_ik(feet_c, m.geom).q
                 qc, dq = q, np.zeros_like(q)
             heading = self.heading + (s - self.gamma) * uc[:, 2]
-            by_phase[s] = (q, dq, qc, heading)
+            by_phase[s] = (q, dq, heading, part_centres(m.geom, m.legs, qc))
         parts = []
         for s, stance in self.cases:
-            _, _, qc, heading = by_phase[s]
-            parts.append(self._rows(stance_loads(m, qc, heading, np.array(stance))))
+            _, _, heading, centres = by_phase[s]
+            loads = stance_loads(m, None, heading, np.array(stance), centres=centres)
+            parts.append(self._rows(loads))
         for s in self.phases:
             q, dq, _, _ = by_phase[s]
             c, dc = clearance_with_tangent(m, q, dq)

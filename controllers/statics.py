@@ -104,6 +104,7 @@ def servo_torques(
     q: np.ndarray,
     gravity: np.ndarray,
     cup_wrench: np.ndarray,
+    centres=None,
 ) -> np.ndarray:
     """Static servo torques ``[..., 6, 4]`` [N m] that hold the legs.
 
@@ -114,12 +115,14 @@ def servo_torques(
             face's centre) that everything outside the leg but its body (the surface, the
             suction) puts on the cup, in the body frame.
 
-    Real or complex inputs (complex-step derivatives).
+    Real or complex inputs (complex-step derivatives). ``centres``: what
+    :func:`part_centres` gives at ``q``, if the caller has it.
     """
-    q = _float_or_complex(q)
     gravity = _float_or_complex(gravity)
     wrench = _float_or_complex(cup_wrench)
-    (origins, _, axes), x = part_centres(geom, masses, q)
+    if centres is None:
+        centres = part_centres(geom, masses, _float_or_complex(q))
+    (origins, _, axes), x = centres
     m = np.asarray(masses.mass, dtype=float)
     f = m[:, None] * gravity[..., None, None, :]  # [..., 1, 5, 3] gravity on each part
     # sum over the parts distal to joint k (k..4) of x_p x f_p and of f_p
