@@ -78,6 +78,7 @@ from controllers.ik import leg_ik
 from controllers.statics import (
     LegMasses,
     all_leg_frames,
+    cross,
     leg_segments,
     part_centres,
     segment_closest,
@@ -160,7 +161,7 @@ def foot_jacobian(frames) -> np.ndarray:
     """Position Jacobian of each cup face ``[..., 6, 3, 4]`` from :func:`all_leg_frames`:
     column k is ``a_k x (foot - o_k)``."""
     origins, _, axes = frames
-    return np.cross(axes, origins[..., 4:5, :] - origins[..., :4, :]).swapaxes(-1, -2)
+    return cross(axes, origins[..., 4:5, :] - origins[..., :4, :]).swapaxes(-1, -2)
 
 
 def stance_loads(model: LoadModel, q, heading, stance, centres=None) -> Loads:
@@ -182,7 +183,7 @@ def stance_loads(model: LoadModel, q, heading, stance, centres=None) -> Loads:
     com_b = np.asarray(model.body_com, dtype=float)
     weight = model.total_mass * g_body
     first = np.einsum("...jpi,p->...i", x, m_parts)  # sum of m_p x_p over the legs' parts
-    moment = np.cross(first + model.body_mass * com_b, g_body)
+    moment = cross(first + model.body_mass * com_b, g_body)
     origins, _, axes = frames
     r = origins[..., idx, 4, :]  # [..., k, 3] stance cups
     rot_rows = _skew(r)  # [..., k, 3, 3]: the moment r x f of each cup force
@@ -191,9 +192,9 @@ def stance_loads(model: LoadModel, q, heading, stance, centres=None) -> Loads:
         # joint 4 nothing to hold, linear in f_i (module docstring)
         a4 = axes[..., idx, 3, :]
         o4 = origins[..., idx, 3, :]
-        j4 = np.cross(a4, r - o4)  # [..., k, 3]
+        j4 = cross(a4, r - o4)  # [..., k, 3]
         m_p = m_parts[3:, None] * g_body[..., None, None, :]  # shank and cup
-        g4 = np.cross(x[..., idx, 3:, :] - o4[..., None, :], m_p).sum(axis=-2)
+        g4 = cross(x[..., idx, 3:, :] - o4[..., None, :], m_p).sum(axis=-2)
         g4a = (a4 * g4).sum(-1)  # [..., k]
         rot_rows = rot_rows - a4[..., :, None] * j4[..., None, :]
         moment = moment - (g4a[..., None] * a4).sum(axis=-2)

@@ -39,6 +39,14 @@ def _float_or_complex(x) -> np.ndarray:
     return x.astype(complex if np.iscomplexobj(x) else float, copy=False)
 
 
+def cross(a, b) -> np.ndarray:
+    """``a x b`` over the last axis (size 3) of broadcastable arrays; ``np.cross`` without
+    its axis handling, which costs more than the product on these small arrays."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _rot_z(a) -> np.ndarray:
     """Rotations by ``a[...]`` about z, ``[..., 3, 3]``."""
     c, s = np.cos(a), np.sin(a)
@@ -126,12 +134,12 @@ def servo_torques(
     m = np.asarray(masses.mass, dtype=float)
     f = m[:, None] * gravity[..., None, None, :]  # [..., 1, 5, 3] gravity on each part
     # sum over the parts distal to joint k (k..4) of x_p x f_p and of f_p
-    xf = np.cross(x, f)[..., ::-1, :].cumsum(axis=-2)[..., ::-1, :][..., :4, :]
+    xf = cross(x, f)[..., ::-1, :].cumsum(axis=-2)[..., ::-1, :][..., :4, :]
     fs = np.broadcast_to(f, x.shape)[..., ::-1, :].cumsum(axis=-2)[..., ::-1, :][..., :4, :]
     o = origins[..., :4, :]  # joint k sits at the origin of part k
     foot = origins[..., 4:5, :]
     fc, mc = wrench[..., None, :3], wrench[..., None, 3:]
-    moment = xf - np.cross(o, fs) + np.cross(foot - o, fc) + mc
+    moment = xf - cross(o, fs) + cross(foot - o, fc) + mc
     return -np.einsum("...i,...i->...", axes, moment)
 
 
