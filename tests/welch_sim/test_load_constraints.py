@@ -98,3 +98,32 @@ def test_load_model_torques_match_mujoco_in_a_static_stance(scene):
     point = stance_loads(dataclasses.replace(lm, clamped_cups=False), q, heading, np.ones(6, bool))
     if scene == "wall":
         assert np.abs(point.torque[:, 3] - measured[:, 3]).max() > TORQUE_TOL * limit[3]
+
+
+def _paper_links(load_constraints: bool, duration: float):
+    from welch_sim.metrics import summarize
+    from welch_sim.runner import run_loop
+    from welch_sim.scenario import load_scenario, with_overrides
+
+    s = with_overrides(
+        load_scenario("paper"),
+        run={"duration": duration, "video": False},
+        physics={"link_collisions": True},
+        controller={"load_constraints": load_constraints},
+    )
+    r = run_loop(s)
+    return r, summarize(r)
+
+
+def test_leg_separation_rows_keep_the_paper_turn_free_of_leg_contacts():
+    """`paper` with the links' collisions on: in its first turn (from t = 1.5 s) legs 4
+    and 5 touch; with the load constraints' clearance rows they do not, and the MPC
+    stays off its fallback."""
+    _, free = _paper_links(False, 2.2)
+    assert free["self_collisions"] > 0
+    assert free["min_leg_clearance_m"] < 0.0
+    r, held = _paper_links(True, 2.2)
+    assert held["self_collisions"] == 0
+    assert held["min_leg_clearance_m"] > 0.0
+    assert held["mpc_fallbacks"] == 0
+    assert held["joint_limit_violations"] == 0
