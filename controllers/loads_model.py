@@ -370,10 +370,16 @@ class LoadKernel:
         # Where the anchor (the stride applied now; default the zero stride) already
         # violates a bound, the row is shifted so that it holds the anchor's value
         # instead: no stride may make it worse, and the QP stays feasible.
+        # (Should the model fail there, the shift stays 0 and the MPC's evaluation fails
+        # the same way, into its logged fallback.)
         self._shift = 0.0
         a = np.zeros(3) if anchor is None else np.asarray(anchor, dtype=float).reshape(3)
-        g0 = self._eval(a, jac=False)
-        self._shift = np.maximum(g0 - self.bounds[1], 0.0) + np.minimum(g0 - self.bounds[0], 0.0)
+        try:
+            g0 = self._eval(a, jac=False)
+        except (np.linalg.LinAlgError, WelchError):
+            g0 = np.full(self.n_rows, np.nan)
+        shift = np.maximum(g0 - self.bounds[1], 0.0) + np.minimum(g0 - self.bounds[0], 0.0)
+        self._shift = np.where(np.isfinite(shift), shift, 0.0)
 
     def _rows(self, loads: Loads) -> np.ndarray:
         m = self.model
@@ -461,20 +467,19 @@ class StackedKernel:
 
 
 def feasible_fraction(kernel: LoadKernel, u, points: int = 16, rounds: int = 2) -> float:
-    """The largest ``alpha`` in [0, 1] found (bisection, ``points`` per round) with every
-    row of ``kernel`` within its bounds at ``alpha u`` (``kernel`` anchored at the zero
-    stride, which is then feasible)."""
+    """The largest ``alpha`` in [0, 1] found with every row of ``kernel`` within its
+    bounds at ``alpha' u`` for every ``alpha'`` on the grid up to it (``rounds`` of
+    ``points`` each, a resolution of ``points^-rounds``). ``kernel`` anchored at the zero
+    stride, which is then feasible (``alpha = 0``)."""
     u = np.asarray(u, dtype=float).reshape(3)
     lo_b, hi_b = kernel.bounds
     lo, hi = 0.0, 1.0
     for _ in range(rounds):
         alphas = np.linspace(lo, hi, points + 1)[1:]
         g = kernel.values(alphas[:, None] * u)
-        ok = ((g >= lo_b - 1e-9) & (g <= hi_b + 1e-9)).all(axis=-1)
-        if ok[-1] and rounds and hi == 1.0 and ok.all():
-            return 1.0
-        bad = np.flatnonzero(~ok)
-        first_bad = bad[0]
-        hi = float(alphas[first_bad])
-        lo = float(alphas[first_bad - 1]) if first_bad > 0 else lo
+        bad = np.flatnonzero(~((g >= lo_b - 1e-9) & (g <= hi_b + 1e-9)).all(axis=-1))
+        if bad.size == 0:
+            return float(hi)
+        hi = float(alphas[bad[0]])
+        lo = float(alphas[bad[0] - 1]) if bad[0] > 0 else lo
     return lo

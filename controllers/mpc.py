@@ -104,6 +104,11 @@ constraints disabled the fallback is ``u_r + upsilon_{k-1}`` (else ``u_r``, else
 
 ``MpcResult.active`` flags the limb constraints within ``active_tol`` of a bound at the
 returned stride.
+
+A kernel with ``extra_bounds`` (:class:`controllers.loads_model.StackedKernel`, the load
+constraints) has further rows after its limb rows, with those constant bounds; they are
+linearised, checked and bisected exactly as the limb rows (the fallback's "feasible"
+includes them), and only the limb rows are reported in ``active``.
 """
 
 from __future__ import annotations

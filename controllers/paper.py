@@ -259,7 +259,10 @@ class PaperStridePolicy:
                     context.gamma,
                     float(z[2]),
                 )
-                self._u_ref = feasible_fraction(kernel, self._u_ref) * self._u_ref
+                try:
+                    self._u_ref = feasible_fraction(kernel, self._u_ref) * self._u_ref
+                except (np.linalg.LinAlgError, WelchError):
+                    pass  # the model failed: the MPC's own rows fail too, into its fallback
         z_ref = observation.reference
         xi = z - z_ref
         xi[2] = wrap_angle(xi[2])

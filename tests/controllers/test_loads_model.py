@@ -213,3 +213,19 @@ def test_mpc_with_load_rows_keeps_them_and_without_does_not():
     assert u_load[0] < u_plain[0]  # held back: a shorter stride
     torques = np.abs(_tight_kernel().values(u_load)[np.r_[15:27, 42:54]])
     assert torques.max() == pytest.approx(hi[15], abs=1e-4)  # the torque bound binds
+
+
+def test_feasible_fraction_is_the_edge_of_the_load_bounds():
+    from controllers.loads_model import feasible_fraction
+
+    kernel = _tight_kernel()
+    lo, hi = kernel.bounds
+    u = np.array([0.15, 0.0, 0.0])
+    alpha = feasible_fraction(kernel, u)
+
+    def ok(a):
+        g = kernel.values(a * u)
+        return bool(np.all((g >= lo - 1e-9) & (g <= hi + 1e-9)))
+
+    assert ok(alpha) and not ok(alpha + 2.0 / 256.0)
+    assert feasible_fraction(kernel, 0.1 * alpha * u) == 1.0
