@@ -77,6 +77,7 @@ def summarize(result) -> dict:
         # the paper controller's settings (None when a plug-in controlled the run)
         "reference_stride": s.controller.reference_stride if paper else None,
         "limb_constraints": s.controller.mpc.limb_constraints if paper else None,
+        "load_constraints": s.controller.load_constraints if paper else None,
         "controller": result.controller,
         "duration_s": duration,
         "settle_time_s": settle,

@@ -122,7 +122,9 @@ def test_leg_separation_rows_keep_the_paper_turn_free_of_leg_contacts():
     _, free = _paper_links(False, 2.2)
     assert free["self_collisions"] > 0
     assert free["min_leg_clearance_m"] < 0.0
+    assert free["load_constraints"] is False
     r, held = _paper_links(True, 2.2)
+    assert held["load_constraints"] is True  # the summary labels the mode
     assert held["self_collisions"] == 0
     assert held["min_leg_clearance_m"] > 0.0
     assert held["mpc_fallbacks"] == 0
