@@ -161,6 +161,9 @@ class GaitConfig:
     """Tripod gait settings (see the module docstring for each choice)."""
 
     lift_height: float = 0.03  # [m] peak swing-foot height above the support
+    # [m/s] fastest vertical swing-foot target: a swing of T_sw seconds lifts by
+    # min(lift_height, lift_speed T_sw / pi) (module docstring, "Short swings"); inf: none
+    lift_speed: float = 0.4
     suction_lead: float = 0.01  # [s] cups released this long before lift-off
     suction_engage: float = 0.03  # [s] cups switched on this long before touch-down
     press_depth: float = 0.0  # [m] stance feet commanded this far into the surface
@@ -195,6 +198,8 @@ class GaitConfig:
             last = at
         if not (math.isfinite(self.lift_height) and self.lift_height >= 0.0):
             raise GaitError(f"{src}.lift_height = {self.lift_height!r}, allowed [0, inf) m")
+        if not (self.lift_speed > 0.0):  # inf allowed: no bound (a fixed lift)
+            raise GaitError(f"{src}.lift_speed = {self.lift_speed!r}, allowed (0, inf] m/s")
         if not (math.isfinite(self.suction_lead) and self.suction_lead >= 0.0):
             raise GaitError(f"{src}.suction_lead = {self.suction_lead!r}, allowed [0, T/2) s")
         if not (math.isfinite(self.suction_engage) and self.suction_engage > self.suction_lead):
@@ -531,7 +536,7 @@ class Gait:
             else:
                 lo = self._footholds[idx]
                 feet[idx, :2] = lo + gf * (self._end_footholds(u)[idx] - lo)
-            feet[idx, 2] = (cfg.lift_height + cfg.press_depth) * lift
+            feet[idx, 2] = (self.swing_lift(td_t - lo_t) + cfg.press_depth) * lift
             phase[idx] = SWING
             swing_gf[idx] = gf
 
@@ -546,6 +551,13 @@ class Gait:
         return GaitCommand(
             q=ik.q, suction=suction, phase=phase, feet_world=feet, body_pose=body, ik=ik
         )
+
+    def swing_lift(self, duration: float) -> float:
+        """Peak lift [m] of a swing lasting ``duration`` [s]: ``lift_height``, lowered to
+        ``lift_speed duration / pi`` where the cosine lift would move the foot target
+        faster than ``lift_speed`` (module docstring, "Short swings")."""
+        cfg = self.config
+        return min(cfg.lift_height, cfg.lift_speed * duration / math.pi)
 
     def _nominal_surface(self, surface) -> bool:
         """The measured surface is exactly the nominal one (normal +z, height L3 + L4): the

@@ -156,6 +156,7 @@ _POSITIVE = {
     "video.height",
     "video.fps",
     "gait.lift_height",
+    "gait.lift_speed",
     "controller.reference_stride_m",
 }
 _NONNEG = {

@@ -353,3 +353,36 @@ def test_period_start_rows_are_the_generalised_eq8(name, u):
         assert g[r] == pytest.approx(abs(v), abs=1e-12)
         dq = cmath.phase(v) - GEOM.alpha[j] - g[n + r]
         assert abs((dq + math.pi) % (2 * math.pi) - math.pi) <= 1e-12
+
+
+@pytest.mark.parametrize(("name", "period"), [("tripod", 0.5), ("ripple", 0.4), ("wave", 0.33)])
+def test_swing_lift_bounded_by_lift_speed(name, period):
+    """A swing of T_sw = (1 - duty) T lifts by min(lift_height, lift_speed T_sw / pi): the
+    cosine lift h (1 - cos(2 pi s)) / 2 peaks at speed pi h / T_sw. Sampled over the swing
+    of leg 1 (lifts at the period start in every shipped gait), the height peaks at that
+    value and its finite-difference speed stays within lift_speed; the tripod at the
+    paper's shortest period (T_sp = 0.5 s) keeps the full lift_height."""
+    cfg = GaitConfig(type=name)
+    gait = Gait(GEOM, cfg)
+    gait.start_period(0.0, period, np.zeros(3))
+    t_sw = (1.0 - cfg.pattern.duty) * period
+    expected = min(cfg.lift_height, cfg.lift_speed * t_sw / math.pi)
+    t = np.linspace(0.0, t_sw, 2001)
+    z = np.array([gait.step(float(tt), (0.1, 0.0, 0.0)).feet_world[0, 2] for tt in t])
+    assert z.max() == pytest.approx(expected, rel=1e-5)
+    speed = np.abs(np.diff(z)) / np.diff(t)
+    assert speed.max() <= cfg.lift_speed * (1.0 + 1e-4)
+    if name == "tripod":
+        assert z.max() == pytest.approx(cfg.lift_height, rel=1e-5)  # bound inactive
+    else:
+        assert z.max() < cfg.lift_height  # these swings are short enough to be bounded
+
+
+def test_lift_speed_inf_keeps_the_fixed_lift_and_bad_values_rejected():
+    gait = Gait(GEOM, GaitConfig(type="wave", lift_speed=math.inf))
+    gait.start_period(0.0, 0.33, np.zeros(3))
+    z = [gait.step(float(tt), (0.1, 0.0, 0.0)).feet_world[0, 2] for tt in np.linspace(0, 0.055, 201)]
+    assert max(z) == pytest.approx(GaitConfig().lift_height, rel=1e-4)
+    for bad in (0.0, -1.0, math.nan):
+        with pytest.raises(GaitError, match="lift_speed"):
+            GaitConfig(lift_speed=bad)

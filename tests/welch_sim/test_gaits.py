@@ -36,22 +36,47 @@ def test_paper_reference_kinematic(name):
     assert (np.sum(r.suction >= 0.5, axis=1) >= STANCE_COUNT[gait]).all()
 
 
-@pytest.mark.parametrize(
-    ("name", "gait"),
-    [("paper_ripple", "ripple"), ("paper_wave", "wave"), ("wall_wave", "wave")],
-)
-def test_short_physics_run_cups_from_timeseries(name, gait, tmp_path):
-    """Physics on floor and wall: no fall, 0 violations, and the cups engaged counted
-    from the written timeseries.csv meet the gait's stance count in every row."""
-    out = tmp_path / name
-    rc = main(["run", name, "--duration", "4", "--out", str(out), "--no-video", "--quiet"])
+def check_physics_run(out, gait, rows, args=()):
+    """Run into ``out``: exit 0, no fall, 0 violations, 0 cup detachments, and the cups
+    engaged counted from the written timeseries.csv meet the gait's stance count in
+    every row."""
+    rc = main(["run", *args, "--out", str(out), "--no-video", "--quiet"])
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
     assert not summary["fell"] and summary["joint_limit_violations"] == 0
     assert summary["cup_detachments"] == 0
     on = cups_on_per_row(out / "timeseries.csv")
-    assert len(on) == 400 and on.min() >= STANCE_COUNT[gait]
+    assert len(on) == rows and on.min() >= STANCE_COUNT[gait]
+    return summary
+
+
+@pytest.mark.parametrize(
+    ("name", "gait", "duration"),
+    # wall_wave to 7.5 s: the catch-up strides at their bounds (6-7.5 s), where two
+    # landing cups bounced off the glass before the swing lift was bounded by lift_speed
+    [("paper_ripple", "ripple", 4), ("paper_wave", "wave", 4), ("wall_wave", "wave", 7.5)],
+)
+def test_short_physics_run_cups_from_timeseries(name, gait, duration, tmp_path):
+    """Physics on floor and wall (the start of the full runs below)."""
+    out = tmp_path / name
+    check_physics_run(out, gait, round(100 * duration), (name, "--duration", str(duration)))
     assert (out / "gait.png").stat().st_size > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("name", "gait", "extra"),
+    [
+        ("paper_ripple", "ripple", ()),
+        ("paper_wave", "wave", ()),
+        ("wall_climb", "ripple", ("--gait", "ripple")),
+        ("wall_wave", "wave", ()),
+    ],
+)
+def test_full_physics_run_cups_from_timeseries(name, gait, extra, tmp_path):
+    """The whole paper reference (50 s) in physics on floor and wall for every gait
+    beyond the tripod (the tripod's: test_wall_physics.py and the regression runs)."""
+    check_physics_run(tmp_path / name, gait, 5001, (name, *extra, "--no-plots"))
 
 
 def test_gait_flag_and_bad_custom_gait(tmp_path, capsys):
