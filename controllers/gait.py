@@ -62,6 +62,19 @@ limit of joint 3 (a raised ankle close to joint 2 folds the knee). At the defaul
 0.03 m every joint stays in range for all strides feasible under Eq. 10-11 with
 ``S_l <= 0.3 m`` and ``|S_z| <= 0.8 rad`` (checked by the tests over whole periods).
 
+Short swings (``lift_speed``): a swing lasts ``T_sw = (1 - beta) T`` (T/2 for the tripod,
+T/6 for the wave gait) and its cosine lift moves the foot target normal to the surface
+at up to ``pi h / T_sw``. At the paper's speeds a wave swing lasts 0.04-0.15 s, so a 3 cm
+lift asks for up to 2.4 m/s; the servos, at their torque limits through such swings,
+land the cup at up to 2.8 m/s on the glass (the tripod's land below 0.3 m/s), and cups
+bounced off it. The lift of a swing is therefore ``min(lift_height, lift_speed T_sw /
+pi)``: the target's normal speed never exceeds ``lift_speed``. The default 0.4 m/s lies
+just above the tripod's 0.38 m/s at the paper's shortest period (T_sp = 0.5 s), so the
+tripod keeps its full lift there (its outputs are unchanged); ``inf`` switches the bound
+off. Measured on ``wall_wave``: landing speeds at first contact at most 0.8 m/s instead
+of 2.8 m/s, 0 cup detachments over the 50 s (README, "Gaits"). A lower lift is never the
+limit of a joint range (see "Lift height").
+
 What the paper's limb constraints (Eq. 8-11 at the semi-period) do not cover once the
 stride changes during a period: tripod A in the second half stands on the foothold it
 landed on with the stride at T/2, and tripod B in the first half on footholds latched

@@ -1,13 +1,15 @@
 """Servo speed limits and the stride periods they allow.
 
-Why joint rates scale with 1/T. In a stride period of length T the tripod gait moves
-every foot along a path fixed by the stride u alone: a swing foot from its lift-off
-foothold to its touch-down foothold in the body frame, with the phase
-``s = (t - t_lift) / (T/2)`` through the cycloid ``Gamma_F(s)`` and the lift
+Why joint rates scale with 1/T. In a stride period of length T the configured gait
+(:mod:`controllers.gait`, :mod:`controllers.gait_pattern`: tripod, ripple, wave or
+custom) moves every foot along a path fixed by the stride u alone: a swing foot of leg
+j from its lift-off foothold to its touch-down foothold in the body frame, with the phase
+``s = (t - a_j T) / ((1 - beta) T)`` (``beta`` the duty factor, so the tripod's swing
+lasts T/2 and the wave gait's T/6) through the cycloid ``Gamma_F(s)`` and the lift
 ``(1 - cos 2 pi s) / 2``; a stance foot latched in the plane while the body moves by
-``Gamma_B(t/T)``, linear in ``t/T`` (:mod:`controllers.gait`). The joint angles are the
-IK of those feet, so for a stride held over the period they are a function
-``q(tau; u)`` of ``tau = t / T`` alone, and every joint rate is
+``Gamma_B(t/T)``, linear in ``t/T``. The joint angles are the IK of those feet, so for a
+stride held over the period they are a function ``q(tau; u)`` of ``tau = t / T`` alone,
+and every joint rate is
 
     dq/dt = (dq/dtau) / T,   so   max_t |dq_j/dt| = K_j(u) / T,
     K_j(u) = max_tau |dq_j/dtau (tau; u)|   over the legs of joint kind j.
@@ -18,12 +20,16 @@ For a servo of speed omega_j the period must therefore last at least
 
 and a reference of stride length S_l asked for in a period T_sp is too fast for the
 servos when T_sp < T_min. Where the swing dominates, K is the cycloid's peak rate
-``max Gamma_F' = 2`` over the half period (4 per period) times the joint travel per
-unit foot displacement; the lift contributes ``pi h / (T/2)`` of foot speed even for
-u = 0, so T_min(0) > 0. :func:`rate_coefficients` evaluates ``K(u)`` from the gait
-itself (sampled over one period at T = 1, central differences), so the bound is the
-one of the gait the robot runs; the tests check the 1/T scaling and the bound against
-the rates of a gait run at T_min.
+``max Gamma_F' = 2`` over the swing (``2 / (1 - beta)`` per period: 4 for the tripod,
+12 for the wave gait) times the joint travel per unit foot displacement; the lift
+contributes ``pi h / ((1 - beta) T)`` of foot speed even for u = 0, so T_min(0) > 0.
+:func:`rate_coefficients` evaluates ``K(u)`` from the gait itself (sampled over one
+period at T = 1, central differences), so the bound is the one of the gait the robot
+runs. The gait's ``lift_speed`` lowers the lift of short swings (``h`` then depends on
+T, not on tau alone); ``K`` is evaluated with the full ``lift_height`` (``lift_speed``
+off), the largest lift of any period, so a bounded lift only lowers the lift's share
+and ``K / T`` stays the bound. The tests check the 1/T scaling and the bound against the
+rates of a gait run at T_min.
 """
 
 from __future__ import annotations
@@ -68,7 +74,9 @@ def joint_trajectory(
     Returns:
         ``(tau, q)``: (n + 1,) phases in [0, 1] and (n + 1, 6, 4) [rad] targets.
     """
-    g = TripodGait(geom, gait if gait is not None else GaitConfig())
+    cfg = gait if gait is not None else GaitConfig()
+    # the full lift at any T: the rates of the period scale exactly with 1/T
+    g = TripodGait(geom, dataclasses.replace(cfg, lift_speed=math.inf))
     g.start_period(0.0, 1.0, np.zeros(3))
     u = np.asarray(u, dtype=float).reshape(3)
     tau = np.linspace(0.0, 1.0, n + 1)
