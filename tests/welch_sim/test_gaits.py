@@ -76,7 +76,7 @@ def test_short_physics_run_cups_from_timeseries(name, gait, duration, tmp_path):
 def test_full_physics_run_cups_from_timeseries(name, gait, extra, tmp_path):
     """The whole paper reference (50 s) in physics on floor and wall for every gait
     beyond the tripod (the tripod's: test_wall_physics.py and the regression runs)."""
-    check_physics_run(tmp_path / name, gait, 5001, (name, *extra, "--no-plots"))
+    check_physics_run(tmp_path / name, gait, 5000, (name, *extra, "--no-plots"))
 
 
 def test_gait_flag_and_bad_custom_gait(tmp_path, capsys):
