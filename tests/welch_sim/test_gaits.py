@@ -169,3 +169,35 @@ def test_cup_failure_reaction_bad_value():
             load_scenario("wall_climb"),
             disturbance={"cup_failure": {"t": 2.0, "leg": 2, "reaction": "tripod"}},
         )
+
+
+def _leg3_reaction_run():
+    s = with_overrides(
+        load_scenario("wall_climb"),
+        run={"duration": 6.0, "settle_time": 0.0},
+        initial={"pose": (0.0, 1.5, 0.0)},
+        disturbance={"cup_failure": {"t": 2.0, "leg": 3, "reaction": "ripple"}},
+    )
+    return run_loop(s)
+
+
+def test_cup_failure_reaction_leg_3_falls_before_the_next_period_starts():
+    """Leg 3 (tripod A) fails as it lands at the semi-period; its partners 1 and 5 hold
+    alone while tripod B swings, and the robot falls before the period ends, so a
+    reaction that switches at the next period boundary never acts (README, "Gaits")."""
+    r = _leg3_reaction_run()
+    assert r.fell
+    t_fail = next(t for t, w in r.events if "suction lost" in w)
+    t_fell = next(t for t, w in r.events if "fell" in w)
+    starts = np.asarray(r.period_times)
+    k = int(np.searchsorted(starts, t_fail, side="right"))  # period holding the failure
+    t0, t1 = starts[k - 1], starts[k]
+    assert t0 + 0.4 * (t1 - t0) < t_fail < t0 + 0.5 * (t1 - t0)  # cups on before T/2
+    assert t_fail < t_fell < t1  # fell inside that period: the switch comes too late
+    assert (r.phase[r.t < t_fell] == 1).sum(axis=1).max() == 3  # still the tripod
+
+
+@pytest.mark.xfail(strict=True, reason="reaction from the next period: too late for leg 3")
+def test_cup_failure_reaction_ripple_holds_leg_3_on_the_wall():
+    r = _leg3_reaction_run()
+    assert not r.fell, r.events
