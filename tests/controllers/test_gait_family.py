@@ -381,7 +381,9 @@ def test_swing_lift_bounded_by_lift_speed(name, period):
 def test_lift_speed_inf_keeps_the_fixed_lift_and_bad_values_rejected():
     gait = Gait(GEOM, GaitConfig(type="wave", lift_speed=math.inf))
     gait.start_period(0.0, 0.33, np.zeros(3))
-    z = [gait.step(float(tt), (0.1, 0.0, 0.0)).feet_world[0, 2] for tt in np.linspace(0, 0.055, 201)]
+    z = [
+        gait.step(float(tt), (0.1, 0.0, 0.0)).feet_world[0, 2] for tt in np.linspace(0, 0.055, 201)
+    ]
     assert max(z) == pytest.approx(GaitConfig().lift_height, rel=1e-4)
     for bad in (0.0, -1.0, math.nan):
         with pytest.raises(GaitError, match="lift_speed"):
