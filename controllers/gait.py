@@ -62,6 +62,19 @@ limit of joint 3 (a raised ankle close to joint 2 folds the knee). At the defaul
 0.03 m every joint stays in range for all strides feasible under Eq. 10-11 with
 ``S_l <= 0.3 m`` and ``|S_z| <= 0.8 rad`` (checked by the tests over whole periods).
 
+Short swings (``lift_speed``): a swing lasts ``T_sw = (1 - beta) T`` (T/2 for the tripod,
+T/6 for the wave gait) and its cosine lift moves the foot target normal to the surface
+at up to ``pi h / T_sw``. At the paper's speeds a wave swing lasts 0.04-0.15 s, so a 3 cm
+lift asks for up to 2.4 m/s; the servos, at their torque limits through such swings,
+land the cup at up to 2.8 m/s on the glass (the tripod's land below 0.3 m/s), and cups
+bounced off it. The lift of a swing is therefore ``min(lift_height, lift_speed T_sw /
+pi)``: the target's normal speed never exceeds ``lift_speed``. The default 0.4 m/s lies
+just above the tripod's 0.38 m/s at the paper's shortest period (T_sp = 0.5 s), so the
+tripod keeps its full lift there (its outputs are unchanged); ``inf`` switches the bound
+off. Measured on ``wall_wave``: landing speeds at first contact at most 0.8 m/s instead
+of 2.8 m/s, 0 cup detachments over the 50 s (README, "Gaits"). A lower lift is never the
+limit of a joint range (see "Lift height").
+
 What the paper's limb constraints (Eq. 8-11 at the semi-period) do not cover once the
 stride changes during a period: tripod A in the second half stands on the foothold it
 landed on with the stride at T/2, and tripod B in the first half on footholds latched
@@ -161,6 +174,9 @@ class GaitConfig:
     """Tripod gait settings (see the module docstring for each choice)."""
 
     lift_height: float = 0.03  # [m] peak swing-foot height above the support
+    # [m/s] fastest vertical swing-foot target: a swing of T_sw seconds lifts by
+    # min(lift_height, lift_speed T_sw / pi) (module docstring, "Short swings"); inf: none
+    lift_speed: float = 0.4
     suction_lead: float = 0.01  # [s] cups released this long before lift-off
     suction_engage: float = 0.03  # [s] cups switched on this long before touch-down
     press_depth: float = 0.0  # [m] stance feet commanded this far into the surface
@@ -195,6 +211,8 @@ class GaitConfig:
             last = at
         if not (math.isfinite(self.lift_height) and self.lift_height >= 0.0):
             raise GaitError(f"{src}.lift_height = {self.lift_height!r}, allowed [0, inf) m")
+        if not (self.lift_speed > 0.0):  # inf allowed: no bound (a fixed lift)
+            raise GaitError(f"{src}.lift_speed = {self.lift_speed!r}, allowed (0, inf] m/s")
         if not (math.isfinite(self.suction_lead) and self.suction_lead >= 0.0):
             raise GaitError(f"{src}.suction_lead = {self.suction_lead!r}, allowed [0, T/2) s")
         if not (math.isfinite(self.suction_engage) and self.suction_engage > self.suction_lead):
@@ -531,7 +549,7 @@ class Gait:
             else:
                 lo = self._footholds[idx]
                 feet[idx, :2] = lo + gf * (self._end_footholds(u)[idx] - lo)
-            feet[idx, 2] = (cfg.lift_height + cfg.press_depth) * lift
+            feet[idx, 2] = (self.swing_lift(td_t - lo_t) + cfg.press_depth) * lift
             phase[idx] = SWING
             swing_gf[idx] = gf
 
@@ -546,6 +564,13 @@ class Gait:
         return GaitCommand(
             q=ik.q, suction=suction, phase=phase, feet_world=feet, body_pose=body, ik=ik
         )
+
+    def swing_lift(self, duration: float) -> float:
+        """Peak lift [m] of a swing lasting ``duration`` [s]: ``lift_height``, lowered to
+        ``lift_speed duration / pi`` where the cosine lift would move the foot target
+        faster than ``lift_speed`` (module docstring, "Short swings")."""
+        cfg = self.config
+        return min(cfg.lift_height, cfg.lift_speed * duration / math.pi)
 
     def _nominal_surface(self, surface) -> bool:
         """The measured surface is exactly the nominal one (normal +z, height L3 + L4): the
