@@ -100,9 +100,14 @@ profile ``Gamma_F(s)`` (0 at lift-off, 1 at touch-down), so the foot lands on th
 measured surface. With ``surface_legs = "swing"`` (default) stance feet keep the
 nominal height, so the stance legs push the body back to it; at touch-down the target
 of the landed foot steps by the shift (a few millimetres: the cup is on the glass and
-the step is a short preload or release). Returning it gradually over the stance
-instead moves stance feet off the configurations the limb constraints checked, and on
-the wall drove joints out of range at the stretch bound. ``"all"`` keeps stance feet
+the step is a short preload or release). A cup that is still sealing is pulled off the
+glass by a release step (on the wall, 3.3 mm with its vacuum at a quarter), so
+``landing_hold`` keeps a landed foot on the measured surface until its cup holds and
+returns it over as long again; runs with vacuum cups set it to the cups' hold time
+(:func:`welch_sim.vacuum.hold_time`), ideal cups to 0 (the step). Returning it
+gradually over the whole stance instead moves stance feet off the configurations the
+limb constraints checked, and on the wall drove joints out of range at the stretch
+bound. ``"all"`` keeps stance feet
 on the measured surface. The horizontal
 targets, which drive the body, stay those of the plan; ``feet_world`` stays nominal.
 ``press_depth`` is applied on top (targets that far into the surface).
@@ -167,6 +172,10 @@ class GaitConfig:
     swing_profile: str = "cycloid"  # Gamma_F and lift shape: "cycloid"
     swing_frame: str = "body"  # [-] horizontal swing interpolation: "body" | "world"
     surface_legs: str = "swing"  # [-] feet a measured surface moves: "swing" | "all"
+    # [s] a landed foot stays on the measured surface this long after touch-down, then
+    # returns to the nominal one over as long again (cups that take time to seal); None =
+    # 0 here, the cups' own hold time in a run (welch_sim.runner.with_landing_hold)
+    landing_hold: float | None = None
     type: str = "tripod"  # [-] "tripod" | "ripple" | "wave" | "custom" (gait_pattern.py)
     duty: float | None = None  # [-] duty factor beta of a custom gait, in (0, 1)
     offsets: tuple[float, float, float, float, float, float] | None = None  # [-] lift-off
@@ -212,6 +221,9 @@ class GaitConfig:
             raise GaitError(f"{src}.surface_legs = {self.surface_legs!r}, allowed {SURFACE_LEGS}")
         if not (math.isfinite(self.press_depth) and self.press_depth >= 0.0):
             raise GaitError(f"{src}.press_depth = {self.press_depth!r}, allowed [0, inf) m")
+        hold = self.landing_hold
+        if hold is not None and not (math.isfinite(hold) and hold >= 0.0):
+            raise GaitError(f"{src}.landing_hold = {hold!r}, allowed [0, inf) s")
 
     @property
     def pattern(self) -> GaitPattern:
@@ -541,7 +553,10 @@ class Gait:
         feet[:, 2] -= cfg.press_depth
         foot_body[:, 2] = feet[:, 2] - self.geom.height
         if surface_in_body is not None and not self._nominal_surface(surface_in_body):
-            foot_body[:, 2] += self._surface_offset(foot_body, phase, surface_in_body, swing_gf)
+            held = self._landing_weight(tau, phase)
+            foot_body[:, 2] += self._surface_offset(
+                foot_body, phase, surface_in_body, swing_gf, held
+            )
         ik = leg_ik(foot_body, self.geom)
         return GaitCommand(
             q=ik.q, suction=suction, phase=phase, feet_world=feet, body_pose=body, ik=ik
@@ -553,14 +568,34 @@ class Gait:
         n, h = surface
         return n[0] == 0.0 and n[1] == 0.0 and n[2] == 1.0 and h == self.geom.height
 
-    def _surface_offset(self, foot_body, phase, surface, swing_gf) -> np.ndarray:
+    def _landing_weight(self, tau: float, phase) -> np.ndarray | None:
+        """(6,) weights of the measured surface for stance feet that landed lately (None
+        without ``landing_hold``): 1 up to ``landing_hold`` after touch-down, then down to
+        0 linearly over as long again.
+
+        Group k lands at ``d_k T``; earlier in the period it stands since its landing in
+        the previous one, ``(1 - d_k) T`` before the period start (the previous period's
+        length taken as this one's).
+        """
+        hold = self.config.landing_hold
+        if not hold:
+            return None
+        T = self._period
+        w = np.zeros(N_LEGS)
+        for idx, _, d in self._groups:
+            since = tau - d * T if tau >= d * T else tau + (1.0 - d) * T
+            w[idx] = min(max(2.0 - since / hold, 0.0), 1.0)
+        return np.where(phase == STANCE, w, 0.0)
+
+    def _surface_offset(self, foot_body, phase, surface, swing_gf, held=None) -> np.ndarray:
         """Normal shift of the foot targets that puts the nominal surface on the measured one.
 
         The measured surface in the body frame is ``n . p + h = 0``; a foot at body-frame
         ``(x, y)`` reaches it at ``z_m = -(h + n_x x + n_y y) / n_z``. The shift from the
         nominal ``z = -height`` is weighted by ``Gamma_F(s)`` for swing feet (``s`` their
         swing phase, ``swing_gf``), and by 0 for stance feet (1 when
-        ``surface_legs = "all"``).
+        ``surface_legs = "all"``; at least ``held`` for feet that landed lately:
+        :meth:`_landing_weight`).
         """
         n = np.asarray(surface[0], dtype=float).reshape(3)
         h = float(surface[1])
@@ -580,6 +615,8 @@ class Gait:
         shift = z_m + self.geom.height
         stance_w = 1.0 if self.config.surface_legs == "all" else 0.0
         w = np.where(phase == SWING, swing_gf, stance_w)
+        if held is not None:
+            w = np.maximum(w, held)
         return w * shift
 
     def _switch(self, tau) -> None:

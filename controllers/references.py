@@ -534,6 +534,10 @@ def reference_from_config(
     * ``polyline``: waypoints, speed; directed, heading.
     * ``csv``: path (relative to ``base_dir`` unless absolute).
 
+    Any type also takes ``time_scale`` (default 1): the same path run ``time_scale``
+    times slower, ``z(t) = base(t0 + (t - t0) / time_scale)`` from its first instant t0
+    (so it lasts ``time_scale`` times longer; below 1 it runs faster).
+
     Args:
         cfg: the table.
         base_dir: directory of the file the table came from (for ``csv`` paths).
@@ -545,6 +549,8 @@ def reference_from_config(
     """
     if not isinstance(cfg, dict):
         raise TrajectoryError(f"{source}: must be a table with a 'type' key")
+    if "time_scale" in cfg:
+        return _time_scaled(cfg, base_dir, source)
     kind = cfg.get("type")
     if kind not in _KEYS:
         raise TrajectoryError(f"{source}: key 'type' = {kind!r} is not one of {', '.join(_KEYS)}")
@@ -626,6 +632,29 @@ def reference_from_config(
     if not path.is_absolute() and base_dir is not None:
         path = Path(base_dir) / path
     return CsvReference.from_file(path)
+
+
+TIME_SCALE_MAX = 100.0  # [-] the largest time_scale a [reference] table takes
+
+
+def _time_scaled(cfg: dict, base_dir, source: str) -> Reference:
+    """The reference of ``cfg`` without its ``time_scale`` key, run that many times slower."""
+    k = cfg["time_scale"]
+    if (
+        isinstance(k, bool)
+        or not isinstance(k, (int, float))
+        or not (math.isfinite(k) and 0.0 < k <= TIME_SCALE_MAX)
+    ):
+        raise TrajectoryError(
+            f"{source}: key 'time_scale' must be a number > 0 and <= {TIME_SCALE_MAX:g}, got {k!r}"
+        )
+    base = reference_from_config(
+        {key: v for key, v in cfg.items() if key != "time_scale"}, base_dir, source
+    )
+    if k == 1:
+        return base
+    knots = np.array([base.t_start, base.t_end], dtype=float)
+    return RetimedReference(base, base.t_start + k * (knots - base.t_start), knots)
 
 
 class RetimedReference(Reference):

@@ -388,7 +388,7 @@ class Session:
             task = dataclasses.replace(task, targets_at=self.plant.targets_at)
         self.task = task
         if controller is None:
-            controller = make_controller(s, p.geom, servo=p.servo)
+            controller = make_controller(with_landing_hold(s, p.params), p.geom, servo=p.servo)
             self.controller_name = controller_name(s)
         else:
             self.controller_name = getattr(controller, "name", type(controller).__name__)
@@ -762,6 +762,29 @@ def has_fallen(plant, physics) -> bool:
     )
 
 
+def cup_model_of(s: Scenario, mp) -> str:
+    """The run's cup model: ``physics.cup_model``, else the model's ``[cup] model``."""
+    return s.physics.cup_model if s.physics.cup_model is not None else mp.cup.model
+
+
+def with_landing_hold(s: Scenario, params) -> Scenario:
+    """``gait.landing_hold`` resolved where unset: 0 with ideal cups, with vacuum cups the
+    time a sealed cup takes to hold (:func:`welch_sim.vacuum.hold_time`)."""
+    gait = s.controller.gait
+    if gait.landing_hold is not None:
+        return s
+    hold = 0.0
+    if s.run.mode == "physics":
+        from welch_sim.model import params as model_params
+        from welch_sim.vacuum import hold_time
+
+        mp = model_params.model_params(params)
+        if cup_model_of(s, mp) == "vacuum":
+            hold = hold_time(mp.cup)
+    gait = dataclasses.replace(gait, landing_hold=hold)
+    return dataclasses.replace(s, controller=dataclasses.replace(s.controller, gait=gait))
+
+
 def default_plant_factory(s: Scenario, geom, params):
     from welch_sim.plant import KinematicPlant, PhysicsPlant
 
@@ -771,7 +794,7 @@ def default_plant_factory(s: Scenario, geom, params):
 
     mp = model_params.model_params(params)
     servo = mp.actuator.joint_speeds if s.physics.servo_model == "speed_limited" else None
-    cup_model = s.physics.cup_model if s.physics.cup_model is not None else mp.cup.model
+    cup_model = cup_model_of(s, mp)
     plant = PhysicsPlant(
         geom,
         s.controller.ts,

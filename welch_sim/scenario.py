@@ -168,6 +168,7 @@ _NONNEG = {
     "gait.suction_lead",
     "gait.suction_engage",
     "gait.press_depth",
+    "gait.landing_hold",
     "physics.settle",
     "physics.payload_kg",
     "run.seed",

@@ -5,9 +5,11 @@ commanded on and within the adhesion distance of the surface. A real cup only ho
 the air under it is drawn out, and only while its lip seals on the glass. Per cup and
 physics step of length h:
 
-* **sealed**: the centre of the cup face (site ``leg{j}_foot``) is within
-  ``adhesion_distance`` of the support plane and the face normal is tilted by at most
-  ``seal_angle`` from the plane's normal;
+* **sealed**: the nearest point of the cup's lip (the rim of the face of ``radius``
+  about site ``leg{j}_foot``, ``r sin(tilt)`` nearer the plane than the face centre) is
+  within ``adhesion_distance`` of the support plane and the face normal is tilted by at
+  most ``seal_angle`` from the plane's normal: a cup standing on its lip at a tilt the lip
+  conforms to seals, although its centre is ``r sin(tilt)`` (3 mm at 5 deg) off the glass;
 * **vacuum level** v in [0, 1]: with the valve open (command > 0.5) and the cup sealed it
   builds, ``v += (1 - v) (1 - exp(-h / seal_time))``; otherwise (valve closed, or the seal
   broken) it decays, ``v *= exp(-h / release_time)``;
@@ -30,6 +32,11 @@ import numpy as np
 HOLD_LEVEL = 0.9  # [-] vacuum level counted as holding (seal time: from the valve opening)
 
 
+def hold_time(cup) -> float:
+    """[s] a sealed cup's vacuum from 0 to :data:`HOLD_LEVEL`: ``-seal_time ln(1 - HOLD_LEVEL)``."""
+    return -float(cup.seal_time) * math.log(1.0 - HOLD_LEVEL)
+
+
 class VacuumCups:
     """The vacuum of the six cups of one MuJoCo model (see the module docstring)."""
 
@@ -41,6 +48,7 @@ class VacuumCups:
         self.support_pos = np.asarray(pos, dtype=float)
         self.normal = np.asarray(rot, dtype=float)[:, 2]
         self.gap = float(cup.adhesion_distance)
+        self.radius = float(cup.radius)
         self.cos_seal = math.cos(float(cup.seal_angle))
         self.k_seal = 1.0 - math.exp(-timestep / float(cup.seal_time))
         self.keep = math.exp(-timestep / float(cup.release_time))
@@ -58,11 +66,14 @@ class VacuumCups:
         self.events: list[tuple[float, int, str]] = []  # (t, leg 0..5, cause)
 
     def seal_state(self, data) -> np.ndarray:
-        """(6,) bool: each cup face within the gap and the sealing angle of the surface."""
+        """(6,) bool: each cup's lip within the gap and its face within the sealing angle
+        of the surface."""
         p = data.site_xpos[self.site]
         dist = (p - self.support_pos) @ self.normal
         face_z = data.site_xmat[self.site].reshape(6, 3, 3)[:, :, 2]
-        return (dist <= self.gap) & (face_z @ self.normal >= self.cos_seal)
+        cos_tilt = face_z @ self.normal
+        lip = dist - self.radius * np.sqrt(np.maximum(0.0, 1.0 - cos_tilt**2))
+        return (lip <= self.gap) & (cos_tilt >= self.cos_seal)
 
     def reset(self, data) -> None:
         """After the settle: cups sealed then hold at full vacuum, the others have none."""

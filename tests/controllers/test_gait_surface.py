@@ -115,3 +115,30 @@ def test_bad_config_raises():
         GaitConfig(surface_legs="stance")
     with pytest.raises(GaitError, match="press_depth"):
         GaitConfig(press_depth=-0.001)
+
+
+@pytest.mark.parametrize("tripod, t_land", [(A, 0.5 * T), (B, 0.0)])
+def test_a_landed_foot_stays_on_the_measured_surface_for_the_landing_hold(tripod, t_land):
+    """Up to ``landing_hold`` after touch-down the landed feet stay on the measured plane,
+    at 1.5 holds they are half way back to the nominal surface, from 2 holds on there
+    (tripod A lands at T/2; tripod B landed at the period start, the end of the last)."""
+    surface = tilted_surface()
+    hold = 0.1
+    times = t_land + np.array([0.02, 0.09, 0.15, 0.21, 0.3])
+    cmds = run(times, GaitConfig(landing_hold=hold), surface)
+    plain = run(times, GaitConfig(), surface)  # no hold: the step at touch-down
+    n, h = surface
+    for t, cmd, step in zip(times, cmds, plain, strict=True):
+        feet = GEOM.foot_in_body(cmd.q)[tripod]
+        z_m = -(h + n[0] * feet[:, 0] + n[1] * feet[:, 1]) / n[2]  # the plane under them
+        since = t - t_land
+        w = 1.0 if since <= hold else max(0.0, 2.0 - since / hold)
+        np.testing.assert_allclose(feet[:, 2], -H + w * (z_m + H), atol=1e-6)
+        np.testing.assert_allclose(GEOM.foot_in_body(step.q)[tripod, 2], -H, atol=1e-9)
+    assert np.abs(z_m + H).min() > 1e-3  # the plane is millimetres off the nominal surface
+
+
+def test_a_bad_landing_hold_is_refused():
+    for bad in (-0.1, math.nan, math.inf):
+        with pytest.raises(GaitError, match="landing_hold"):
+            GaitConfig(landing_hold=bad)

@@ -374,3 +374,33 @@ def test_csv_tangent_heading_is_held_while_the_path_stands_still(tmp_path):
     # up (+pi/2) while moving, held while still, central difference at t = 3, then -x (pi)
     np.testing.assert_allclose(th[:2], [math.pi / 2, math.pi / 2], atol=1e-12)
     assert th[2] == pytest.approx(math.pi, abs=1e-12) and th[3] == pytest.approx(math.pi)
+
+
+# ---- time_scale ------------------------------------------------------------------------
+def test_a_time_scaled_reference_walks_the_same_path_k_times_slower():
+    k = 3.0
+    ref = reference_from_config({"type": "paper", "time_scale": k})
+    assert ref.t_start == 0.0 and ref.t_end == pytest.approx(150.0)
+    for t in (0.0, 7.3, 45.0, 89.9, 95.0, 121.0, 150.0):
+        assert ref.pose(t)[:2] == pytest.approx(eq21(t / k), abs=1e-12)
+    # The velocity is the derivative of the scaled pose (1/k of the base's).
+    for t in (12.0, 100.0, 130.0):
+        vel = ref.sample(t)[1]
+        assert vel == pytest.approx(fd_velocity(ref, t), abs=1e-6)
+        assert vel == pytest.approx(PaperReference().sample(t / k)[1] / k, rel=1e-9)
+    assert ref.directed
+
+
+def test_a_time_scale_starts_at_the_reference_start_and_1_is_the_reference_itself():
+    cfg = {"type": "line", "start": [0.0, 0.0], "velocity": [0.2, 0.0], "duration": 10.0}
+    base = reference_from_config(cfg)
+    assert type(reference_from_config({**cfg, "time_scale": 1})) is type(base)
+    fast = reference_from_config({**cfg, "time_scale": 0.5})
+    assert fast.t_end == pytest.approx(5.0)
+    assert fast.pose(5.0) == pytest.approx(base.pose(10.0))
+
+
+@pytest.mark.parametrize("bad", [0, -1.0, 101.0, float("nan"), True, "3", [3.0]])
+def test_a_bad_time_scale_is_refused_naming_the_key_and_range(bad):
+    with pytest.raises(TrajectoryError, match=r"time_scale' must be a number > 0 and <= 100"):
+        reference_from_config({"type": "paper", "time_scale": bad}, source="s.toml: reference")

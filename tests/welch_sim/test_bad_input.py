@@ -52,6 +52,10 @@ KIN = '[run]\nmode = "kinematic"\nduration = 1.0\n'
         (KIN + "[controller]\nreference_stride_m = 10.0\n", "controller.reference_stride_m"),
         (KIN + "[controller]\nstretch_margin = 1.0\n", "controller.stretch_margin: must be in"),
         (KIN + "[controller]\nyaw_margin = 10.0\n", "controller.yaw_margin: must be in"),
+        (
+            KIN + '[reference]\ntype = "paper"\ntime_scale = 0.0\n',
+            "reference: key 'time_scale' must be a number > 0 and <= 100",
+        ),
     ],
 )
 def test_bad_values_exit_2_with_one_line_naming_file_and_key(tmp_path, capsys, text, fragment):

@@ -1,35 +1,80 @@
 """The realistic scenarios end to end: speed-limited servos, vacuum cups, one tick of
-latency and the pose from leg odometry. The first seconds of both run in ``make test``
-(here and with every shipped scenario, ``test_runner.py``); the whole runs are slow."""
+latency and the pose from leg odometry, on the paper's path slowed by ``time_scale`` to
+what the servos allow. The first seconds of both run in ``make test`` (here and with
+every shipped scenario, ``test_runner.py``); the whole runs are slow."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
+from controllers.references import reference_from_config
+from controllers.servo import shortest_period
 from welch_sim.metrics import summarize
-from welch_sim.runner import run_loop
+from welch_sim.runner import (
+    make_geometry,
+    prepare,
+    reference_stride_length,
+    run_loop,
+    segment,
+    servo_speeds,
+)
 from welch_sim.scenario import load_scenario, with_overrides
+
+NAMES = ["realistic_floor", "realistic_wall"]
 
 
 def _check(m: dict) -> None:
     assert not m["fell"]
     assert m["joint_limit_violations"] == 0
     assert m["cup_detachments"] == 0
+    assert sum(m["cup_detachment_causes"].values()) == 0  # no seal lost either
     assert m["servo_model"] == "speed_limited" and m["cup_model"] == "vacuum"
-    assert m["sensing"] == "realistic" and m["estimator_rms_error_m"] > 0.0
     assert m["joint_speed_over_limit_steps"] == 0 and m["max_joint_speed_ratio"] <= 1.0
-    # The paper's reference asks for shorter periods than these servos allow.
-    assert m["reference_too_fast"] is True and m["reference_slowdown"] > 1.5
+    # The time-scaled reference asks for no period shorter than the servos allow.
+    assert m["reference_too_fast"] is False and m["reference_slowdown"] == 1.0
 
 
-@pytest.mark.parametrize("name", ["realistic_floor", "realistic_wall"])
+def _required_time_scale(s) -> float:
+    """max_i T_min(u_i) / T_i over the periods of the paper's own reference (Eq. 19
+    strides, the servo bound of controllers/servo.py): the slowest stretch it needs."""
+    base = with_overrides(s, reference={"type": "paper"})
+    geom, params = make_geometry(base)
+    servo, _ = servo_speeds(base, params)
+    _, stride = reference_stride_length(base, geom)
+    ref = reference_from_config(base.reference)
+    seg = segment(ref, stride, dt=base.controller.ts, until=ref.t_end, max_turn=None)
+    t_min = [shortest_period(geom, seg.common_stride(i), servo) for i in range(len(seg.periods))]
+    return float(np.max(np.asarray(t_min) / np.asarray(seg.periods)))
+
+
+def test_the_realistic_scenarios_slow_the_paper_path_by_the_servo_bound():
+    scenarios = [load_scenario(name) for name in NAMES]
+    need = _required_time_scale(scenarios[0])  # the same reference, robot and servos
+    for s in scenarios:
+        k = s.reference["time_scale"]
+        assert need <= k <= 1.05 * need  # no slower than the bound needs
+        assert s.run.duration == pytest.approx(50.0 * k)  # the whole of Eq. 21
+        assert prepare(s).retiming.too_fast is False
+    faster = with_overrides(
+        scenarios[0],
+        reference={"type": "paper", "time_scale": 0.97 * need},
+        run={"duration": 50.0},
+    )
+    assert prepare(faster).retiming.too_fast is True
+
+
+@pytest.mark.parametrize("name", NAMES)
 def test_the_first_seconds_of_a_realistic_run(name):
     m = summarize(run_loop(with_overrides(load_scenario(name), run={"duration": 6.0})))
     _check(m)
+    assert m["sensing"] == "realistic" and m["estimator_rms_error_m"] > 0.0
     assert all(c["seals"] >= 1 for c in m["cup_seals"])
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["realistic_floor", "realistic_wall"])
+@pytest.mark.parametrize("name", NAMES)
 def test_a_whole_realistic_run(name):
-    _check(summarize(run_loop(load_scenario(name))))
+    m = summarize(run_loop(load_scenario(name)))
+    _check(m)
+    assert m["sensing"] == "realistic" and m["estimator_rms_error_m"] > 0.0

@@ -65,6 +65,22 @@ class _Data:
 
 
 @pytest.mark.parametrize("scene", ["paper", "wall_climb"])
+def test_a_cup_standing_on_its_lip_within_the_seal_angle_seals(scene):
+    """A flat face of radius r tilted by a on its lip has its centre r sin(a) above the
+    glass: 2.4 mm at 0.8 of the seal angle, beyond the 2 mm gap, and still sealed."""
+    _, _, plant = _plant(scene, "vacuum")
+    vac = plant.vacuum
+    pos, rot = vac.support_pos, plant.support_rot
+    angle, gap, r = CUP["seal_angle"], CUP["adhesion_distance"], CUP["radius"]
+    for a in (0.5 * angle, 0.8 * angle, 0.99 * angle):
+        on_lip = r * math.sin(a)  # centre height of a face touching with its lowest point
+        assert vac.seal_state(_Data(on_lip, a, pos, rot)).all()
+        assert vac.seal_state(_Data(on_lip + 0.99 * gap, a, pos, rot)).all()
+        assert not vac.seal_state(_Data(on_lip + 1.01 * gap, a, pos, rot)).any()
+    assert r * math.sin(0.8 * angle) > gap  # the centre alone would not have sealed
+
+
+@pytest.mark.parametrize("scene", ["paper", "wall_climb"])
 def test_a_tilted_cup_never_seals(scene):
     _, _, plant = _plant(scene, "vacuum")
     vac = plant.vacuum
@@ -171,3 +187,35 @@ def test_the_summary_reports_seal_times_and_causes(model):
         "lost_before_holding",
         "never_sealed",
     }
+
+
+def test_vacuum_cups_hold_their_landed_feet_until_sealed_ideal_cups_do_not():
+    from welch_sim.runner import with_landing_hold
+
+    s = load_scenario("wall_climb")
+    _, params = make_geometry(s)
+    assert with_landing_hold(s, params).controller.gait.landing_hold == 0.0
+    vac = with_overrides(s, physics={"cup_model": "vacuum"})
+    t_hold = -CUP["seal_time"] * math.log(1.0 - HOLD_LEVEL)  # 0.14 s to the holding level
+    assert with_landing_hold(vac, params).controller.gait.landing_hold == pytest.approx(t_hold)
+    mine = with_overrides(vac, gait={"landing_hold": 0.05})
+    assert with_landing_hold(mine, params).controller.gait.landing_hold == 0.05
+
+
+def test_a_landed_cup_stepped_off_the_glass_before_it_seals_is_lost():
+    """On the wall the measured surface is millimetres beyond the nominal one: stepping a
+    just-landed foot back to the nominal surface (landing_hold = 0) pulls leg 2's cup off
+    the glass at t = 5.36 s with its vacuum at a third; held until sealed, every cup holds."""
+    from welch_sim.metrics import summarize
+    from welch_sim.runner import run_loop
+
+    s = with_overrides(
+        load_scenario("wall_climb"), physics={"cup_model": "vacuum"}, run={"duration": 5.6}
+    )
+    stepped = summarize(run_loop(with_overrides(s, gait={"landing_hold": 0.0})))
+    assert stepped["cup_detachments"] >= 1
+    assert stepped["cup_detachment_causes"]["lost_before_holding"] >= 1
+    held = summarize(run_loop(s))
+    assert held["cup_detachments"] == 0
+    assert sum(held["cup_detachment_causes"].values()) == 0
+    assert not held["fell"] and held["joint_limit_violations"] == 0
