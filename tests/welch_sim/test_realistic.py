@@ -72,9 +72,30 @@ def test_the_first_seconds_of_a_realistic_run(name):
     assert all(c["seals"] >= 1 for c in m["cup_seals"])
 
 
+_WHOLE: dict = {}
+
+
+def _whole(name: str) -> dict:
+    """The summary of the whole run (once per session: the two slow tests share it)."""
+    if name not in _WHOLE:
+        _WHOLE[name] = summarize(run_loop(load_scenario(name)))
+    return _WHOLE[name]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_a_whole_realistic_run(name):
-    m = summarize(run_loop(load_scenario(name)))
+    m = _whole(name)
     _check(m)
     assert m["sensing"] == "realistic" and m["estimator_rms_error_m"] > 0.0
+    assert m["rms_window_start_s"] == pytest.approx(15.0 * 3.0)  # the paper's 15 s
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="leg odometry drifts without an absolute fix (README, 'The realistic scenarios')",
+)
+@pytest.mark.parametrize("name", NAMES)
+def test_a_whole_realistic_run_tracks_within_3_cm(name):
+    assert _whole(name)["rms_position_error_m"] <= 0.03

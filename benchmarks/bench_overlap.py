@@ -1,0 +1,157 @@
+"""Physics of tick k beside the controller of tick k + 1: what a second process gains.
+
+With ``controller.latency_ticks = 1`` the action computed from tick k's observation acts
+at tick k + 1, so the physics of tick k (with the action of tick k - 1) and the
+controller's computation of tick k's action need not wait for each other. A thread did
+not overlap them (``mj_step`` and the MPC's numpy/OSQP calls hold the GIL for most of a
+tick); this benchmark puts the controller in a worker process:
+
+* ``in_process``: :func:`welch_sim.runner.run_loop`, the loop every run uses (sense,
+  act, then the physics with the action queued one tick earlier).
+* ``worker``: the same :class:`welch_sim.runner.Session` in the main process; the
+  scenario's controller (built by a Session of its own in the worker, so exactly as a
+  run builds it) in a worker process behind a ``multiprocessing`` pipe. Each tick the
+  main process sends the observation, runs the physics of the tick with the action
+  received the tick before, then waits for the new action. The pipe carries the
+  pickled :class:`controllers.interface.Observation` and
+  :class:`controllers.interface.Action` (a few kB).
+
+Both loops apply the same actions to the same plant, so the body poses they record
+must be identical bit for bit (checked, ``identical``). Reported per variant: the loop's
+wall time for ``DURATION`` s of ``paper`` in physics with one tick of latency and the
+prediction (the median of ``ROUNDS`` rounds, alternated), the controller's and the
+physics' shares measured in process, and the speed-up ``in_process / worker``. The
+ideal is ``(controller + physics) / max(controller, physics)``; the machine's load
+average is written beside it, since a second core busy with other work gives the worker
+nothing to overlap on. Results in ``benchmarks/results/overlap.json``.
+
+    .venv/bin/python benchmarks/bench_overlap.py [--rounds N] [--duration S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULT = ROOT / "benchmarks" / "results" / "overlap.json"
+SCENARIO = "paper"
+DURATION = 10.0  # [s] simulated
+ROUNDS = 3
+
+
+def scenario(duration: float):
+    from welch_sim.scenario import load_scenario, with_overrides
+
+    return with_overrides(
+        load_scenario(SCENARIO),
+        run={"duration": duration, "video": False},
+        controller={"latency_ticks": 1, "latency_prediction": True},
+    )
+
+
+def _worker(conn, duration: float) -> None:
+    """The controller's process: reset on the first observation, then one action per
+    observation until it receives None."""
+    from welch_sim.runner import Session
+
+    sess = Session(scenario(duration))
+    controller = sess.controller
+    conn.send("ready")
+    obs = conn.recv()
+    controller.reset(obs, sess.task)
+    while obs is not None:
+        conn.send(controller.act(obs))
+        obs = conn.recv()
+    conn.close()
+
+
+def run_in_process(duration: float) -> dict:
+    from welch_sim.runner import run_loop
+
+    r = run_loop(scenario(duration))
+    return {
+        "loop_s": r.wall_time_s,
+        "controller_s": r.timing["controller"],
+        "plant_s": r.timing["plant"],
+        "pose": np.asarray(r.pose),
+    }
+
+
+def run_worker(duration: float) -> dict:
+    from controllers.latency import hold_action
+    from welch_sim.runner import Session
+
+    ctx = mp.get_context("spawn")
+    here, there = ctx.Pipe()
+    proc = ctx.Process(target=_worker, args=(there, duration), daemon=True)
+    proc.start()
+    sess = Session(scenario(duration))
+    sess.latency = 0  # the pipe is the one-tick queue: the action applied is last tick's
+    obs = sess.start()
+    assert here.recv() == "ready"  # the worker's imports and set-up are not timed
+    w0 = time.perf_counter()
+    here.send(obs)  # the worker resets its controller on it, then acts on it
+    pending = hold_action()
+    while sess.k < sess.n:
+        go_on = sess.apply(pending)  # physics of tick k beside the worker's act(obs_k)
+        pending = here.recv()
+        if not go_on:
+            break
+        obs = sess.observe()
+        here.send(obs)
+    loop_s = time.perf_counter() - w0
+    here.send(None)
+    proc.join(timeout=30)
+    return {"loop_s": loop_s, "pose": np.asarray(sess.rec["pose"][: sess.k])}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=ROUNDS)
+    ap.add_argument("--duration", type=float, default=DURATION)
+    ap.add_argument("--out", type=Path, default=RESULT)
+    args = ap.parse_args(argv)
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    run_in_process(0.5), run_worker(0.5)  # imports and first calls
+    rows = []
+    identical = True
+    for _ in range(args.rounds):
+        a = run_in_process(args.duration)
+        b = run_worker(args.duration)
+        identical &= a["pose"].shape == b["pose"].shape and np.array_equal(a["pose"], b["pose"])
+        rows.append({k: v for k, v in a.items() if k != "pose"} | {"worker_s": b["loop_s"]})
+    med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+    ideal = (med["controller_s"] + med["plant_s"]) / max(med["controller_s"], med["plant_s"])
+    out = {
+        "scenario": SCENARIO,
+        "duration_s": args.duration,
+        "latency_ticks": 1,
+        "rounds": rows,
+        "in_process_loop_s": med["loop_s"],
+        "worker_loop_s": med["worker_s"],
+        "controller_s": med["controller_s"],
+        "plant_s": med["plant_s"],
+        "speedup": med["loop_s"] / med["worker_s"],
+        "ideal_speedup": ideal,
+        "identical": bool(identical),
+        "load_average": list(os.getloadavg()),
+        "cpus": os.cpu_count(),
+    }
+    print(json.dumps(out, indent=2))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(out, indent=2) + "\n")
+    return 0 if identical else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
