@@ -56,6 +56,7 @@ KIN = '[run]\nmode = "kinematic"\nduration = 1.0\n'
             KIN + '[reference]\ntype = "paper"\ntime_scale = 0.0\n',
             "reference: key 'time_scale' must be a number > 0 and <= 100",
         ),
+        (KIN + "[gait]\nlanding_hold = -1.0\n", "gait.landing_hold: must be >= 0"),
     ],
 )
 def test_bad_values_exit_2_with_one_line_naming_file_and_key(tmp_path, capsys, text, fragment):
