@@ -3,8 +3,8 @@
 With ``controller.latency_ticks = 1`` the action computed from tick k's observation acts
 at tick k + 1, so the physics of tick k (with the action of tick k - 1) and the
 controller's computation of tick k's action need not wait for each other. A thread did
-not overlap them (``mj_step`` and the MPC's numpy/OSQP calls hold the GIL for most of a
-tick); this benchmark puts the controller in a worker process:
+not overlap them in a quick measurement (``mj_step`` and ``rollout`` appeared to hold
+the GIL); this benchmark puts the controller in a worker process:
 
 * ``in_process``: :func:`welch_sim.runner.run_loop`, the loop every run uses (sense,
   act, then the physics with the action queued one tick earlier).
