@@ -76,7 +76,7 @@ _WHOLE: dict = {}
 
 
 def _whole(name: str) -> dict:
-    """The summary of the whole run (once per session: the two slow tests share it)."""
+    """The summary of the whole run (run once: the two slow tests share it)."""
     if name not in _WHOLE:
         _WHOLE[name] = summarize(run_loop(load_scenario(name)))
     return _WHOLE[name]
