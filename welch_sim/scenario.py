@@ -173,6 +173,7 @@ _NONNEG = {
     "gait.suction_lead",
     "gait.suction_engage",
     "gait.press_depth",
+    "gait.landing_hold",
     "physics.settle",
     "physics.payload_kg",
     "run.seed",
