@@ -33,7 +33,7 @@ import math
 
 import numpy as np
 
-from controllers.cup_ik import cup_axis_in_body, cup_ik
+from controllers.cup_ik import cup_ik
 from controllers.geometry import N_LEGS, RobotGeometry
 from controllers.reach import (
     SURFACE_NORMALS,
@@ -41,7 +41,6 @@ from controllers.reach import (
     CornerPose,
     aligned_yaw,
     body_clearance,
-    foothold,
     hip_lateral,
     leg_hold,
     part_clearance,
@@ -139,26 +138,50 @@ def floor_to_wall_plan(
     start = CornerPose(d.approach_distance, h0, 0.0, az)
     holds = tuple(nominal_foothold(j, start, "floor", geom) for j in range(1, N_LEGS + 1))
     steps: list[PlanStep] = []
-    front = [j for j in range(1, 7) if aligned_yaw(j, az, geom) is not None and
-             math.cos(geom.alpha[j - 1] - az) > 0]
-    rear = [j for j in range(1, 7) if aligned_yaw(j, az, geom) is not None and
-            math.cos(geom.alpha[j - 1] - az) < 0]
+    front = [
+        j
+        for j in range(1, 7)
+        if aligned_yaw(j, az, geom) is not None and math.cos(geom.alpha[j - 1] - az) > 0
+    ]
+    rear = [
+        j
+        for j in range(1, 7)
+        if aligned_yaw(j, az, geom) is not None and math.cos(geom.alpha[j - 1] - az) < 0
+    ]
     side = [j for j in range(1, 7) if aligned_yaw(j, az, geom) is None]
     s = d.transfer_foothold
     # 1. Rear legs to their transfer footholds, the others closer in (all on the floor).
     for j in rear:
-        steps.append(PlanStep(f"leg {j}: floor transfer foothold", start_pose_of(start), j,
-                              Foothold("floor", (s, hip_lateral(j, az, geom), 0.0))))
+        steps.append(
+            PlanStep(
+                f"leg {j}: floor transfer foothold",
+                start_pose_of(start),
+                j,
+                Foothold("floor", (s, hip_lateral(j, az, geom), 0.0)),
+            )
+        )
     for j in front + side:
-        steps.append(PlanStep(f"leg {j}: floor, closer in", start_pose_of(start), j,
-                              nominal_foothold(j, start, "floor", geom, d.inner_radius)))
+        steps.append(
+            PlanStep(
+                f"leg {j}: floor, closer in",
+                start_pose_of(start),
+                j,
+                nominal_foothold(j, start, "floor", geom, d.inner_radius),
+            )
+        )
     # 2. The body rises and moves to the pitch's start.
     p0 = d.pitch_path[0]
     steps.append(PlanStep("body up to the pitch start", (p0[1], p0[2], math.radians(p0[0]))))
     # 3. Front legs onto the wall, side legs into the air.
     for j in front:
-        steps.append(PlanStep(f"leg {j}: wall", steps[-1].pose, j,
-                              Foothold("wall", (0.0, hip_lateral(j, az, geom), s))))
+        steps.append(
+            PlanStep(
+                f"leg {j}: wall",
+                steps[-1].pose,
+                j,
+                Foothold("wall", (0.0, hip_lateral(j, az, geom), s)),
+            )
+        )
     for j in side:
         steps.append(PlanStep(f"leg {j}: air", steps[-1].pose, j, None))
     # 4. The pitch, on four cups.
@@ -167,15 +190,22 @@ def floor_to_wall_plan(
     # 5. Side legs, then rear legs onto the wall.
     top = CornerPose(*steps[-1].pose, az)
     for j in side + rear:
-        steps.append(PlanStep(f"leg {j}: wall, closer in", steps[-1].pose, j,
-                              nominal_foothold(j, top, "wall", geom, d.inner_radius)))
+        steps.append(
+            PlanStep(
+                f"leg {j}: wall, closer in",
+                steps[-1].pose,
+                j,
+                nominal_foothold(j, top, "wall", geom, d.inner_radius),
+            )
+        )
     # 6. The body to the walk's distance from the wall, the cups to the nominal stance.
     end = (d.wall_distance, top.height, math.pi / 2)
     steps.append(PlanStep("body to the wall stance", end))
     end_pose = CornerPose(*end, az)
     for j in front + side + rear:
-        steps.append(PlanStep(f"leg {j}: wall, nominal", end, j,
-                              nominal_foothold(j, end_pose, "wall", geom)))
+        steps.append(
+            PlanStep(f"leg {j}: wall, nominal", end, j, nominal_foothold(j, end_pose, "wall", geom))
+        )
     return TransitionPlan(az, start_pose_of(start), holds, tuple(steps))
 
 
@@ -196,8 +226,9 @@ class PlanCheck:
     samples: int
 
 
-def _q_hold(leg: int, hold: Foothold, pose: CornerPose, geom: RobotGeometry,
-            clearance: CornerClearance):
+def _q_hold(
+    leg: int, hold: Foothold, pose: CornerPose, geom: RobotGeometry, clearance: CornerClearance
+):
     return leg_hold(leg, hold.surface, np.asarray(hold.point), pose, geom, clearance)
 
 
@@ -362,8 +393,11 @@ def check_plan(
         fail = None
         if step.leg is None:
             a, b = np.array(pose), np.array(step.pose)
-            n = 1 + int(math.ceil(max(abs(b[2] - a[2]) / math.radians(0.25),
-                                      np.abs(b[:2] - a[:2]).max() / 0.001)))
+            n = 1 + int(
+                math.ceil(
+                    max(abs(b[2] - a[2]) / math.radians(0.25), np.abs(b[:2] - a[:2]).max() / 0.001)
+                )
+            )
             lam = np.linspace(0.0, 1.0, n)[:, None]
             path = (1.0 - lam) * a + lam * b
             cp = CornerPose(path[:, 0], path[:, 1], path[:, 2], az)
@@ -379,8 +413,16 @@ def check_plan(
                 bad = ~r.ok
                 if bad.any() and fail is None:
                     i = int(np.argmax(bad))
-                    why = [k for k, v in (("unreached", r.reached[i]), ("not flat", r.flat[i]),
-                           ("out of range", r.in_range[i]), ("touches", r.clear[i])) if not v]
+                    why = [
+                        k
+                        for k, v in (
+                            ("unreached", r.reached[i]),
+                            ("not flat", r.flat[i]),
+                            ("out of range", r.in_range[i]),
+                            ("touches", r.clear[i]),
+                        )
+                        if not v
+                    ]
                     fail = f"leg {j} at {np.round(path[i], 4).tolist()}: {', '.join(why)}"
             for j, h in enumerate(holds, 1):
                 if h is None:
@@ -432,7 +474,6 @@ __all__ = [
     "TransitionDesign",
     "TransitionPlan",
     "check_plan",
-    "cup_axis_in_body",
     "floor_to_wall_plan",
     "nominal_foothold",
 ]

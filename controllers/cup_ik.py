@@ -118,9 +118,7 @@ def leg_points_in_body(q, leg: int, geom: RobotGeometry) -> np.ndarray:
     zeta = np.concatenate([zeta, np.stack([j3[1], j4[1], foot[1]], -1)], -1)
     bearing = (geom.alpha[leg] + q[..., 0])[..., None]
     hip = geom.hip_in_body[leg]
-    return np.stack(
-        [hip[0] + rho * np.cos(bearing), hip[1] + rho * np.sin(bearing), zeta], axis=-1
-    )
+    return np.stack([hip[0] + rho * np.cos(bearing), hip[1] + rho * np.sin(bearing), zeta], axis=-1)
 
 
 def cup_axis_in_body(q, leg: int, geom: RobotGeometry) -> np.ndarray:

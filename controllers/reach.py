@@ -243,3 +243,51 @@ def leg_hold(
         clear=clear,
         clearance=gap,
     )
+
+
+@dataclasses.dataclass(frozen=True)
+class LegReach:
+    """Footholds one leg can hold flat on one plane from one pose (:func:`leg_reach`)."""
+
+    leg: int  # 1..6
+    surface: str
+    s_range: tuple[float, float] | None  # [m] nearest and farthest foothold from the edge
+    line: str  # "aligned" (joint 1 at aligned_yaw), "radial" (q1 = 0), or "" (none flat)
+
+
+def leg_reach(
+    leg: int,
+    surface: str,
+    pose: CornerPose,
+    geom: RobotGeometry,
+    clearance: CornerClearance | None = None,
+    s_grid=None,
+) -> LegReach:
+    """Which footholds of ``surface`` leg ``leg`` can hold flat from the scalar ``pose``.
+
+    An aligned leg (:func:`aligned_yaw`) is tried along its line at the hip's ``y``; any
+    leg, when ``surface`` is the body's own support (its normal along the body normal),
+    along its radial line (joint 1 at 0, radii from R to R + L1 + L2 + L3 every 5 mm).
+    ``s_grid`` [m]: the aligned line's distances from the edge tried (default 0 to 1 m
+    every 5 mm). The range is the nearest and farthest held foothold from the edge."""
+    _check_leg(leg)
+    _check_surface(surface)
+    s = np.arange(0.0, 1.0 + 1e-9, 0.005) if s_grid is None else np.asarray(s_grid, float)
+    lines = []
+    if aligned_yaw(leg, pose.wall_azimuth, geom) is not None:
+        lines.append(("aligned", foothold(surface, s, hip_lateral(leg, pose.wall_azimuth, geom))))
+    normal_b = pose.axes.T @ SURFACE_NORMALS[surface]
+    if abs(normal_b[2]) > 1.0 - 1e-9:
+        a = geom.alpha[leg - 1]
+        radial = pose.axes @ np.array([math.cos(a), math.sin(a), 0.0])
+        depth = float(pose.centre @ SURFACE_NORMALS[surface])
+        origin = pose.centre - depth * SURFACE_NORMALS[surface]  # below the body centre
+        reach = geom.body_radius + geom.l1 + geom.l2 + geom.l3
+        r = np.arange(geom.body_radius, reach + 1e-9, 0.005)
+        lines.append(("radial", origin + r[:, None] * radial))
+    for name, feet in lines:
+        ok = leg_hold(leg, surface, feet, pose, geom, clearance).ok
+        if ok.any():
+            held = feet[ok] @ _ALONG[surface]
+            return LegReach(leg, surface, (float(held.min()), float(held.max())), name)
+    return LegReach(leg, surface, None, "")
