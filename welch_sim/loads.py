@@ -9,7 +9,8 @@ cup j and the scene, world frame, MuJoCo's ``netforce`` reduction), ``leg{j}_foo
 ``scene_contacts`` (contacts between any robot geom and the scene) and
 ``self_contacts`` (contacts between two robot geoms).
 
-Definitions (per cup j, at every physics step):
+Definitions (per cup j, at every physics step; "the support" is the run's support plane,
+or, in a scene with several (the corner), the plane nearest the cup's face at that step):
 
 * ``N``: the normal force the surface presses the cup with (its contact force along the
   support normal). The cup's adhesion ``F_a`` pulls it onto the surface; the leg pulls
@@ -236,6 +237,20 @@ class LoadMonitor:
         tang = contact_tangents(m, self.support_rot)
         self.axes = np.stack([tang[0], tang[1], self.support_rot[:, 2]])  # (3, 3) rows
         self.plane = self.support_rot[:, :2]  # (3, 2) world -> in-plane coordinates
+        # A scene with several planes (the corner): each cup's forces and slip are taken
+        # in the frame of the plane nearest its face at each step (support_planes).
+        self.planes = None
+        planes = list(wm.support_planes(m).values())
+        if len(planes) > 1:
+            self.planes = [
+                (
+                    p.origin,
+                    p.normal,
+                    np.stack([*contact_tangents(m, p.rotation), p.rotation[:, 2]]),
+                    p.rotation[:, :2],
+                )
+                for p in planes
+            ]
         self.dt = float(m.opt.timestep)
         self.settle_steps = max(1, int(round(HOLD_SETTLE_S / self.dt)))
         self.mass = float(np.sum(m.body_mass))
@@ -311,7 +326,17 @@ class LoadMonitor:
         r.work_pos[ks] = np.maximum(p, 0.0).sum(axis=(1, 2))
         # cups: force of the surface on the cup in (tangent 1, tangent 2, normal)
         cf = S[:, self.cup_ix]  # (T, 6, 4): found, force of the cup on the scene (world)
-        f = -(cf[..., 1:4] @ self.axes.T)  # (T, 6, 3)
+        feet_w = S[:, self.foot_ix]  # (T, 6, 3) world
+        if self.planes is None:
+            f = -(cf[..., 1:4] @ self.axes.T)  # (T, 6, 3)
+            feet = feet_w @ self.plane  # (T, 6, 2) in-plane (offset irrelevant)
+        else:
+            dist = np.stack([np.abs((feet_w - o) @ n) for o, n, _, _ in self.planes], -1)
+            near = np.argmin(dist, axis=-1)  # (T, 6) the plane nearest each cup's face
+            axes = np.stack([a for _, _, a, _ in self.planes])[near]  # (T, 6, 3, 3)
+            maps = np.stack([pm for _, _, _, pm in self.planes])[near]  # (T, 6, 3, 2)
+            f = -np.einsum("tjab,tjb->tja", axes, cf[..., 1:4])
+            feet = np.einsum("tja,tjab->tjb", feet_w, maps)
         normal = f[..., 2]
         adh = np.abs(S[:, self.adh_ix])  # (T, 6)
         engaged = (adh > 0.0) & (normal > 0.0)
@@ -321,7 +346,6 @@ class LoadMonitor:
         run = np.where(last_off == 0, self._run[None] + idx, idx - last_off)
         self._run = run[-1].copy()
         held = run > self.settle_steps
-        feet = S[:, self.foot_ix] @ self.plane  # (T, 6, 2) in-plane (offset irrelevant)
         start = idx - run  # 0-based step of the current touch-down (< 0: before the chunk)
         anchor = np.where(
             (start >= 0)[..., None],

@@ -123,6 +123,8 @@ def summarize(result) -> dict:
     from welch_sim.loads import load_summary
 
     summary.update(load_summary(result))
+    if getattr(result, "surfaces", None) is not None:  # corner scenes only
+        summary.update(result.surfaces.summary())
     return summary
 
 

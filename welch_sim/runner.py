@@ -44,6 +44,7 @@ from controllers.references import reference_from_config
 from controllers.servo import ServoSpeeds, retime_for_servos
 from welch_sim.disturbances import PoseNoise, install_physical, parse_disturbances
 from welch_sim.exceptions import ScenarioError, one_line
+from welch_sim.inclination import corner_distance
 from welch_sim.monitor import Monitor, speed_check
 from welch_sim.plugins import PolicyError, make_plugin
 from welch_sim.scenario import Scenario
@@ -139,6 +140,7 @@ class RunResult:
     cups: dict | None = None  # welch_sim.vacuum.VacuumCups.report() of a vacuum-cup run
     pose_seen: np.ndarray | None = None  # (n, 3) the pose the controller was given
     loads: object = None  # welch_sim.loads.LoadMonitor of a physics run (None: kinematic)
+    surfaces: object = None  # welch_sim.surfaces.CupSurfaces of a corner run, else None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -405,6 +407,11 @@ class Session:
             from welch_sim.loads import LoadMonitor
 
             self.loads = LoadMonitor(self.plant, task.n_ticks)
+        self.surfaces = None  # the plane each cup holds, in scenes with two (the corner)
+        if self.loads is not None and corner_distance(s.run.scene) is not None:
+            from welch_sim.surfaces import CupSurfaces
+
+            self.surfaces = CupSurfaces(self.plant.model, task.n_ticks)
         self.dist = parse_disturbances(s.disturbance, s.source)
         self.events: list = []
         self.noise = None
@@ -606,6 +613,8 @@ class Session:
         checks = self.monitor.check(tick.q_steps, tick.suction, tick.contacts)
         if self.loads is not None and tick.sensors is not None:
             self.loads.check(k, tick)
+        if self.surfaces is not None:
+            self.surfaces.update(t, self.plant.data, tick.suction)
         w1 = time.perf_counter()
         rec = self.rec
         rec["t"][k] = t
@@ -671,6 +680,7 @@ class Session:
             stride_scaled=getattr(getattr(self.controller, "governor", None), "scaled", 0),
             cups=vac.report() if (vac := getattr(self.plant, "vacuum", None)) is not None else None,
             loads=self.loads,
+            surfaces=self.surfaces,
             **rows,
         )
 

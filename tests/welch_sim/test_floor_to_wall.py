@@ -1,0 +1,171 @@
+"""The floor-to-wall transition at the inside corner (scenario ``floor_to_wall``): its
+first phases in physics (default suite), the whole of it (slow), and the cup-surface
+record of the summary."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from controllers.corner_transition import CornerTransition
+from controllers.reach import CornerPose
+from welch_sim.metrics import summarize
+from welch_sim.model.scene import base_body_id, load_scene
+from welch_sim.runner import run_loop
+from welch_sim.scenario import load_scenario, with_overrides
+from welch_sim.surfaces import FLOOR, NONE, WALL, CupSurfaces
+
+SCENARIO = "floor_to_wall"
+CONTROLLER = CornerTransition()
+
+
+def _step_end(label: str) -> float:
+    """[s] end of the plan's step ``label`` in the controller's schedule."""
+    labels = [s.label for s in CONTROLLER.plan.steps]
+    return CONTROLLER.segments[labels.index(label)].t1
+
+
+def _base_pose(result_plant):
+    data, model = result_plant.data, result_plant.model
+    b = base_body_id(model)
+    return np.array(data.xpos[b]), np.array(data.xmat[b]).reshape(3, 3)
+
+
+@pytest.fixture(scope="module")
+def first_phases():
+    """Up to leg 1 on the wall: rear cups to their transfer footholds, the others closer
+    in, the body up to the pitch's start, the first cup onto the glass."""
+    t_end = _step_end("leg 1: wall")
+    s = with_overrides(load_scenario(SCENARIO), run={"duration": round(t_end - 0.05, 2)})
+    captured = {}
+
+    def factory(sc, geom, params):
+        from welch_sim.runner import default_plant_factory
+
+        plant = default_plant_factory(sc, geom, params)
+        captured["plant"] = plant
+        return plant
+
+    res = run_loop(s, plant_factory=factory)
+    return res, summarize(res), captured["plant"]
+
+
+def test_first_phases_hold_every_check(first_phases):
+    res, summary, _ = first_phases
+    assert not res.fell and not res.diverged
+    assert summary["joint_limit_violations"] == 0
+    assert summary["link_surface_contacts"] == 0
+    assert summary["self_collisions"] == 0
+    assert summary["cup_detachments"] == 0
+    assert summary["cup_both_planes_ticks"] == 0
+    # Leg 1 ends on the wall, the other five on the floor.
+    held = res.surfaces.held[: res.n]
+    assert held[-1].tolist() == [WALL, FLOOR, FLOOR, FLOOR, FLOOR, FLOOR]
+    assert summary["final_surface"] is None  # not all on one plane yet
+
+
+def test_first_phases_body_follows_the_plan(first_phases):
+    """The body rose from H = 0.31 m to the pitch start and stands where the plan puts
+    it (corner: the wall 1 m ahead of the start, the wall 30 deg off leg 1)."""
+    res, _, plant = first_phases
+    pos, rot = _base_pose(plant)
+    d = CONTROLLER.design
+    start = d.pitch_path[0]
+    wall_x = 1.0  # corner:1
+    assert wall_x - pos[0] == pytest.approx(start[1], abs=0.01)
+    assert pos[2] == pytest.approx(start[2], abs=0.01)
+    assert rot[:, 2] @ [0, 0, 1] > math.cos(0.02)  # still flat on the floor
+
+
+@pytest.mark.slow
+def test_whole_transition_ends_with_six_cups_on_the_wall():
+    s = load_scenario(SCENARIO)
+    captured = {}
+
+    def factory(sc, geom, params):
+        from welch_sim.runner import default_plant_factory
+
+        captured["plant"] = plant = default_plant_factory(sc, geom, params)
+        return plant
+
+    res = run_loop(s, plant_factory=factory)
+    summary = summarize(res)
+    assert not res.fell
+    assert summary["final_surface"] == "wall"
+    assert summary["transition_time_s"] is not None and summary["transition_time_s"] > 0
+    assert summary["joint_limit_violations"] == 0
+    assert summary["link_surface_contacts"] == 0
+    assert summary["cup_detachments"] == 0
+    assert summary["cup_both_planes_ticks"] == 0
+    _, rot = _base_pose(captured["plant"])
+    # Body normal horizontal, out of the glass (the wall's normal is -x).
+    assert rot[:, 2] @ [-1.0, 0.0, 0.0] > math.cos(0.03)
+    # At the walk's distance from the wall.
+    pos, _ = _base_pose(captured["plant"])
+    assert 1.0 - pos[0] == pytest.approx(CONTROLLER.design.wall_distance, abs=0.01)
+
+
+# ---- the cup-surface record --------------------------------------------------------
+
+
+class _Contact:
+    def __init__(self, g1, g2):
+        self.geom1, self.geom2 = g1, g2
+
+
+class _Data:
+    def __init__(self, contacts):
+        self.contact = contacts
+        self.ncon = len(contacts)
+
+
+def test_cup_surfaces_summary_from_synthetic_contacts():
+    model = load_scene("corner")
+
+    def gid(name):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+
+    floor, wall = gid("floor"), gid("wall")
+    cups = [gid(f"leg{j}_cup_collision") for j in range(1, 7)]
+    rec = CupSurfaces(model, 10)
+    on = np.ones(6)
+    rec.update(0.0, _Data([_Contact(c, floor) for c in cups]), on)  # all on the floor
+    rec.update(0.1, _Data([_Contact(floor, c) for c in cups]), on)  # geom order swapped
+    mixed = [_Contact(c, wall) for c in cups[:2]] + [_Contact(c, floor) for c in cups[2:]]
+    rec.update(0.2, _Data(mixed), on)
+    # A cup touching both planes holds neither; a cup touching with suction off neither.
+    both = mixed + [_Contact(cups[2], wall)]
+    rec.update(0.3, _Data(both), np.array([1, 1, 1, 1, 1, 0.0]))
+    assert rec.held[3].tolist() == [WALL, WALL, NONE, FLOOR, FLOOR, NONE]
+    rec.update(0.4, _Data([_Contact(c, wall) for c in cups]), on)  # all on the wall
+    out = rec.summary()
+    assert out["final_surface"] == "wall"
+    assert out["transition_time_s"] == pytest.approx(0.4 - 0.1)  # last all-floor tick 0.1
+    assert out["cup_both_planes_ticks"] == 1
+    rec2 = CupSurfaces(model, 3)
+    rec2.update(0.0, _Data([_Contact(c, floor) for c in cups]), on)
+    assert rec2.summary() == {
+        "final_surface": "floor",
+        "transition_time_s": None,
+        "cup_both_planes_ticks": 0,
+    }
+
+
+def test_transition_controller_plays_the_checked_plan():
+    """At the end of each step the controller's targets are the IK of the plan's
+    footholds from the plan's pose (the plan that check_plan passed)."""
+    c = CONTROLLER
+    holds = list(c.plan.start_holds)
+    for seg, step in zip(c.segments, c.plan.steps, strict=True):
+        if step.leg is not None:
+            holds[step.leg - 1] = step.target
+        q, suction, _ = c.targets(seg.t1 - 1e-6)
+        pose = CornerPose(*step.pose, c.plan.wall_azimuth)
+        for j, h in enumerate(holds, 1):
+            if h is None or j == step.leg:
+                continue
+            np.testing.assert_allclose(q[j - 1], c._hold_q(j, h, pose), atol=1e-3)
+            assert suction[j - 1] == 1.0
