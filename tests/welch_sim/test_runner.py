@@ -118,7 +118,10 @@ def test_every_shipped_scenario_runs_safely_for_a_few_seconds(name):
     r = run_loop(s)
     m = summarize(r)
     assert r.n == 800
-    assert np.all(np.isfinite(r.pose)) and np.all(np.isfinite(r.u))
+    assert np.all(np.isfinite(r.pose))
+    # A joint-level controller (floor_to_wall's) sends joints, no stride: u is NaN.
+    joint_level = s.plugin is not None and s.plugin.level == "joint"
+    assert np.all(np.isnan(r.u)) if joint_level else np.all(np.isfinite(r.u))
     assert not m["fell"]
     if s.controller.mpc.limb_constraints:
         assert m["joint_limit_violations"] == 0
