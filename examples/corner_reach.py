@@ -45,7 +45,8 @@ def main() -> None:
     check = check_plan(floor_to_wall_plan(geom, design), geom)
     print(
         f"\nplan: ok={check.ok} steps={len(floor_to_wall_plan(geom, design).steps)} "
-        f"min cups={check.min_cups} min clearance beyond margin={check.min_clearance * 1000:.1f} mm "
+        f"min cups={check.min_cups} "
+        f"min clearance beyond margin={check.min_clearance * 1000:.1f} mm "
         f"max range excess={check.max_range_excess} samples={check.samples}"
     )
     for f in check.failures:
