@@ -57,7 +57,7 @@ class TransitionTiming:
     swing_time: float = 2.0  # [s] shortest time of a cup's path from lift-off to arrival
     joint_speed: float = 1.2  # [rad/s] mean speed of the fastest joint along a cup's path
     settle: float = 0.4  # [s] after a cup arrives, before the next step
-    press: float = 0.0005  # [m] an arriving cup's target lies this far inside its plane
+    press: float = 0.002  # [m] an arriving cup's target lies this far inside its plane
 
 
 def _smooth(u: float) -> float:
