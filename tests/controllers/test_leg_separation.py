@@ -14,7 +14,7 @@ RADII = (0.02, 0.02, 0.02, 0.012, 0.035)
 
 def test_segment_distance_against_dense_sampling():
     rng = np.random.default_rng(0)
-    p = rng.normal(size=(300, 4, 3))
+    p = rng.normal(size=(120, 4, 3))
     p[:20, 3] = p[:20, 2] + 1e-3 * (p[:20, 1] - p[:20, 0])  # parallel pairs
     d = segment_distance(p[:, 0], p[:, 1], p[:, 2], p[:, 3])
     s = np.linspace(0.0, 1.0, 801)

@@ -107,12 +107,12 @@ def test_existing_foreign_directory_is_refused(tmp_path):
     (out / "notes.txt").write_text("keep me")
     s = with_overrides(load_scenario("paper_kinematic"), run={"duration": 0.5})
     with pytest.raises(ScenarioError, match="not a previous run"):
-        run_scenario(s, out)
+        run_scenario(s, out, plots=False)
     assert (out / "notes.txt").read_text() == "keep me"
     # A previous run's directory is replaced.
     prev = tmp_path / "prev"
-    run_scenario(s, prev)
-    run_scenario(s, prev)
+    run_scenario(s, prev, plots=False)
+    run_scenario(s, prev, plots=False)
     assert (prev / "summary.json").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
