@@ -126,6 +126,8 @@ def summarize(result) -> dict:
     summary.update(load_summary(result))
     if getattr(result, "surfaces", None) is not None:  # corner scenes only
         summary.update(result.surfaces.summary())
+    if getattr(result, "controller_summary", None):  # a plug-in's own figures
+        summary.update(result.controller_summary)
     return summary
 
 

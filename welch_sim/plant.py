@@ -241,6 +241,7 @@ class PhysicsPlant:
         self._qadr_ix = _as_slice(self.qadr)
         self._dofadr_ix = _as_slice(np.asarray(welch_model.joint_dof_adr(m)))
         self.support_pos, self.support_rot = welch_model.support_frame(m)
+        self._start_support = (self.support_pos, self.support_rot)  # reset() returns to it
         self._base_qpos = welch_model.base_qpos_from_plane_pose
         self._theta_prev = 0.0
         self.t_sim = 0.0
@@ -253,9 +254,32 @@ class PhysicsPlant:
         local = np.concatenate([p[..., :2], np.full(p.shape[:-1] + (1,), height)], axis=-1)
         return self.support_pos + local @ self.support_rot.T
 
+    def set_support_plane(self, name: str) -> None:
+        """Measure from now on in the frame of the scene's plane ``name``
+        (:func:`welch_sim.model.scene.support_planes`): the pose, height, tilt and surface
+        the observation and the fall check read. The robot does not move; theta is
+        unwrapped from its value in the new frame.
+
+        Raises:
+            ValueError: the scene has no plane ``name``.
+        """
+        from welch_sim.model.scene import support_planes
+
+        planes = support_planes(self.model)
+        if name not in planes:
+            raise ValueError(f"support plane {name!r}: the scene has {sorted(planes)}")
+        plane = planes[name]
+        self.support_pos = np.array(plane.origin, dtype=float)
+        self.support_rot = np.array(plane.rotation, dtype=float)
+        self._frame_key = None
+        rot = self._frame()[0]
+        self._theta_prev = math.atan2(rot[1, 0], rot[0, 0])
+
     def reset(self, pose, settle: float = 0.5) -> None:
         """Home posture at ``pose``, cups on, then ``settle`` seconds standing still."""
         m, d = self.model, self.data
+        self.support_pos, self.support_rot = self._start_support
+        self._frame_key = None
         self.mj.mj_resetData(m, d)
         key = m.keyframe("home").id if m.nkey else None
         if key is not None:

@@ -141,6 +141,7 @@ class RunResult:
     pose_seen: np.ndarray | None = None  # (n, 3) the pose the controller was given
     loads: object = None  # welch_sim.loads.LoadMonitor of a physics run (None: kinematic)
     surfaces: object = None  # welch_sim.surfaces.CupSurfaces of a corner run, else None
+    controller_summary: dict | None = None  # a plug-in's run_summary(t, pose), summary.json
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -467,6 +468,7 @@ class Session:
         # Running totals of the monitor's counts (what an environment's info reports).
         self.totals = {"violations": 0, "max_excess": 0.0, "clamps": 0, "detachments": 0}
         self.wall_time_s = 0.0
+        self.support_plane = None  # the plane the plant measures in (None: the start's)
 
     @property
     def physics(self) -> bool:
@@ -652,6 +654,9 @@ class Session:
         self.k = k + 1
         self.timing["plant"] += w1 - w0
         self.timing["record"] += time.perf_counter() - w1
+        plane = action.diagnostics.get("support_plane") if action.diagnostics else None
+        if plane is not None and plane != self.support_plane:
+            self.switch_support(plane, t)
         if self.physics:
             if self.plant.diverged():
                 self.diverged = self.fell = True
@@ -662,6 +667,22 @@ class Session:
                 self.events.append((t, "robot fell (body height or tilt out of bounds)"))
                 return False
         return self.k < self.n
+
+    def switch_support(self, plane: str, t: float) -> None:
+        """Measure in the frame of the scene's plane ``plane`` from the next observation
+        on (an action's ``diagnostics["support_plane"]``: the plant's pose, height,
+        surface normal and the fall check; welch_sim.plant.PhysicsPlant.set_support_plane).
+        A plant or scene without that plane stops the run with a policy error."""
+        setter = getattr(self.plant, "set_support_plane", None)
+        try:
+            if setter is None:
+                raise ValueError(f"the {self.plant.mode} plant has one support frame")
+            setter(plane)
+        except ValueError as exc:
+            self.stop_on_policy_error(f"{self.controller_name}: support_plane: {exc}")
+            return
+        self.support_plane = plane
+        self.events.append((t, f"support frame: {plane}"))
 
     def result(self) -> RunResult:
         k, p, task = self.k, self.prepared, self.task
@@ -692,6 +713,7 @@ class Session:
             cups=vac.report() if (vac := getattr(self.plant, "vacuum", None)) is not None else None,
             loads=self.loads,
             surfaces=self.surfaces,
+            controller_summary=_controller_summary(self.controller, rows),
             **rows,
         )
 
@@ -747,6 +769,14 @@ def run_loop(
         sess.events.append((t0 + sess.k * ts, "interrupted"))
     sess.wall_time_s = time.perf_counter() - start_wall
     return sess.result()
+
+
+def _controller_summary(controller, rows) -> dict | None:
+    """A plug-in's own figures of the run: its policy's ``run_summary(t, pose)`` (the
+    recorded ticks and measured poses), else None."""
+    policy = getattr(controller, "policy", controller)
+    fn = getattr(policy, "run_summary", None)
+    return dict(fn(rows["t"], rows["pose"])) if callable(fn) else None
 
 
 def _where(exc: BaseException) -> str:

@@ -1,0 +1,105 @@
+"""The composite floor-to-wall-and-climb controller (controllers/corner_climb.py) without
+physics: its climb reference and task, its phases, its climb figures."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controllers.corner_climb import ClimbReference, CornerClimb, climb_task
+from controllers.interface import Observation
+from controllers.paper import PaperControllerConfig
+
+CLIMB = CornerClimb()
+
+
+def _obs(t, pose=(0.0, 0.0, 0.0)):
+    return Observation(
+        t=float(t),
+        pose=np.asarray(pose, dtype=float),
+        reference=np.zeros(3),
+        key_point=np.zeros(3),
+        period=0,
+        gamma=0.0,
+        height=0.31,
+        normal=np.array([0.0, 0.0, 1.0]),
+        joints=np.zeros(24),
+        joint_velocities=np.zeros(24),
+        cups=np.ones(6),
+    )
+
+
+def test_climb_reference_goes_straight_up_the_wall_at_its_speed():
+    ref = ClimbReference((0.2, -0.1, 0.7), t0=80.0, distance=1.0, speed=0.05)
+    pose, vel = ref.sample(np.array([79.0, 80.0, 90.0, 100.0, 110.0]))
+    np.testing.assert_allclose(pose[:, 0], 0.2)
+    np.testing.assert_allclose(pose[:, 2], 0.7)  # heading held
+    np.testing.assert_allclose(pose[:, 1], [-0.1, -0.1, 0.4, 0.9, 0.9])
+    np.testing.assert_allclose(vel[2], [0.0, 0.05, 0.0])
+
+
+def test_climb_task_cuts_strides_of_one_length_on_the_tick_grid():
+    geom = CLIMB.geom
+    cfg = PaperControllerConfig()
+    task = climb_task((0.0, 0.0, 0.3), 80.0, 1.0, 0.05, geom, cfg, until=110.0)
+    poses = np.asarray(task.segmentation.poses)
+    steps = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    # Eq. 17: every key point one stride from the last, but the last period.
+    np.testing.assert_allclose(steps[:-1], task.stride_length, atol=1e-9)
+    assert steps[-1] <= task.stride_length + 1e-9
+    assert poses[-1, 1] == pytest.approx(1.0)
+    k = (task.period_times - 80.0) / cfg.mpc.ts
+    np.testing.assert_allclose(k, np.round(k), atol=1e-9)
+    assert np.all(np.diff(task.period_times) > 0)
+
+
+def test_phases_transition_then_switch_then_the_paper_controller():
+    c = CLIMB
+    c.reset(_obs(0.0))
+    a = c.act(_obs(10.0))
+    q, s, _ = c.transition.targets(10.0)
+    np.testing.assert_allclose(a.q, q)
+    np.testing.assert_allclose(a.suction, s)
+    assert "support_plane" not in a.diagnostics
+    # At the switch: the transition's final stance (every joint 0, six cups on), and the
+    # request to measure in the wall's frame.
+    a = c.act(_obs(c.switch_time))
+    assert a.diagnostics["support_plane"] == "wall"
+    np.testing.assert_allclose(a.q, 0.0, atol=1e-12)
+    np.testing.assert_allclose(a.suction, 1.0)
+    # Next tick: the paper controller from the measured pose, its own climb reference.
+    start = (0.1, 0.5, 1.2)
+    t1 = c.switch_time + 0.01
+    a = c.act(_obs(t1, start))
+    assert c.phase == "climb" and c.t_switch == pytest.approx(t1)
+    assert a.diagnostics["support_plane"] == "wall"
+    assert a.diagnostics["mpc_status"]  # the MPC ran
+    ref = c.task.reference.pose(t1 + 10.0)
+    np.testing.assert_allclose(ref, [0.1, 0.5 + 0.05 * 10.0, 1.2], atol=1e-12)
+
+
+def test_run_summary_measures_the_climb_against_its_reference():
+    c = CLIMB
+    c.reset(_obs(0.0))
+    c.act(_obs(c.switch_time))
+    t1 = c.switch_time + 0.01
+    c.act(_obs(t1, (0.0, 0.0, 0.0)))
+    t = t1 + 0.01 * np.arange(3000)
+    pre = np.arange(-5, 0) * 0.01 + t1  # floor-frame ticks before the switch: ignored
+    ref = c.task.reference.pose(t)
+    pose = ref + np.array([0.003, -0.004, 0.02])  # 5 mm off, 0.02 rad off
+    tt = np.concatenate([pre, t])
+    pp = np.concatenate([np.full((5, 3), 9.0), pose])
+    out = c.run_summary(tt, pp)
+    assert out["climb_start_s"] == pytest.approx(t1)
+    assert out["climb_height_gained_m"] == pytest.approx(1.0, abs=1e-9)
+    assert out["climb_rms_position_error_m"] == pytest.approx(0.005)
+    assert out["climb_rms_position_error_after_settle_m"] == pytest.approx(0.005)
+    assert out["climb_max_position_error_m"] == pytest.approx(0.005)
+    assert out["climb_rms_heading_error_rad"] == pytest.approx(0.02)
+    assert math.isfinite(out["climb_final_position_error_m"])
+    # No climb (reset, the transition not over): every key None.
+    c.reset(_obs(0.0))
+    assert all(v is None for v in c.run_summary(tt, pp).values())
