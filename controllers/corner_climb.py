@@ -14,7 +14,7 @@ A joint-level plug-in (``[controller] policy = "controllers.corner_climb:make"``
 * ``climb``: the paper's controller (:func:`controllers.paper.paper_controller`) is
   reset with the first observation in the wall frame and its own task: a straight line
   from the pose it measures there, ``climb`` [m] up the wall (+y of the wall frame, the
-  heading held) at ``climb_speed`` [m/s], cut into stride periods by Eq. 17 on the
+  heading held) at ``climb_speed`` [m/s], held at the top to the run's end, cut into stride periods by Eq. 17 on the
   control grid as the runner cuts a scenario's reference. It sees the runner's
   observation with the reference, key point, period and Gamma_B of that task.
 
@@ -39,16 +39,21 @@ from controllers.planning import segment
 from controllers.references import _Sampled
 
 WALL = "wall"
+HOLD = 1.0  # [s] standing on the wall after the transition, before the switch
 
 
 class ClimbReference(_Sampled):
     """From ``start`` (x, y, theta) at ``t0``: ``distance`` [m] along +y at ``speed``
-    [m/s], the heading held; held at both ends."""
+    [m/s], the heading held, then held at the top until ``t_end`` [s] (if later)."""
 
-    def __init__(self, start, t0: float, distance: float, speed: float):
+    def __init__(self, start, t0: float, distance: float, speed: float, t_end=None):
         x, y, th = (float(v) for v in start)
-        t = np.array([t0, t0 + distance / speed])
-        self._init_knots(t, np.array([x, x]), np.array([y, y + distance]), np.array([th, th]))
+        t = [t0, t0 + distance / speed]
+        if t_end is not None and t_end > t[-1] + 1e-9:
+            t.append(float(t_end))
+        n = len(t)
+        ys = [y, y + distance, y + distance][:n]
+        self._init_knots(np.array(t), np.full(n, x), np.array(ys), np.full(n, th))
         self.directed = False
 
 
@@ -56,10 +61,11 @@ def climb_task(
     start, t0: float, distance: float, speed: float, geom: RobotGeometry,
     config: PaperControllerConfig, until: float,
 ) -> Task:
-    """The climb as the paper's controller's task: Eq. 16's mean stride of the feasible
+    """The climb as the paper's controller's task until ``until`` [s] (the run's end; the
+    reference holds at the top from the climb's end): Eq. 16's mean stride of the feasible
     region (the MPC's margins), Eq. 17's periods, boundaries on the control grid."""
     ts = config.mpc.ts
-    ref = ClimbReference(start, t0, distance, speed)
+    ref = ClimbReference(start, t0, distance, speed, until)
     bounds = LimbBounds.from_geometry(
         geom,
         stretch_max=geom.s_hor_max - config.mpc.stretch_margin,
@@ -91,10 +97,10 @@ class CornerClimb:
         geom: RobotGeometry | None = None,
         timing: TransitionTiming | None = None,
         config: PaperControllerConfig | None = None,
-        hold: float = 1.0,
+        hold: float = HOLD,
         climb: float = 1.0,
         climb_speed: float = 0.05,
-        climb_time: float = 60.0,
+        climb_time: float = 30.0,
     ):
         self.geom = RobotGeometry.from_params() if geom is None else geom
         self.transition = CornerTransition(self.geom, timing=timing)
@@ -102,7 +108,9 @@ class CornerClimb:
         self.hold = float(hold)
         self.climb = float(climb)
         self.climb_speed = float(climb_speed)
-        self.climb_time = float(climb_time)  # [s] the climb task's length (>= the run's rest)
+        # [s] the climb task's length when reset() is given no task (else to the run's end)
+        self.climb_time = float(climb_time)
+        self.t_end: float | None = None  # [s] the run's end (the task given to reset)
         self.paper = paper_controller(self.geom, self.config)
         self.phase = "transition"
         self.task: Task | None = None
@@ -115,6 +123,7 @@ class CornerClimb:
 
     def reset(self, observation, task=None) -> None:
         self.transition.reset(observation, task)
+        self.t_end = None if task is None else float(task.t0 + task.duration)
         self.phase = "transition"
         self.task = None
         self.t_switch = None
@@ -141,9 +150,10 @@ class CornerClimb:
             return Action(q=a.q, suction=a.suction, diagnostics={"support_plane": WALL})
         if self.phase == "switch":  # the first observation in the wall frame
             self.t_switch = t
+            end = self.t_end if self.t_end is not None else t + self.climb_time
             self.task = climb_task(
                 observation.pose, t, self.climb, self.climb_speed, self.geom, self.config,
-                t + self.climb_time,
+                max(end, t + self.climb / self.climb_speed),
             )
             self.phase = "climb"
             self.paper.reset(self._climb_observation(observation), self.task)

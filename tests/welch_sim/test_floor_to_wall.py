@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from controllers.corner_climb import HOLD
 from controllers.corner_transition import CornerTransition
 from controllers.reach import CornerPose
 from welch_sim.metrics import summarize
@@ -81,7 +82,9 @@ def test_first_phases_body_follows_the_plan(first_phases):
 
 
 @pytest.mark.slow
-def test_whole_transition_ends_with_six_cups_on_the_wall():
+def test_whole_transition_ends_with_six_cups_on_the_wall_and_climbs():
+    """The whole scenario: the transition, the switch to the wall's frame, the paper
+    controller's 1 m climb (README, "the transition")."""
     s = load_scenario(SCENARIO)
     captured = {}
 
@@ -100,12 +103,31 @@ def test_whole_transition_ends_with_six_cups_on_the_wall():
     assert summary["link_surface_contacts"] == 0
     assert summary["cup_detachments"] == 0
     assert summary["cup_both_planes_ticks"] == 0
+    assert summary["self_collisions"] == 0
+    assert summary["command_clamps"] == 0
+    # The switch: after the transition and its hold, measured in the wall's frame.
+    assert [w for _, w in res.events] == ["support frame: wall"]
+    t_switch = res.events[0][0]
+    assert t_switch == pytest.approx(CONTROLLER.duration + HOLD, abs=0.011)
+    # Six cups on the wall from the end of the transition to the switch.
+    held = res.surfaces.held[: res.n]
+    k_switch = int(round(t_switch / 0.01))
+    assert (held[k_switch - 1] == WALL).all()
+    k = k_switch + 1  # the first tick measured in the wall's frame
+    # The climb tracked: 1 m up +y of the wall frame, the RMS error against the climb
+    # reference after 5 s of it within the paper's wall figure's order (wall_climb
+    # 10.6 mm, README), the height gained at least 0.95 m.
+    assert summary["climb_height_gained_m"] >= 0.95
+    assert summary["climb_rms_position_error_after_settle_m"] < 0.02
+    assert res.pose[-1, 1] - res.pose[k, 1] >= 0.95
     _, rot = _base_pose(captured["plant"])
     # Body normal horizontal, out of the glass (the wall's normal is -x).
     assert rot[:, 2] @ [-1.0, 0.0, 0.0] > math.cos(0.03)
     # At the walk's distance from the wall.
     pos, _ = _base_pose(captured["plant"])
     assert 1.0 - pos[0] == pytest.approx(CONTROLLER.design.wall_distance, abs=0.01)
+    # Six cups hold the wall at the end.
+    assert (held[-1] == WALL).all()
 
 
 # ---- the cup-surface record --------------------------------------------------------
