@@ -17,6 +17,11 @@ A joint-level plug-in (``[controller] policy = "controllers.corner_climb:make"``
   heading held) at ``climb_speed`` [m/s], held at the top to the run's end, cut into stride periods by Eq. 17 on the
   control grid as the runner cuts a scenario's reference. It sees the runner's
   observation with the reference, key point, period and Gamma_B of that task.
+* ``stand``: from the climb's last period end on (the reference's end; every leg in
+  stance), the last joint targets held with all six cups on, to the run's end. (A
+  reference held at the top inside the task would make its last period a long one, in
+  which the MPC, seeing Gamma_B's slow rate over its horizon, takes the longest stride to
+  catch up and overshoots the top: 69 mm measured.)
 
 :meth:`CornerClimb.run_summary` measures the climb from the run's record (``climb_*``
 keys of ``summary.json``).
@@ -44,28 +49,25 @@ HOLD = 1.0  # [s] standing on the wall after the transition, before the switch
 
 class ClimbReference(_Sampled):
     """From ``start`` (x, y, theta) at ``t0``: ``distance`` [m] along +y at ``speed``
-    [m/s], the heading held, then held at the top until ``t_end`` [s] (if later)."""
+    [m/s], the heading held; held at both ends."""
 
-    def __init__(self, start, t0: float, distance: float, speed: float, t_end=None):
+    def __init__(self, start, t0: float, distance: float, speed: float):
         x, y, th = (float(v) for v in start)
-        t = [t0, t0 + distance / speed]
-        if t_end is not None and t_end > t[-1] + 1e-9:
-            t.append(float(t_end))
-        n = len(t)
-        ys = [y, y + distance, y + distance][:n]
-        self._init_knots(np.array(t), np.full(n, x), np.array(ys), np.full(n, th))
+        t = np.array([t0, t0 + distance / speed])
+        self._init_knots(t, np.full(2, x), np.array([y, y + distance]), np.full(2, th))
         self.directed = False
 
 
 def climb_task(
     start, t0: float, distance: float, speed: float, geom: RobotGeometry,
-    config: PaperControllerConfig, until: float,
+    config: PaperControllerConfig,
 ) -> Task:
-    """The climb as the paper's controller's task until ``until`` [s] (the run's end; the
-    reference holds at the top from the climb's end): Eq. 16's mean stride of the feasible
-    region (the MPC's margins), Eq. 17's periods, boundaries on the control grid."""
+    """The climb as the paper's controller's task, from ``t0`` to the climb's end: Eq.
+    16's mean stride of the feasible region (the MPC's margins), Eq. 17's periods (the
+    last ends at the climb's end), boundaries on the control grid."""
     ts = config.mpc.ts
-    ref = ClimbReference(start, t0, distance, speed, until)
+    ref = ClimbReference(start, t0, distance, speed)
+    until = t0 + distance / speed
     bounds = LimbBounds.from_geometry(
         geom,
         stretch_max=geom.s_hor_max - config.mpc.stretch_margin,
@@ -100,7 +102,6 @@ class CornerClimb:
         hold: float = HOLD,
         climb: float = 1.0,
         climb_speed: float = 0.05,
-        climb_time: float = 30.0,
     ):
         self.geom = RobotGeometry.from_params() if geom is None else geom
         self.transition = CornerTransition(self.geom, timing=timing)
@@ -108,9 +109,7 @@ class CornerClimb:
         self.hold = float(hold)
         self.climb = float(climb)
         self.climb_speed = float(climb_speed)
-        # [s] the climb task's length when reset() is given no task (else to the run's end)
-        self.climb_time = float(climb_time)
-        self.t_end: float | None = None  # [s] the run's end (the task given to reset)
+        self._last: Action | None = None  # the paper controller's last action
         self.paper = paper_controller(self.geom, self.config)
         self.phase = "transition"
         self.task: Task | None = None
@@ -123,7 +122,7 @@ class CornerClimb:
 
     def reset(self, observation, task=None) -> None:
         self.transition.reset(observation, task)
-        self.t_end = None if task is None else float(task.t0 + task.duration)
+        self._last = None
         self.phase = "transition"
         self.task = None
         self.t_switch = None
@@ -150,16 +149,21 @@ class CornerClimb:
             return Action(q=a.q, suction=a.suction, diagnostics={"support_plane": WALL})
         if self.phase == "switch":  # the first observation in the wall frame
             self.t_switch = t
-            end = self.t_end if self.t_end is not None else t + self.climb_time
             self.task = climb_task(
-                observation.pose, t, self.climb, self.climb_speed, self.geom, self.config,
-                max(end, t + self.climb / self.climb_speed),
+                observation.pose, t, self.climb, self.climb_speed, self.geom, self.config
             )
             self.phase = "climb"
             self.paper.reset(self._climb_observation(observation), self.task)
+        if self.phase == "climb" and t >= self.task.period_times[-1] - 1e-9:
+            self.phase = "stand"
+        if self.phase == "stand":  # at the top: the last stance held, six cups on
+            last = self._last
+            return Action(q=last.q, suction=np.ones(last.suction.shape),
+                          diagnostics={"support_plane": WALL})
         a = self.paper.act(self._climb_observation(observation))
         diag = dict(a.diagnostics)
         diag["support_plane"] = WALL
+        self._last = a
         return dataclasses.replace(a, diagnostics=diag)
 
     def run_summary(self, t: np.ndarray, pose: np.ndarray, settle: float = 5.0) -> dict:
@@ -199,7 +203,7 @@ class CornerClimb:
 
 def make(**options) -> CornerClimb:
     """The plug-in factory (``[controller.options]``: ``hold``, ``climb``,
-    ``climb_speed``, ``climb_time`` and the fields of
+    ``climb_speed`` and the fields of
     :class:`controllers.corner_transition.TransitionTiming`)."""
-    own = {k: options.pop(k) for k in ("hold", "climb", "climb_speed", "climb_time") if k in options}
+    own = {k: options.pop(k) for k in ("hold", "climb", "climb_speed") if k in options}
     return CornerClimb(timing=TransitionTiming(**options), **own)

@@ -43,13 +43,14 @@ def test_climb_reference_goes_straight_up_the_wall_at_its_speed():
 def test_climb_task_cuts_strides_of_one_length_on_the_tick_grid():
     geom = CLIMB.geom
     cfg = PaperControllerConfig()
-    task = climb_task((0.0, 0.0, 0.3), 80.0, 1.0, 0.05, geom, cfg, until=110.0)
+    task = climb_task((0.0, 0.0, 0.3), 80.0, 1.0, 0.05, geom, cfg)
     poses = np.asarray(task.segmentation.poses)
     steps = np.hypot(*np.diff(poses[:, :2], axis=0).T)
     # Eq. 17: every key point one stride from the last, but the last period.
     np.testing.assert_allclose(steps[:-1], task.stride_length, atol=1e-9)
     assert steps[-1] <= task.stride_length + 1e-9
     assert poses[-1, 1] == pytest.approx(1.0)
+    assert task.period_times[-1] == pytest.approx(100.0)  # the climb's end
     k = (task.period_times - 80.0) / cfg.mpc.ts
     np.testing.assert_allclose(k, np.round(k), atol=1e-9)
     assert np.all(np.diff(task.period_times) > 0)
@@ -78,6 +79,13 @@ def test_phases_transition_then_switch_then_the_paper_controller():
     assert a.diagnostics["mpc_status"]  # the MPC ran
     ref = c.task.reference.pose(t1 + 10.0)
     np.testing.assert_allclose(ref, [0.1, 0.5 + 0.05 * 10.0, 1.2], atol=1e-12)
+    # After the climb's end (1 m at 0.05 m/s: 20 s): the last targets held, six cups on.
+    last = c.act(_obs(t1 + 0.01, start))
+    a = c.act(_obs(t1 + 20.0, start))
+    assert c.phase == "stand"
+    np.testing.assert_allclose(a.q, last.q)
+    np.testing.assert_allclose(a.suction, 1.0)
+    assert a.diagnostics["support_plane"] == "wall"
 
 
 def test_run_summary_measures_the_climb_against_its_reference():
