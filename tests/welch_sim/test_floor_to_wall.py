@@ -114,11 +114,13 @@ def test_whole_transition_ends_with_six_cups_on_the_wall_and_climbs():
     k_switch = int(round(t_switch / 0.01))
     assert (held[k_switch - 1] == WALL).all()
     k = k_switch + 1  # the first tick measured in the wall's frame
-    # The climb tracked: 1 m up +y of the wall frame, the RMS error against the climb
-    # reference after 5 s of it within the paper's wall figure's order (wall_climb
-    # 10.6 mm, README), the height gained at least 0.95 m.
+    # The climb tracked: 1 m up +y of the wall frame; the RMS error against the climb
+    # reference after 5 s of it and the final error below the paper trajectory's RMS on
+    # the wall with the same controller (wall_climb: 10.6 mm, README's inclination
+    # table); the height gained at least 0.95 m.
     assert summary["climb_height_gained_m"] >= 0.95
-    assert summary["climb_rms_position_error_after_settle_m"] < 0.02
+    assert summary["climb_rms_position_error_after_settle_m"] < 0.0106
+    assert summary["climb_final_position_error_m"] < 0.0106
     assert res.pose[-1, 1] - res.pose[k, 1] >= 0.95
     _, rot = _base_pose(captured["plant"])
     # Body normal horizontal, out of the glass (the wall's normal is -x).
@@ -126,6 +128,8 @@ def test_whole_transition_ends_with_six_cups_on_the_wall_and_climbs():
     # At the walk's distance from the wall.
     pos, _ = _base_pose(captured["plant"])
     assert 1.0 - pos[0] == pytest.approx(CONTROLLER.design.wall_distance, abs=0.01)
+    # 1 m above the plan's wall stance (body centre 0.515 m over the floor), in the world.
+    assert pos[2] - CONTROLLER.plan.steps[-1].pose[1] >= 0.95
     # Six cups hold the wall at the end.
     assert (held[-1] == WALL).all()
 
