@@ -484,6 +484,7 @@ class Session:
         first observation (None if the simulation is already unusable)."""
         s = self.s
         self.plant.reset(np.asarray(s.initial.pose, dtype=float), settle=s.physics.settle)
+        self.support_plane = None  # the reset plant measures in the start's frame
         self.monitor.reset()
         if self.loads is not None:
             self.loads.reset()
@@ -776,7 +777,12 @@ def _controller_summary(controller, rows) -> dict | None:
     recorded ticks and measured poses), else None."""
     policy = getattr(controller, "policy", controller)
     fn = getattr(policy, "run_summary", None)
-    return dict(fn(rows["t"], rows["pose"])) if callable(fn) else None
+    if not callable(fn):
+        return None
+    try:
+        return dict(fn(rows["t"], rows["pose"]))
+    except Exception as exc:  # noqa: BLE001 - a plug-in's failure, reported in the summary
+        return {"controller_summary_error": one_line(exc)}
 
 
 def _where(exc: BaseException) -> str:

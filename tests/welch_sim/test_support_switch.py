@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from controllers.interface import Action
+from welch_sim.metrics import summarize
 from welch_sim.model.scene import base_body_id
 from welch_sim.runner import default_plant_factory, run_loop
 from welch_sim.scenario import load_scenario, with_overrides
@@ -34,6 +35,10 @@ class _Stand:
         self.k += 1
         diag = {"support_plane": self.plane} if self.k > self.at else {}
         return Action(q=np.zeros((6, 4)), suction=np.ones(6), diagnostics=diag)
+
+    def run_summary(self, t, pose):
+        """Its own summary figures: the last recorded tick and its height along +y."""
+        return {"stand_last_t": float(t[-1]), "stand_last_y": float(pose[-1, 1])}
 
 
 def _run(plane: str, mode: str = "physics"):
@@ -74,6 +79,10 @@ def test_switch_to_the_wall_frame_measures_from_the_glass():
     # The recorded pose changes frames with the observation.
     assert res.pose[3, 0] == pytest.approx(0.485, abs=0.01)
     assert res.pose[-1, 1] == pytest.approx(pos[2], abs=2e-3)
+    # The controller's own figures reach summary.json, from the record.
+    m = summarize(res)
+    assert m["stand_last_t"] == pytest.approx(0.07)
+    assert m["stand_last_y"] == res.pose[-1, 1]
     # reset() returns to the start's frame.
     plant.reset(np.array([0.485, 0.0, 0.0]), settle=0.0)
     assert plant.height() == pytest.approx(plant.geom.height, abs=1e-9)
