@@ -14,7 +14,7 @@ A joint-level plug-in (``[controller] policy = "controllers.corner_climb:make"``
 * ``climb``: the paper's controller (:func:`controllers.paper.paper_controller`) is
   reset with the first observation in the wall frame and its own task: a straight line
   from the pose it measures there, ``climb`` [m] up the wall (+y of the wall frame, the
-  heading held) at ``climb_speed`` [m/s], held at the top to the run's end, cut into stride periods by Eq. 17 on the
+  heading held) at ``climb_speed`` [m/s], cut into stride periods by Eq. 17 on the
   control grid as the runner cuts a scenario's reference. It sees the runner's
   observation with the reference, key point, period and Gamma_B of that task.
 * ``stand``: from the climb's last period end on (the reference's end; every leg in
@@ -59,7 +59,11 @@ class ClimbReference(_Sampled):
 
 
 def climb_task(
-    start, t0: float, distance: float, speed: float, geom: RobotGeometry,
+    start,
+    t0: float,
+    distance: float,
+    speed: float,
+    geom: RobotGeometry,
     config: PaperControllerConfig,
 ) -> Task:
     """The climb as the paper's controller's task, from ``t0`` to the climb's end: Eq.
@@ -158,8 +162,9 @@ class CornerClimb:
             self.phase = "stand"
         if self.phase == "stand":  # at the top: the last stance held, six cups on
             last = self._last
-            return Action(q=last.q, suction=np.ones(last.suction.shape),
-                          diagnostics={"support_plane": WALL})
+            return Action(
+                q=last.q, suction=np.ones(last.suction.shape), diagnostics={"support_plane": WALL}
+            )
         a = self.paper.act(self._climb_observation(observation))
         diag = dict(a.diagnostics)
         diag["support_plane"] = WALL
@@ -173,9 +178,13 @@ class CornerClimb:
         climb and after ``settle`` [s] of it, the largest, the last) and the heading
         error's RMS. None where the climb never started."""
         keys = (
-            "climb_start_s", "climb_height_gained_m", "climb_rms_position_error_m",
-            "climb_rms_position_error_after_settle_m", "climb_max_position_error_m",
-            "climb_final_position_error_m", "climb_rms_heading_error_rad",
+            "climb_start_s",
+            "climb_height_gained_m",
+            "climb_rms_position_error_m",
+            "climb_rms_position_error_after_settle_m",
+            "climb_max_position_error_m",
+            "climb_final_position_error_m",
+            "climb_rms_heading_error_rad",
         )
         if self.task is None or self.t_switch is None:
             return dict.fromkeys(keys)
@@ -190,15 +199,21 @@ class CornerClimb:
         he = np.arctan2(np.sin(pc[:, 2] - ref[:, 2]), np.cos(pc[:, 2] - ref[:, 2]))
         after = tc >= self.t_switch + settle
         rms = lambda v: float(math.sqrt(np.mean(v**2))) if len(v) else None  # noqa: E731
-        return dict(zip(keys, (
-            float(self.t_switch),
-            float(pc[-1, 1] - pc[0, 1]),
-            rms(e),
-            rms(e[after]),
-            float(e.max()),
-            float(e[-1]),
-            rms(he),
-        ), strict=True))
+        return dict(
+            zip(
+                keys,
+                (
+                    float(self.t_switch),
+                    float(pc[-1, 1] - pc[0, 1]),
+                    rms(e),
+                    rms(e[after]),
+                    float(e.max()),
+                    float(e[-1]),
+                    rms(he),
+                ),
+                strict=True,
+            )
+        )
 
 
 def make(**options) -> CornerClimb:
