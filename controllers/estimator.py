@@ -10,6 +10,19 @@ or more feet gives it. The heading increment is blended with the gyro's
 odometry slips with the cups. The pose is the composition of the increments from the
 known start, so its error grows with the distance walked (dead reckoning); with fewer
 than two common stance feet the last increment is repeated.
+
+Heading from gravity and a gyro bias estimated at rest (:class:`HeadingFilter`). On a
+support that is not horizontal, an accelerometer at rest measures the specific force
+``-g`` in body coordinates, and its part in the body's plane points "up the surface":
+against that direction's known angle in the support plane it gives the heading about the
+normal outright (:func:`gravity_heading`), with an error of the accelerometer's in-plane
+error over ``g sin(inclination)`` (on the floor it gives nothing). A two-state Kalman
+filter on (heading, gyro bias) predicts the heading with the blended increment and
+corrects it with that measurement, its variance growing as ``1 / sin^2`` of the
+inclination. The gyro bias starts from a zero-rate update: while the robot stands before
+it walks, the gyro's mean reading is its bias (:func:`zero_rate_bias`), a standard
+initial alignment of strapdown inertial systems; on the wall the filter then also keeps
+the bias observable while walking.
 """
 
 from __future__ import annotations
@@ -18,7 +31,7 @@ import math
 
 import numpy as np
 
-from controllers.frames import compose
+from controllers.frames import compose, wrap_angle
 from controllers.geometry import RobotGeometry
 
 
@@ -33,20 +46,132 @@ def rigid_fit_2d(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, float]:
     return cd - r @ cs, th
 
 
-class LegOdometry:
-    """Dead-reckoned plane pose from encoders, stance flags and a gyro (module docstring)."""
+def gravity_heading(specific_force, up_in_plane, normal=(0.0, 0.0, 1.0)) -> tuple[float, float]:
+    """The heading about the support normal from the accelerometer.
 
-    def __init__(self, geom: RobotGeometry, pose, gyro_weight: float = 0.5):
+    ``specific_force`` (3,) is the accelerometer's reading in body coordinates [m/s^2]
+    (at rest ``-g``: it points away from the ground); ``up_in_plane`` (2,) is the same
+    force's part in the support plane's coordinates, known from the surface's
+    orientation (``-g`` projected onto the plane: "up the wall"); ``normal`` (3,) is the
+    support's normal in body coordinates (from the stance feet, :func:`stance_normal`).
+    The heading is the angle of the body's x axis projected onto the plane; in the
+    plane's basis made of that projection ``e1`` and ``e2 = n x e1`` the reading's
+    in-plane part is ``R(theta)^T up_in_plane``, so ``theta`` is the angle between the
+    two, exactly for any tilt of the body against the plane. Returns
+    ``(theta in [-pi, pi), sin(inclination))``, the second being
+    ``|up_in_plane| / |specific_force|``: how well-conditioned the heading is (0 on the
+    floor, where ``theta`` means nothing).
+    """
+    f = np.asarray(specific_force, dtype=float)
+    up = np.asarray(up_in_plane, dtype=float)
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    e1 = np.array([1.0, 0.0, 0.0]) - n[0] * n
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    th = math.atan2(up[1], up[0]) - math.atan2(float(f @ e2), float(f @ e1))
+    norm = float(np.linalg.norm(f))
+    return float(wrap_angle(th)), (float(np.linalg.norm(up)) / norm if norm > 0.0 else 0.0)
+
+
+def stance_normal(feet, stance):
+    """The support's unit normal in body coordinates from three or more stance feet
+    (3-D, body frame, by forward kinematics): the least-squares plane through them,
+    turned towards the body (+z). None with fewer than three."""
+    p = np.asarray(feet, dtype=float)[np.asarray(stance, dtype=bool)]
+    if len(p) < 3:
+        return None
+    _, _, vt = np.linalg.svd(p - p.mean(axis=0))
+    n = vt[2]
+    return -n if n[2] < 0.0 else n
+
+
+def zero_rate_bias(rates) -> tuple[float, float]:
+    """Zero-rate update: the gyro's readings (n,) [rad/s] while the robot stands still
+    (the true rate is 0) give its bias as their mean, with the variance of that mean
+    (the sample variance over n). Returns ``(bias, variance)``."""
+    r = np.asarray(rates, dtype=float)
+    if r.size < 2:
+        raise ValueError("a zero-rate update needs at least two gyro readings")
+    return float(r.mean()), float(r.var(ddof=1) / r.size)
+
+
+class HeadingFilter:
+    """Kalman filter on ``x = (theta, b)``: the heading and the gyro's bias.
+
+    Predict with the increment ``(1 - w) d_odo + w (gyro - b) dt`` (``F = [[1, -w dt],
+    [0, 1]]``, process noise ``theta_step_var`` per tick on the heading, the bias a slow
+    random walk of ``bias_step_var`` per tick); correct with a heading measurement of
+    variance ``var`` (:func:`gravity_heading`, the innovation wrapped).
+    """
+
+    def __init__(
+        self,
+        theta: float,
+        bias: float,
+        bias_var: float,
+        theta_step_var: float,
+        bias_step_var: float,
+    ):
+        self.x = np.array([float(theta), float(bias)])
+        self.p = np.diag([0.0, float(bias_var)])  # the start heading is known
+        self.q = np.diag([float(theta_step_var), float(bias_step_var)])
+
+    @property
+    def theta(self) -> float:
+        return float(self.x[0])
+
+    @property
+    def bias(self) -> float:
+        return float(self.x[1])
+
+    def predict(self, d_odo: float, gyro_rate: float, dt: float, w: float) -> float:
+        """Advance one tick; returns the heading increment used."""
+        dth = (1.0 - w) * d_odo + w * (float(gyro_rate) - self.x[1]) * dt
+        f = np.array([[1.0, -w * dt], [0.0, 1.0]])
+        self.x[0] += dth
+        self.p = f @ self.p @ f.T + self.q
+        return float(dth)
+
+    def correct(self, theta_measured: float, var: float) -> None:
+        """A heading measurement [rad] of variance ``var`` [rad^2]."""
+        innovation = float(wrap_angle(float(theta_measured) - self.x[0]))
+        s = self.p[0, 0] + float(var)
+        k = self.p[:, 0] / s
+        self.x += k * innovation
+        self.p = self.p - np.outer(k, self.p[0])
+
+
+class LegOdometry:
+    """Dead-reckoned plane pose from encoders, stance flags and a gyro (module docstring).
+
+    With a ``heading_filter`` the heading increment comes from it (bias-corrected) and a
+    heading measurement (``update``'s ``heading``) corrects the pose's heading; without,
+    the increment is the plain blend.
+    """
+
+    def __init__(
+        self,
+        geom: RobotGeometry,
+        pose,
+        gyro_weight: float = 0.5,
+        heading_filter: HeadingFilter | None = None,
+    ):
         self.geom = geom
         self.gyro_weight = float(gyro_weight)
         self.pose = np.asarray(pose, dtype=float).copy()
+        self.filter = heading_filter
         self._feet = None
         self._stance = None
         self._last = (np.zeros(2), 0.0)
 
-    def update(self, joints, stance, gyro_rate: float, dt: float) -> np.ndarray:
+    def update(
+        self, joints, stance, gyro_rate: float, dt: float, heading=None
+    ) -> np.ndarray:
         """One tick: the joints (24,) [rad], stance flags (6,), the gyro's rate about the
-        support normal [rad/s] over the tick of ``dt`` [s]. Returns the pose (3,)."""
+        support normal [rad/s] over the tick of ``dt`` [s]; ``heading`` an optional
+        ``(theta [rad], variance [rad^2])`` measurement (with a filter). Returns the pose
+        (3,)."""
         feet = self.geom.foot_in_body(np.asarray(joints, dtype=float).reshape(6, 4))[:, :2]
         stance = np.asarray(stance, dtype=bool)
         if self._feet is not None:
@@ -56,7 +181,14 @@ class LegOdometry:
                 self._last = (d, dth)
             d, dth = self._last
             w = self.gyro_weight
-            dth = (1.0 - w) * dth + w * float(gyro_rate) * dt
+            if self.filter is None:
+                dth = (1.0 - w) * dth + w * float(gyro_rate) * dt
+            else:
+                dth = self.filter.predict(dth, gyro_rate, dt, w)
             self.pose = compose(self.pose, np.array([d[0], d[1], dth]))
+        if self.filter is not None:
+            if heading is not None:
+                self.filter.correct(heading[0], heading[1])
+            self.pose[2] = self.filter.theta
         self._feet, self._stance = feet, stance
         return self.pose.copy()

@@ -216,6 +216,7 @@ class PhysicsPlant:
             self.vacuum = VacuumCups(self.model, model_params(params).cup, timestep)
         # The model's sensors after every physics step of the tick (welch_sim.loads).
         self._sbuf = np.zeros((self.nsub, self.model.nsensordata))
+        self._accel_adr = None  # the accelerometer's slice of sensordata (found once)
         self._ramp = (np.arange(1, self.nsub + 1) / self.nsub)[:, None, None]
         self._frame_key = None  # root coordinates of the cached base frame
         self._frame_cache = None
@@ -415,6 +416,21 @@ class PhysicsPlant:
             qd_steps=self._qdbuf,
             sensors=self._sbuf,
         )
+
+    def imu_accelerometer(self) -> np.ndarray:
+        """(3,) [m/s^2] the IMU's specific force in body coordinates (MuJoCo's
+        ``imu_accel`` at the body origin: standing, it reads g away from the ground).
+
+        The mean over the last tick's physics steps, as an IMU's low-pass filter
+        delivers a sample; before the first tick, the reading now.
+        """
+        if self._accel_adr is None:
+            sid = self.model.sensor("imu_accel").id
+            adr = int(self.model.sensor_adr[sid])
+            self._accel_adr = slice(adr, adr + 3)
+        if self.t_sim > 0.0:  # a tick ran since the reset
+            return self._sbuf[:, self._accel_adr].mean(axis=0)
+        return self.data.sensordata[self._accel_adr].copy()
 
     def diverged(self) -> bool:
         """The simulation became unstable.

@@ -430,7 +430,17 @@ class Session:
         if s.physics.sensing == "realistic" and self.plant.mode == "physics":
             from welch_sim.sensors import RealisticSensing
 
-            self.sensing = RealisticSensing(p.geom, task.ts, seed=s.run.seed)
+            # The support's known orientation to gravity: the at-rest specific force
+            # (-g) in the support plane's coordinates, zero on the floor.
+            up = -(self.plant.support_rot.T @ np.asarray(self.plant.model.opt.gravity))[:2]
+            self.sensing = RealisticSensing(
+                p.geom,
+                task.ts,
+                seed=s.run.seed,
+                up_in_plane=up,
+                stand_time=s.physics.settle,
+                start_heading=float(s.initial.pose[2]),
+            )
         if self.dist.pose_noise is not None:
             self.noise = PoseNoise(*self.dist.pose_noise, seed=s.run.seed)
         n = task.n_ticks
@@ -522,7 +532,7 @@ class Session:
         if self.sensing is not None:  # what the robot estimates from its own sensors
             # stance: cups touching with their valves open (the last tick's commands)
             stance = (m.cups > 0.5) & (np.asarray(self.plant.suction_command) > 0.5)
-            pose = self.sensing.pose(pose, m.joints, stance)
+            pose = self.sensing.pose(pose, m.joints, stance, self.plant.imu_accelerometer())
         z = self.noise(pose) if self.noise is not None else pose.copy()
         if self.k < self.n:
             self.rec["pose_seen"][self.k] = z

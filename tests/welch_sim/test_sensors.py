@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numpy as np
 
+from welch_sim import sensors
 from welch_sim.metrics import summarize
 from welch_sim.runner import run_loop
 from welch_sim.scenario import load_scenario, with_overrides
+from welch_sim.sensors import SensorModel
 
 
 def test_realistic_sensing_hands_the_estimate_to_the_controller_and_reports_its_error():
@@ -22,3 +27,39 @@ def test_realistic_sensing_hands_the_estimate_to_the_controller_and_reports_its_
     assert m["estimator_max_error_m"] == err.max()
     assert summarize(exact)["estimator_rms_error_m"] == 0.0
     assert not m["fell"] and m["joint_limit_violations"] == 0
+
+
+def _wall_estimate(monkeypatch, duration: float, **model) -> dict:
+    """The estimator's errors over the first ``duration`` s of ``realistic_wall`` with the
+    sensor and estimator model's fields ``model`` changed."""
+    monkeypatch.setattr(sensors, "SensorModel", functools.partial(SensorModel, **model))
+    s = with_overrides(load_scenario("realistic_wall"), run={"duration": duration})
+    return summarize(run_loop(s))
+
+
+def test_the_zero_rate_update_shrinks_the_heading_drift_on_the_wall(monkeypatch):
+    # The gyro's assumed residual bias alone (gravity off): estimated over the stand
+    # before the run, its drift is removed, so the heading error is smaller.
+    with_zru = _wall_estimate(monkeypatch, 6.0, gravity_heading=False)
+    without = _wall_estimate(monkeypatch, 6.0, gravity_heading=False, zero_rate_update=False)
+    assert (
+        with_zru["estimator_rms_heading_error_rad"]
+        < 0.7 * without["estimator_rms_heading_error_rad"]
+    )
+    assert with_zru["estimator_rms_error_m"] < without["estimator_rms_error_m"]
+
+
+def test_gravity_holds_the_heading_on_the_wall_against_a_gyro_bias(monkeypatch):
+    # An uncalibrated gyro (about the BMI088's raw zero-rate offset of 1 deg/s) and no
+    # stand: dead reckoning drifts by w * bias * t, gravity in the accelerometer holds it.
+    bias = math.radians(1.0)
+    with_g = _wall_estimate(monkeypatch, 6.0, gyro_bias=bias, zero_rate_update=False)
+    without = _wall_estimate(
+        monkeypatch, 6.0, gyro_bias=bias, zero_rate_update=False, gravity_heading=False
+    )
+    assert without["estimator_rms_heading_error_rad"] > 0.25 * 0.5 * bias * 6.0  # drifts
+    assert (
+        with_g["estimator_rms_heading_error_rad"]
+        < 0.3 * without["estimator_rms_heading_error_rad"]
+    )
+    assert with_g["estimator_rms_error_m"] < without["estimator_rms_error_m"]
