@@ -50,12 +50,14 @@ class SensorModel:
     gyro_bias: float = 0.002  # [rad/s] residual bias about the support normal (assumed)
     gyro_noise: float = 0.0017  # [rad/s] standard deviation per control tick
     encoder_step: float = ENCODER_STEP  # [rad]
-    gyro_weight: float = 0.5  # [-] share of the gyro in the heading increment
+    gyro_weight: float = 1.0  # [-] share of the gyro in the heading increment
     # Accelerometer: 160e-6 g/sqrt(Hz) * sqrt(40 Hz) per sample and axis; residual bias.
     accel_noise: float = 160e-6 * G0 * math.sqrt(40.0)  # [m/s^2]
     accel_bias: tuple = (5e-3 * G0, -5e-3 * G0, 5e-3 * G0)  # [m/s^2] body x, y, z
     # The estimator's models (not sensor values). The in-plane specific force beyond
-    # gravity while walking (the body's own acceleration), as a white error per tick.
+    # gravity while walking (the body's own acceleration), as a white error per tick:
+    # measured, the noise-free accelerometer's heading on realistic_wall scatters by
+    # 0.021-0.024 rad per tick about the true one (0.21-0.24 m/s^2 at 1 g in-plane).
     accel_motion: float = 0.25  # [m/s^2]
     # The heading increment's error per tick beyond the gyro's noise (the odometry's
     # slip), and the bias's random walk per tick.

@@ -94,7 +94,11 @@ def test_a_whole_realistic_run(name):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="leg odometry drifts without an absolute fix (README, 'The realistic scenarios')",
+    reason=(
+        "the heading is held (gyro bias from the stand, gravity on the wall), but the "
+        "stance cups slide on the support, which no encoder or IMU sees: the position "
+        "drifts without an absolute fix (README, 'The realistic scenarios')"
+    ),
 )
 @pytest.mark.parametrize("name", NAMES)
 def test_a_whole_realistic_run_tracks_within_3_cm(name):
