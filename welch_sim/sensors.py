@@ -140,7 +140,10 @@ class RealisticSensing:
             bias, var = self._stand(th)
             self.bias_estimate = (bias, var)
             filt = HeadingFilter(
-                th, bias, var, m.heading_step_noise**2 + (m.gyro_weight * m.gyro_noise * self.ts) ** 2,
+                th,
+                bias,
+                var,
+                m.heading_step_noise**2 + (m.gyro_weight * m.gyro_noise * self.ts) ** 2,
                 m.bias_step_noise**2,
             )
             self.odometry = LegOdometry(
