@@ -165,9 +165,7 @@ class LegOdometry:
         self._stance = None
         self._last = (np.zeros(2), 0.0)
 
-    def update(
-        self, joints, stance, gyro_rate: float, dt: float, heading=None
-    ) -> np.ndarray:
+    def update(self, joints, stance, gyro_rate: float, dt: float, heading=None) -> np.ndarray:
         """One tick: the joints (24,) [rad], stance flags (6,), the gyro's rate about the
         support normal [rad/s] over the tick of ``dt`` [s]; ``heading`` an optional
         ``(theta [rad], variance [rad^2])`` measurement (with a filter). Returns the pose

@@ -60,7 +60,6 @@ def test_gravity_holds_the_heading_on_the_wall_against_a_gyro_bias(monkeypatch):
     w = SensorModel().gyro_weight
     assert without["estimator_rms_heading_error_rad"] > 0.25 * w * bias * 6.0  # drifts
     assert (
-        with_g["estimator_rms_heading_error_rad"]
-        < 0.3 * without["estimator_rms_heading_error_rad"]
+        with_g["estimator_rms_heading_error_rad"] < 0.3 * without["estimator_rms_heading_error_rad"]
     )
     assert with_g["estimator_rms_error_m"] < without["estimator_rms_error_m"]
