@@ -8,6 +8,9 @@ import numpy as np
 import osqp
 import pytest
 
+from welch_sim.exceptions import ScenarioError
+from welch_sim.scenario import load_scenario
+
 
 class FaultySolver:
     """Wraps the controller's OSQP object and spoils chosen solves."""
@@ -51,3 +54,20 @@ def inject_solver_faults():
         return mpc._solver
 
     return inject
+
+
+@pytest.fixture
+def scene_refusal(tmp_path):
+    """``refusal(name) -> (path, message)``: a scenario file with ``[run] scene = name``
+    is refused; the message is one line."""
+
+    def refusal(name: str) -> tuple[str, str]:
+        p = tmp_path / "s.toml"
+        p.write_text(f'[run]\nmode = "physics"\nscene = "{name}"\n')
+        with pytest.raises(ScenarioError) as err:
+            load_scenario(str(p))
+        msg = str(err.value)
+        assert "\n" not in msg
+        return str(p), msg
+
+    return refusal

@@ -12,10 +12,8 @@ import pytest
 from welch_sim import loads
 from welch_sim import model as wm
 from welch_sim.cli import main
-from welch_sim.exceptions import ScenarioError
 from welch_sim.inclination import CORNER_DISTANCE, CORNER_RANGE, corner_distance
 from welch_sim.model.scene import support_planes
-from welch_sim.scenario import load_scenario
 
 
 def _geom(model, name: str) -> int:
@@ -35,14 +33,9 @@ def test_corner_forms(name, dist):
 @pytest.mark.parametrize(
     "name", ["corner:0.49", "corner:100.5", "corner:", "corner:abc", "corner:1e1", "corner:-1"]
 )
-def test_bad_corner_distance_is_refused_naming_file_key_and_range(tmp_path, name):
-    p = tmp_path / "s.toml"
-    p.write_text(f'[run]\nmode = "physics"\nscene = "{name}"\n')
-    with pytest.raises(ScenarioError) as err:
-        load_scenario(str(p))
-    msg = str(err.value)
-    assert "\n" not in msg
-    for frag in (str(p), "run.scene", "corner:DIST", "[0.5, 100] m"):
+def test_bad_corner_distance_is_refused_naming_file_key_and_range(scene_refusal, name):
+    path, msg = scene_refusal(name)
+    for frag in (path, "run.scene", "corner:DIST", "[0.5, 100] m"):
         assert frag in msg
 
 

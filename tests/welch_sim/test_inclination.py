@@ -14,7 +14,6 @@ from controllers.interface import Action
 from welch_sim import loads
 from welch_sim import model as wm
 from welch_sim.cli import main
-from welch_sim.exceptions import ScenarioError
 from welch_sim.inclination import scene_inclination
 from welch_sim.metrics import summarize
 from welch_sim.plant import PhysicsPlant
@@ -58,14 +57,9 @@ BAD = [
 
 
 @pytest.mark.parametrize("name", BAD)
-def test_bad_scene_strings_are_refused_naming_file_key_and_forms(tmp_path, name):
-    p = tmp_path / "s.toml"
-    p.write_text(f'[run]\nmode = "physics"\nscene = "{name}"\n')
-    with pytest.raises(ScenarioError) as err:
-        load_scenario(str(p))
-    msg = str(err.value)
-    assert "\n" not in msg
-    for frag in (str(p), "run.scene", "floor, wall, ceiling, incline:DEG", "[0, 180]"):
+def test_bad_scene_strings_are_refused_naming_file_key_and_forms(scene_refusal, name):
+    path, msg = scene_refusal(name)
+    for frag in (path, "run.scene", "floor, wall, ceiling, incline:DEG", "[0, 180]"):
         assert frag in msg
 
 
