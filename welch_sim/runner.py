@@ -174,7 +174,11 @@ def make_controller(s: Scenario, geom: RobotGeometry, servo=None, params=None) -
     """The scenario's controller: a plug-in (``[controller] policy``) or the paper's
     (with the servo-speed governor of ``servo``, a :class:`controllers.servo.ServoSpeeds`;
     with ``controller.load_constraints`` the load model of ``params``, default the
-    scenario's)."""
+    scenario's; an unset ``gait.landing_hold`` resolved for the run's cups,
+    :func:`with_landing_hold`)."""
+    if s.run.mode == "physics" and s.controller.gait.landing_hold is None:
+        params = params if params is not None else make_geometry(s)[1]
+        s = with_landing_hold(s, params)
     if s.plugin is not None:
         p = s.plugin
         return make_plugin(p.policy, p.level, p.options, s.base_dir, geom, s.controller.gait)
@@ -400,9 +404,7 @@ class Session:
             task = dataclasses.replace(task, targets_at=self.plant.targets_at)
         self.task = task
         if controller is None:
-            controller = make_controller(
-                with_landing_hold(s, p.params), p.geom, servo=p.servo, params=p.params
-            )
+            controller = make_controller(s, p.geom, servo=p.servo, params=p.params)
             self.controller_name = controller_name(s)
         else:
             self.controller_name = getattr(controller, "name", type(controller).__name__)

@@ -200,6 +200,11 @@ def test_vacuum_cups_hold_their_landed_feet_until_sealed_ideal_cups_do_not():
     assert with_landing_hold(vac, params).controller.gait.landing_hold == pytest.approx(t_hold)
     mine = with_overrides(vac, gait={"landing_hold": 0.05})
     assert with_landing_hold(mine, params).controller.gait.landing_hold == 0.05
+    # the controller any caller builds (the CLI, an environment, a test) resolves it too
+    from welch_sim.runner import make_controller
+
+    geom, _ = make_geometry(vac)
+    assert make_controller(vac, geom).gait.config.landing_hold == pytest.approx(t_hold)
 
 
 def test_a_landed_cup_stepped_off_the_glass_before_it_seals_is_lost():
