@@ -41,21 +41,19 @@ from controllers.interface import Action, Observation, Task
 from controllers.limb import LimbBounds
 from controllers.paper import PaperControllerConfig, paper_controller
 from controllers.planning import segment
-from controllers.references import _Sampled
+from controllers.references import LineReference, Reference, RetimedReference
 
 WALL = "wall"
 HOLD = 1.0  # [s] standing on the wall after the transition, before the switch
 
 
-class ClimbReference(_Sampled):
+def climb_reference(start, t0: float, distance: float, speed: float) -> Reference:
     """From ``start`` (x, y, theta) at ``t0``: ``distance`` [m] along +y at ``speed``
-    [m/s], the heading held; held at both ends."""
-
-    def __init__(self, start, t0: float, distance: float, speed: float):
-        x, y, th = (float(v) for v in start)
-        t = np.array([t0, t0 + distance / speed])
-        self._init_knots(t, np.full(2, x), np.array([y, y + distance]), np.full(2, th))
-        self.directed = False
+    [m/s], the heading held; held at both ends (a line reference shifted to ``t0``)."""
+    x, y, th = (float(v) for v in start)
+    duration = distance / speed
+    line = LineReference((x, y), (0.0, speed), heading=th, duration=duration)
+    return RetimedReference(line, [t0, t0 + duration], [0.0, duration])
 
 
 def climb_task(
@@ -70,7 +68,7 @@ def climb_task(
     16's mean stride of the feasible region (the MPC's margins), Eq. 17's periods (the
     last ends at the climb's end), boundaries on the control grid."""
     ts = config.mpc.ts
-    ref = ClimbReference(start, t0, distance, speed)
+    ref = climb_reference(start, t0, distance, speed)
     until = t0 + distance / speed
     bounds = LimbBounds.from_geometry(
         geom,
@@ -118,6 +116,7 @@ class CornerClimb:
         self.phase = "transition"
         self.task: Task | None = None
         self.t_switch: float | None = None  # [s] first tick in the wall frame
+        self._period = 0  # the climb task's period of the last tick (period_at's hint)
 
     @property
     def switch_time(self) -> float:
@@ -130,10 +129,12 @@ class CornerClimb:
         self.phase = "transition"
         self.task = None
         self.t_switch = None
+        self._period = 0  # the climb task's period of the last tick (period_at's hint)
 
     def _climb_observation(self, obs: Observation) -> Observation:
         task = self.task
-        i = task.period_at(obs.t, max(self.paper._period, 0))
+        i = task.period_at(obs.t, self._period)
+        self._period = i
         g, _ = task.gamma(obs.t, i)
         return dataclasses.replace(
             obs,
@@ -157,6 +158,7 @@ class CornerClimb:
                 observation.pose, t, self.climb, self.climb_speed, self.geom, self.config
             )
             self.phase = "climb"
+            self._period = 0
             self.paper.reset(self._climb_observation(observation), self.task)
         if self.phase == "climb" and t >= self.task.period_times[-1] - 1e-9:
             self.phase = "stand"

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.corner_climb import ClimbReference, CornerClimb, climb_task
+from controllers.corner_climb import CornerClimb, climb_reference, climb_task
 from controllers.interface import Observation
 from controllers.paper import PaperControllerConfig
 
@@ -32,7 +32,7 @@ def _obs(t, pose=(0.0, 0.0, 0.0)):
 
 
 def test_climb_reference_goes_straight_up_the_wall_at_its_speed():
-    ref = ClimbReference((0.2, -0.1, 0.7), t0=80.0, distance=1.0, speed=0.05)
+    ref = climb_reference((0.2, -0.1, 0.7), t0=80.0, distance=1.0, speed=0.05)
     pose, vel = ref.sample(np.array([79.0, 80.0, 90.0, 100.0, 110.0]))
     np.testing.assert_allclose(pose[:, 0], 0.2)
     np.testing.assert_allclose(pose[:, 2], 0.7)  # heading held
