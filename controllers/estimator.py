@@ -23,6 +23,24 @@ inclination. The gyro bias starts from a zero-rate update: while the robot stand
 it walks, the gyro's mean reading is its bias (:func:`zero_rate_bias`), a standard
 initial alignment of strapdown inertial systems; on the wall the filter then also keeps
 the bias observable while walking.
+
+Twist drift of the stance cups (:class:`TwistDrift`, optional). A leg has no joint about
+its cup's normal, so a stance cup turns on the support with its leg's azimuth (the body's
+heading plus q1): every point of its lip slides. A contact that slides in one direction
+offers no static friction in any other, so any tangential load then drags the cup along
+at a rate set by the load: for a ring lip of radius ``r`` twisting at ``w`` and
+translating at ``v``, Coulomb friction at each point opposes that point's slip, and the
+net force is ``mu N rho(s)`` along ``v`` with ``s = v / (w r)`` and ``rho(s)`` the mean
+of ``(s - sin p) / sqrt(1 - 2 s sin p + s^2)`` over the lip's angle ``p``
+(:func:`ring_drift_ratio`; ``rho = s / 2`` for small ``s``). A cup carrying the tangential
+load ``F_t`` therefore moves by ``r s |d alpha|`` along it per twist ``d alpha``, where
+``rho(s) = F_t / (mu N)``; over a stance this does not depend on how long it lasts.
+On a wall the load the estimator knows is gravity's share of each stance cup, ``m g
+sin(inclination) / n_stance``, with ``N`` the cups' suction force (on a vertical wall the
+legs' normal forces sum to zero); the twist is the change of heading plus q1. The
+odometry then fits the body's motion to the feet moved by that drift instead of fixed
+ones. What it does not model (the legs' internal forces, the load's uneven share) is
+left as the odometry's error; on the floor gravity gives no load and nothing changes.
 """
 
 from __future__ import annotations
@@ -44,6 +62,63 @@ def rigid_fit_2d(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, float]:
     th = math.atan2(s, c)
     r = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
     return cd - r @ cs, th
+
+
+def _ring_ratio(s: np.ndarray, n: int = 720) -> np.ndarray:
+    """rho(s): the net Coulomb friction of a ring lip (in units of mu N) along its
+    translation, translating at ``s`` times the lip's twisting speed (module docstring)."""
+    p = (np.arange(n) + 0.5) * (2.0 * math.pi / n)
+    a = np.sin(p)[None, :]
+    s = np.asarray(s, dtype=float)[:, None]
+    return np.mean((s - a) / np.sqrt(1.0 - 2.0 * s * a + s * s), axis=1)
+
+
+_S_TABLE = np.concatenate([np.linspace(0.0, 2.0, 401)[:-1], np.geomspace(2.0, 1e4, 400)])
+_RHO_TABLE = _ring_ratio(_S_TABLE)
+
+
+def ring_drift_ratio(rho) -> np.ndarray:
+    """``s = v / (w r)``: the translation of a twisting ring lip, per rim speed, at which
+    its net friction is ``rho`` (of ``mu N``, in [0, 1)); the inverse of the ring's
+    ``rho(s)`` (module docstring), ``2 rho`` for small ``rho``. ``rho >= 1`` is clipped to
+    just below 1 (the cup then slides whether it twists or not)."""
+    r = np.clip(np.asarray(rho, dtype=float), 0.0, _RHO_TABLE[-1])
+    return np.interp(r, _RHO_TABLE, _S_TABLE)
+
+
+class TwistDrift:
+    """The drift of twisting stance cups under a known tangential load (module docstring).
+
+    Args:
+        radius: [m] the cup lip's radius.
+        friction: [-] the sliding friction coefficient mu.
+        suction: [N] a holding cup's suction force (its normal force on average).
+        weight_in_plane: (2,) [N] the robot's weight's part in the support plane, in the
+            plane's coordinates (zero on the floor).
+    """
+
+    def __init__(self, radius: float, friction: float, suction: float, weight_in_plane):
+        self.radius = float(radius)
+        self.friction = float(friction)
+        self.suction = float(suction)
+        w = np.asarray(weight_in_plane, dtype=float).reshape(2)
+        self.load = float(np.linalg.norm(w))
+        self.direction = w / self.load if self.load > 0.0 else np.zeros(2)
+        if not (self.radius > 0.0 and self.friction > 0.0 and self.suction > 0.0):
+            raise ValueError(
+                "controllers/estimator.py: TwistDrift needs radius, friction and suction > 0, "
+                f"got {radius!r}, {friction!r}, {suction!r}"
+            )
+
+    def displacement(self, twist, n_stance: int) -> np.ndarray:
+        """(n, 2) [m] in the plane: the drift of cups that twisted by ``twist`` (n,) [rad]
+        while ``n_stance`` cups shared the load."""
+        tw = np.abs(np.asarray(twist, dtype=float))
+        if self.load == 0.0 or n_stance < 1:
+            return np.zeros((tw.size, 2))
+        rho = self.load / n_stance / (self.friction * self.suction)
+        step = self.radius * float(ring_drift_ratio(rho)) * tw
+        return step[:, None] * self.direction[None, :]
 
 
 def gravity_heading(specific_force, up_in_plane, normal=(0.0, 0.0, 1.0)) -> tuple[float, float]:
@@ -156,13 +231,16 @@ class LegOdometry:
         pose,
         gyro_weight: float = 0.5,
         heading_filter: HeadingFilter | None = None,
+        drift: TwistDrift | None = None,
     ):
         self.geom = geom
+        self.drift = drift
         self.gyro_weight = float(gyro_weight)
         self.pose = np.asarray(pose, dtype=float).copy()
         self.filter = heading_filter
         self._feet = None
         self._stance = None
+        self._q1 = None
         self._last = (np.zeros(2), 0.0)
 
     def update(self, joints, stance, gyro_rate: float, dt: float, heading=None) -> np.ndarray:
@@ -170,12 +248,15 @@ class LegOdometry:
         support normal [rad/s] over the tick of ``dt`` [s]; ``heading`` an optional
         ``(theta [rad], variance [rad^2])`` measurement (with a filter). Returns the pose
         (3,)."""
-        feet = self.geom.foot_in_body(np.asarray(joints, dtype=float).reshape(6, 4))[:, :2]
+        q = np.asarray(joints, dtype=float).reshape(6, 4)
+        feet = self.geom.foot_in_body(q)[:, :2]
         stance = np.asarray(stance, dtype=bool)
         if self._feet is not None:
             common = stance & self._stance
             if np.count_nonzero(common) >= 2:
                 d, dth = rigid_fit_2d(feet[common], self._feet[common])
+                if self.drift is not None:
+                    d, dth = self._fit_with_drift(feet, q[:, 0], common, dth)
                 self._last = (d, dth)
             d, dth = self._last
             w = self.gyro_weight
@@ -188,5 +269,15 @@ class LegOdometry:
             if heading is not None:
                 self.filter.correct(heading[0], heading[1])
             self.pose[2] = self.filter.theta
-        self._feet, self._stance = feet, stance
+        self._feet, self._stance, self._q1 = feet, stance, q[:, 0].copy()
         return self.pose.copy()
+
+    def _fit_with_drift(self, feet, q1, common, dth):
+        """The rigid fit to the previous feet moved by their twist drift: a cup's twist is
+        the body's turn (``dth``, the fit without drift) plus its q1's change; the drift
+        (plane frame) is seen from the previous body frame."""
+        twist = dth + (q1[common] - self._q1[common])
+        moved = self.drift.displacement(twist, int(np.count_nonzero(self._stance)))
+        c, s_ = math.cos(self.pose[2]), math.sin(self.pose[2])
+        in_body = moved @ np.array([[c, -s_], [s_, c]])  # R(theta_prev)^T applied to rows
+        return rigid_fit_2d(feet[common], self._feet[common] + in_body)

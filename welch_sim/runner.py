@@ -431,11 +431,14 @@ class Session:
         self.noise = None
         self.sensing = None
         if s.physics.sensing == "realistic" and self.plant.mode == "physics":
-            from welch_sim.sensors import RealisticSensing
+            from welch_sim.sensors import RealisticSensing, twist_drift
 
             # The support's known orientation to gravity: the at-rest specific force
             # (-g) in the support plane's coordinates, zero on the floor.
             up = -(self.plant.support_rot.T @ np.asarray(self.plant.model.opt.gravity))[:2]
+            drift = None
+            if s.physics.odometry_slip == "twist":
+                drift = twist_drift(self.plant, p.params, up)
             self.sensing = RealisticSensing(
                 p.geom,
                 task.ts,
@@ -443,6 +446,7 @@ class Session:
                 up_in_plane=up,
                 stand_time=s.physics.settle,
                 start_heading=float(s.initial.pose[2]),
+                drift=drift,
             )
         if self.dist.pose_noise is not None:
             self.noise = PoseNoise(*self.dist.pose_noise, seed=s.run.seed)

@@ -82,6 +82,10 @@ class PhysicsConfig:
     # "exact": the controller sees the simulator's pose; "realistic": the pose estimated
     # from encoders, cup contacts and a biased, noisy gyro (welch_sim/sensors.py)
     sensing: str = "exact"
+    # With realistic sensing, what the leg odometry assumes of its stance cups: "none"
+    # (they stay where they landed) or "twist" (they drift under gravity's share of the
+    # load as they twist with their legs, controllers/estimator.py TwistDrift)
+    odometry_slip: str = "none"
     # The links' collision geoms (welch_sim/loads.py). false (the shipped scenarios' default):
     # only the cups and the body shell collide, and only with the scene, the idealised
     # model of the paper's runs (labelled "link_collisions": false in summary.json); true:
@@ -148,6 +152,7 @@ _CHOICES = {
     "physics.servo_model": ("ideal", "speed_limited"),
     "physics.cup_model": ("ideal", "vacuum"),
     "physics.sensing": ("exact", "realistic"),
+    "physics.odometry_slip": ("none", "twist"),
     "gait.type": GAIT_TYPES,
 }
 # key -> (kind, lower, lower_inclusive)  kinds: pos (> 0), nonneg (>= 0), int>=1

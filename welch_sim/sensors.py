@@ -36,6 +36,7 @@ import numpy as np
 from controllers.estimator import (
     HeadingFilter,
     LegOdometry,
+    TwistDrift,
     gravity_heading,
     stance_normal,
     zero_rate_bias,
@@ -87,6 +88,7 @@ class RealisticSensing:
         up_in_plane=(0.0, 0.0),
         stand_time: float = 0.0,
         start_heading: float | None = None,
+        drift: TwistDrift | None = None,
     ):
         self.model = model if model is not None else SensorModel()
         self.geom = geom
@@ -95,6 +97,7 @@ class RealisticSensing:
         self.up = np.asarray(up_in_plane, dtype=float)
         self.stand_time = float(stand_time)
         self.start_heading = start_heading
+        self.drift = drift  # the stance cups' twist drift the odometry models, or None
         self.odometry = None  # starts at the first measurement: the robot knows its start
         self._theta = None
         self.bias_estimate = None  # the zero-rate update's (bias, variance)
@@ -147,10 +150,28 @@ class RealisticSensing:
                 m.bias_step_noise**2,
             )
             self.odometry = LegOdometry(
-                self.geom, true_pose, gyro_weight=m.gyro_weight, heading_filter=filt
+                self.geom,
+                true_pose,
+                gyro_weight=m.gyro_weight,
+                heading_filter=filt,
+                drift=self.drift,
             )
         gyro = rate + m.gyro_bias + m.gyro_noise * float(self.rng.standard_normal())
         q = np.round(np.asarray(joints, dtype=float) / m.encoder_step) * m.encoder_step
         stance = np.asarray(cups) > 0.5
         heading = self._heading(accel, q, stance)
         return self.odometry.update(q, stance, gyro, self.ts, heading=heading)
+
+
+def twist_drift(plant, params, up_in_plane) -> TwistDrift:
+    """The odometry's twist-drift model (``[physics] odometry_slip = "twist"``) from what
+    the robot's designer knows: the cups' lip radius and suction force (``[cup]`` of the
+    parameter file), their friction coefficient (``[contact] friction``), the robot's
+    mass (the model's, payload included) and gravity's part in the support plane
+    (``up_in_plane`` is the at-rest specific force's, pointing up the surface)."""
+    from welch_sim.model.params import model_params
+
+    mp = model_params(params)
+    mass = float(np.sum(plant.model.body_mass))
+    g = np.asarray(up_in_plane, dtype=float)
+    return TwistDrift(mp.cup.radius, mp.contact.friction, mp.cup.adhesion_force, -mass * g)
