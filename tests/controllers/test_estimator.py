@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy import integrate, optimize
 
 from controllers.estimator import (
     HeadingFilter,
     LegOdometry,
+    TwistDrift,
     gravity_heading,
+    ring_drift_ratio,
     rigid_fit_2d,
     stance_normal,
     zero_rate_bias,
@@ -138,3 +141,79 @@ def test_the_heading_filter_removes_the_bias_it_was_given_and_learns_it_from_gra
         est = odo.update(q, stance, 0.01, 0.01, heading=(0.0, 1e-4))
     assert abs(filt.bias - 0.01) < 0.1 * 0.01
     assert abs(est[2]) < 0.5 * 0.01 * 1.0 * 0.1  # a tenth of the 1 s drift without it
+
+
+def _ring_friction(s: float) -> float:
+    """Net Coulomb friction (of mu N) along the translation of a ring lip that translates
+    at s times its rim's twisting speed: the lip point at angle p slides with
+    (s - sin p, cos p) (translation along x, rim speed 1), its friction opposes that,
+    and the x components average over the ring (adaptive quadrature)."""
+    f = lambda p: (s - np.sin(p)) / np.hypot(s - np.sin(p), np.cos(p))  # noqa: E731
+    return integrate.quad(f, 0.0, 2.0 * np.pi, limit=200)[0] / (2.0 * np.pi)
+
+
+def test_the_ring_drift_law_against_its_closed_forms_and_quadrature():
+    # Small loads: d/ds of the integrand at s = 0 is 1 - sin^2 p, whose mean is 1/2, so
+    # rho = s / 2 and the drift per rim twist is s = 2 rho.
+    assert ring_drift_ratio(1e-3) == pytest.approx(2e-3, rel=1e-3)
+    # s = 1: the integrand is |sin(pi/4 - p/2)|, whose mean over p in [0, 2 pi) is 2/pi.
+    assert ring_drift_ratio(2.0 / np.pi) == pytest.approx(1.0, rel=1e-3)
+    assert _ring_friction(1.0) == pytest.approx(2.0 / np.pi, rel=1e-6)
+    # Elsewhere: the inverse of the quadrature's rho(s), found by root finding.
+    for rho in (0.1, 0.21, 0.45, 0.8, 0.95):
+        s = optimize.brentq(lambda x: _ring_friction(x) - rho, 0.0, 100.0, xtol=1e-10)
+        assert ring_drift_ratio(rho) == pytest.approx(s, rel=2e-3)
+    assert ring_drift_ratio(0.0) == 0.0
+    assert ring_drift_ratio(1.5) > 1e3  # at or beyond mu N the cup slides without twist
+
+
+def test_twist_drift_moves_a_cup_along_the_load_by_r_s_per_radian():
+    weight = np.array([0.0, -76.5])  # a 7.8 kg robot on a vertical wall: down the plane
+    drift = TwistDrift(0.035, 0.8, 150.0, weight)
+    d = drift.displacement([0.2, -0.1, 0.0], 3)
+    s = optimize.brentq(lambda x: _ring_friction(x) - 76.5 / 3 / (0.8 * 150.0), 0.0, 10.0)
+    np.testing.assert_allclose(d[:, 0], 0.0, atol=1e-15)
+    np.testing.assert_allclose(d[:, 1], -0.035 * s * np.array([0.2, 0.1, 0.0]), rtol=2e-3)
+    # The turn's sign does not matter; on the floor there is no load and no drift.
+    floor = TwistDrift(0.035, 0.8, 150.0, np.zeros(2)).displacement([0.3], 3)
+    np.testing.assert_array_equal(floor, np.zeros((1, 2)))
+    with pytest.raises(ValueError, match="radius, friction and suction"):
+        TwistDrift(0.0, 0.8, 150.0, weight)
+
+
+def test_odometry_with_the_drift_model_follows_a_body_over_drifting_feet():
+    # Tripod A stands while the body walks and turns; each of its cups turns with its leg
+    # (heading + q1) and is moved by the drift law for that turn. The odometry that
+    # knows the law recovers the body; the one that does not is off by the drift.
+    start = np.array([0.0, 0.0, 0.1])
+    footholds = compose(start, np.c_[GEOM.nominal_foot_in_body[:, :2], np.zeros(6)])[:, :2]
+    stance = np.array([1, 0, 1, 0, 1, 0], dtype=bool)
+    drift = TwistDrift(0.035, 0.8, 150.0, np.array([0.0, -76.5]))
+    plain = LegOdometry(GEOM, start, gyro_weight=0.0)
+    modelled = LegOdometry(GEOM, start, gyro_weight=0.0, drift=drift)
+    body = start.copy()
+    q = _joints(body, footholds)
+    plain.update(q, stance, 0.0, 0.01)
+    modelled.update(q, stance, 0.0, 0.01)
+    moved = np.zeros(2)
+    for _ in range(40):  # 8 cm along x and 0.2 rad of turn
+        new = compose(body, np.array([0.002, 0.0, 0.005]))
+        # each stance cup's turn: the heading's plus its q1's over the step, q1 where the
+        # cup ends up (a fixed point: the drift moves the foot, which changes q1 a little)
+        q1_old = _joints(body, footholds).reshape(6, 4)[:, 0]
+        moved_to = footholds.copy()
+        for _ in range(4):
+            q1_new = _joints(new, moved_to).reshape(6, 4)[:, 0]
+            step = drift.displacement(((new[2] - body[2]) + (q1_new - q1_old))[stance], 3)
+            moved_to[stance] = footholds[stance] + step
+        footholds = moved_to
+        moved += step.mean(axis=0)
+        body = new
+        q = _joints(body, footholds)
+        est_plain = plain.update(q, stance, 0.0, 0.01)
+        est = modelled.update(q, stance, 0.0, 0.01)
+    assert np.linalg.norm(moved) > 1e-3  # the cups drifted by millimetres
+    # The modelled odometry takes the turn from its first fit (without the drift) and
+    # q1 after the cups moved: a second-order difference, far below the drift itself.
+    assert np.linalg.norm(est[:2] - body[:2]) < 0.02 * np.linalg.norm(moved)
+    assert np.linalg.norm(est_plain[:2] - body[:2]) > 0.5 * np.linalg.norm(moved)
