@@ -63,3 +63,57 @@ def test_gravity_holds_the_heading_on_the_wall_against_a_gyro_bias(monkeypatch):
         with_g["estimator_rms_heading_error_rad"] < 0.3 * without["estimator_rms_heading_error_rad"]
     )
     assert with_g["estimator_rms_error_m"] < without["estimator_rms_error_m"]
+
+
+
+def _watched(monkeypatch, s):
+    """Run ``s`` with a second estimator beside the controller's that only watches: the
+    same measurements and the same noise (the same seed, drawn in the same order), no
+    twist-drift model. Returns (result, the watcher's poses)."""
+    watchers = []
+    base = sensors.RealisticSensing
+
+    class Watched(base):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.watcher = base(*args, **{**kwargs, "drift": None})
+            self.seen = []
+            watchers.append(self)
+
+        def pose(self, *args):
+            self.seen.append(self.watcher.pose(*args))
+            return super().pose(*args)
+
+    monkeypatch.setattr(sensors, "RealisticSensing", Watched)
+    res = run_loop(s)
+    assert len(watchers) == 1
+    return res, np.array(watchers[0].seen)
+
+
+def test_the_twist_drift_model_removes_most_of_the_odometry_drift_down_the_wall(monkeypatch):
+    # realistic_wall's first 25 s (the approach at servo speed and the first strides on
+    # the path): the cups twist with their legs and slide down the glass under the
+    # weight, which the odometry without the model takes for the body climbing. With the
+    # model (the controller's estimate) the error along gravity is less than half of the
+    # watcher's on the same measurements, and the position error is smaller overall.
+    s = with_overrides(
+        load_scenario("realistic_wall"),
+        run={"duration": 25.0},
+        physics={"odometry_slip": "twist"},
+    )
+    res, plain = _watched(monkeypatch, s)
+    up = res.pose_seen[-1, 1] - res.pose[-1, 1], plain[-1, 1] - res.pose[-1, 1]
+    assert plain[-1, 1] - res.pose[-1, 1] > 0.03  # the plain odometry climbed too high
+    assert abs(up[0]) < 0.5 * abs(up[1])
+    err = np.hypot(*(res.pose_seen[:, :2] - res.pose[:, :2]).T)
+    err_plain = np.hypot(*(plain[:, :2] - res.pose[:, :2]).T)
+    assert np.sqrt(np.mean(err**2)) < np.sqrt(np.mean(err_plain**2))
+
+
+def test_the_twist_drift_model_changes_nothing_on_the_floor():
+    # No weight in the support plane, no load, no drift: the estimate is bit-identical.
+    base = with_overrides(load_scenario("realistic_floor"), run={"duration": 3.0})
+    plain = run_loop(base)
+    twist = run_loop(with_overrides(base, physics={"odometry_slip": "twist"}))
+    np.testing.assert_array_equal(twist.pose_seen, plain.pose_seen)
+    assert np.any(plain.pose_seen != plain.pose)  # the odometry's own estimate
