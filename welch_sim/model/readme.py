@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from controllers.estimator import ring_drift_ratio
 from controllers.geometry import RobotGeometry
 from welch_sim.model import mjcf
 from welch_sim.model.layout import build_tree, com_height, total_mass
@@ -254,6 +255,48 @@ def readme_text(params: ModelParams) -> str:
         "holds (drift < 2 mm over 10 s after 1 s of settling), that one tripod alone holds, "
         "that a tripod with less suction than the friction requirement slides, and that "
         "with suction off the robot falls off the wall.",
+        "",
+        "## Stance cups that turn: the slide down the glass",
+        "",
+        "A leg has no joint about its cup's normal (q1 is the only vertical axis, at the "
+        "hip), so a stance cup turns on the surface with its leg's azimuth, body heading "
+        "plus q1, as the body moves over it: by 0.20 rad per stance on average in "
+        "`realistic_wall`. Every point of its lip then slides, and a contact that slides "
+        "one way has no static friction left against any other: the tangential load the "
+        "cup carries drags it along. Measured per physics step on `realistic_wall` "
+        "(6-25 s) and `wall_climb` (3-15 s): the net shear of a held cup stays well inside "
+        "its cone (median 0.30 / 0.41 of mu N, 99th percentile 0.72 / 0.77), while single "
+        "contact points sit at their pyramid's edge (on 55 % / 16 % of the held steps "
+        "some point of the cup does) and slip at a rate that rises with their own "
+        "ratio (median 1.4 mm/s below 0.5 of their cone, 6 mm/s at it). A cup moved "
+        "2.7 / 2.0 mm down the glass per stance on average, in proportion to its turn "
+        "(correlation 0.45 / 0.49) and hardly to the stance's length, as Coulomb friction "
+        "under a forced turn has it (below). The soft contact adds creep (points below "
+        "half their cone still slip), but it is not what sets the slide: six times the "
+        "noslip iterations (30 instead of 5) changed it by a fifth (1.4 against 1.9 mm "
+        "over 6-12 s), elliptic cones made it larger (3.4 mm), and a free swivel between "
+        "the shank and the cup (tried: a hinge about the normal, which removes the forced "
+        "turn) let the cups creep round on their contacts instead, 0.53 rad and 14 mm "
+        "per stance: with nothing stiff about the normal, the creep turns the cup.",
+        "",
+        f"*The law.* A ring lip of radius r turning at w and translating at v has, at "
+        f"angle p, the slip (v - w r sin p, w r cos p); friction opposes each point's slip, "
+        f"so the net force along v is mu N rho(s), rho the mean over p of "
+        f"(s - sin p) / sqrt(1 - 2 s sin p + s^2), s = v / (w r) (rho = s / 2 for small s, "
+        f"2 / pi at s = 1). A cup carrying F_t moves by r s per radian of turn with "
+        f"rho(s) = F_t / (mu N). On the wall, with gravity's even share W / 3 = "
+        f"{_f(w / 3.0, 1)} N per tripod cup and N = F = {_f(c.adhesion_force, 0)} N, "
+        f"rho = {_f(w / 3.0 / (ct.friction * c.adhesion_force))}, s = "
+        f"{_f(float(ring_drift_ratio(w / 3.0 / (ct.friction * c.adhesion_force))))}: "
+        f"{_f(1e3 * c.radius * float(ring_drift_ratio(w / 3.0 / (ct.friction * c.adhesion_force))), 1)}"
+        f" mm per radian. Over the stances measured above, from each cup's own turn, it "
+        f"predicts 3.1 / 2.2 mm per stance against the 2.7 / 2.0 mm measured; a stance's "
+        f"own value scatters by 3.5 / 4.5 mm about it (the legs' internal forces), and "
+        f"while the robot closes its start offset at full stride the legs' forces "
+        f"dominate (`wall_climb` 0-2 s: 1.8 mm up per stance against 2.1 mm predicted "
+        f"down). The "
+        f"leg odometry can use it (`[physics] odometry_slip = \"twist\"`, "
+        f"`controllers/estimator.py`).",
         "",
     ]
     return "\n".join(lines)
