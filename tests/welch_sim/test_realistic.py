@@ -95,9 +95,11 @@ def test_a_whole_realistic_run(name):
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "the heading is held (gyro bias from the stand, gravity on the wall), but the "
-        "stance cups slide on the support, which no encoder or IMU sees: the position "
-        "drifts without an absolute fix (README, 'The realistic scenarios')"
+        "the heading is held (gyro bias from the stand, gravity on the wall) and the "
+        "odometry models the cups' slide down the wall as they turn with their legs "
+        "(odometry_slip = 'twist'), but the slide's scatter and a drift across the "
+        "support that no model predicts remain: the position drifts without an absolute "
+        "fix (README, 'The realistic scenarios')"
     ),
 )
 @pytest.mark.parametrize("name", NAMES)

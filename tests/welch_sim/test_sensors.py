@@ -6,6 +6,7 @@ import functools
 import math
 
 import numpy as np
+import pytest
 
 from welch_sim import sensors
 from welch_sim.metrics import summarize
@@ -117,3 +118,18 @@ def test_the_twist_drift_model_changes_nothing_on_the_floor():
     twist = run_loop(with_overrides(base, physics={"odometry_slip": "twist"}))
     np.testing.assert_array_equal(twist.pose_seen, plain.pose_seen)
     assert np.any(plain.pose_seen != plain.pose)  # the odometry's own estimate
+
+
+@pytest.mark.slow
+def test_the_twist_drift_model_over_the_whole_realistic_wall(monkeypatch):
+    # The whole run (150 s; its first 25 s above run in make test): the plain odometry
+    # on the same measurements ends tens of centimetres too high on the wall, the
+    # modelled one within a fifth of that along gravity.
+    res, plain = _watched(monkeypatch, load_scenario("realistic_wall"))
+    assert res.scenario.physics.odometry_slip == "twist"
+    along = res.pose_seen[-1, 1] - res.pose[-1, 1], plain[-1, 1] - res.pose[-1, 1]
+    assert along[1] > 0.2
+    assert abs(along[0]) < 0.2 * along[1]
+    err = np.hypot(*(res.pose_seen[:, :2] - res.pose[:, :2]).T)
+    err_plain = np.hypot(*(plain[:, :2] - res.pose[:, :2]).T)
+    assert np.sqrt(np.mean(err**2)) < 0.5 * np.sqrt(np.mean(err_plain**2))
