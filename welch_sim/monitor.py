@@ -65,6 +65,18 @@ class Monitor:
     def __init__(self, geom: RobotGeometry):
         self.geom = geom
         self._attached = np.zeros(6, dtype=bool)
+        self._bounds = {}  # q_steps shape -> (lower, upper) broadcast to it
+
+    def _bounds_for(self, shape) -> tuple[np.ndarray, np.ndarray]:
+        """The joint bounds broadcast to ``shape`` (kept per shape): the same values, but
+        arithmetic on arrays of one shape runs as one loop, where broadcasting the (4,)
+        bounds runs one per leg and step."""
+        b = self._bounds.get(shape)
+        if b is None:
+            lo, hi = self.geom.joint_bounds
+            b = (np.broadcast_to(lo, shape).copy(), np.broadcast_to(hi, shape).copy())
+            self._bounds[shape] = b
+        return b
 
     def reset(self) -> None:
         self._attached[:] = False
@@ -79,18 +91,26 @@ class Monitor:
             contacts: (6,) bool, cups touching at the tick's end (None: no contact model,
                 no detachment check).
         """
-        exc = limit_excess(q_steps, self.geom)
-        viol = int(np.count_nonzero(exc > LIMIT_TOLERANCE))
-        max_stretch = float(horizontal_stretch(q_steps, self.geom).max())
+        # The signed excess over the nearer bound (limit_excess before its clip at 0), flat:
+        # one reduction gives the largest; only a tick with one over the tolerance needs
+        # the count (a NaN fails the comparison and is counted as limit_excess does).
+        q = np.asarray(q_steps, dtype=float)
+        lo, hi = self._bounds_for(q.shape)
+        over = np.maximum(q - hi, lo - q).reshape(-1)
+        top = float(over.max())
+        viol = 0 if top <= LIMIT_TOLERANCE else int(np.count_nonzero(over > LIMIT_TOLERANCE))
+        max_stretch = float(horizontal_stretch(q, self.geom).reshape(-1).max())
         detached = 0
         if contacts is not None:
             on = suction > 0.5
             lost = on & self._attached & ~contacts
-            self._attached = np.where(on, self._attached | contacts, False) & ~lost
+            # attached from now on: commanded on and touching (a cup that was attached and
+            # still touches, or touches now; a lost one does not touch)
+            self._attached = on & contacts
             detached = int(np.count_nonzero(lost))
         return TickChecks(
             violations=viol,
-            max_excess=float(exc.max()),
+            max_excess=max(top, 0.0),
             max_stretch=max_stretch,
             detached=detached,
         )
@@ -110,7 +130,11 @@ def speed_check(qd_steps: np.ndarray, no_load_speeds) -> SpeedChecks:
     Args:
         qd_steps: (n_steps, 6, 4) [rad/s] measured joint rates after every physics step
             (the kinematic model: one difference quotient per tick).
-        no_load_speeds: (4,) [rad/s] of the joint kinds q1..q4 (or (6, 4)).
+        no_load_speeds: (4,) [rad/s] of the joint kinds q1..q4 (or (6, 4), or already
+            broadcast to the shape of ``qd_steps``: the same arithmetic, in one loop).
     """
     ratio = np.abs(np.asarray(qd_steps, dtype=float)) / np.asarray(no_load_speeds, dtype=float)
-    return SpeedChecks(over=int(np.count_nonzero(ratio > 1.0)), max_ratio=float(ratio.max()))
+    top = float(ratio.reshape(-1).max())
+    # only a tick with a ratio over 1 (or a NaN) needs the count
+    over = 0 if top <= 1.0 else int(np.count_nonzero(ratio > 1.0))
+    return SpeedChecks(over=over, max_ratio=top)

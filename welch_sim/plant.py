@@ -150,13 +150,14 @@ class KinematicPlant:
         )
 
 
-def _rotation(quat) -> np.ndarray:
-    """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z)."""
+def _rotation(quat, out: np.ndarray | None = None) -> np.ndarray:
+    """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z) (into ``out`` (3, 3),
+    C-contiguous, when given)."""
     import mujoco
 
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, np.asarray(quat, dtype=float))
-    return rot.reshape(3, 3)
+    rot = np.zeros((3, 3)) if out is None else out
+    mujoco.mju_quat2Mat(rot.reshape(9), np.asarray(quat, dtype=float))
+    return rot
 
 
 def _as_slice(ix: np.ndarray):
@@ -220,10 +221,19 @@ class PhysicsPlant:
         self._ramp = (np.arange(1, self.nsub + 1) / self.nsub)[:, None, None]
         self._frame_key = None  # root coordinates of the cached base frame
         self._frame_cache = None
+        self._rot = np.zeros((3, 3))  # the base's rotation matrix (a buffer of _frame)
         mj_warn = mujoco.mjtWarning
-        self._bad_state = _as_slice(
-            np.array([mj_warn.mjWARN_BADQPOS, mj_warn.mjWARN_BADQVEL, mj_warn.mjWARN_BADQACC])
-        )
+        bad = (mj_warn.mjWARN_BADQPOS, mj_warn.mjWARN_BADQVEL, mj_warn.mjWARN_BADQACC)
+        self._bad_state = _as_slice(np.array(bad))
+        self._bad_ids = tuple(int(w) for w in bad)
+        # The data's arrays as numpy views, taken once: MjData keeps its buffers for its
+        # lifetime (mj_resetData does not reallocate), and each attribute access of the
+        # bindings builds a new view (about 0.3 us; the physics steps use them 5 times
+        # per tick).
+        d = self.data
+        self._ctrl, self._qpos, self._qvel = d.ctrl, d.qpos, d.qvel
+        self._sensordata = d.sensordata
+        self._warn = d.warning.number
         self._diverged = False
         self._q_prev = np.zeros((6, 4))  # the joint targets sent last (after the clamp)
         m = self.model
@@ -312,10 +322,10 @@ class PhysicsPlant:
         Computed once per base state (the cache is keyed on the 7 root coordinates
         themselves), shared by the pose, height, tilt and surface measurements of a tick.
         """
-        q = self.data.qpos[self.root_q : self.root_q + 7]
+        q = self._qpos[self.root_q : self.root_q + 7]
         key = q.tobytes()
         if self._frame_key != key:
-            rot = _rotation(q[3:7])
+            rot = _rotation(q[3:7], self._rot)
             sr = self.support_rot
             self._frame_cache = (sr.T @ rot, sr.T @ (q[:3] - self.support_pos))
             self._frame_key = key
@@ -355,23 +365,19 @@ class PhysicsPlant:
         """Whether each cup body touches anything (bool (6,))."""
         d = self.data
         touching = np.zeros(7, dtype=bool)  # slot 6 collects the non-cup geoms
-        n = d.ncon
-        if n:
-            con = d.contact
-            touching[self._geom_cup[con.geom1[:n]]] = True
-            touching[self._geom_cup[con.geom2[:n]]] = True
+        if d.ncon:
+            touching[self._geom_cup[d.contact.geom]] = True  # (ncon, 2) geom ids
         return touching[:6]
 
     def sense(self) -> Measurement:
         """Pose, surface, joints and cup contacts now (one frame computation)."""
         normal, height = self.surface_in_body()
-        d = self.data
         return Measurement(
             pose=self.pose(),
             height=height,
             normal=normal,
-            joints=d.qpos[self._qadr_ix].copy(),
-            joint_velocities=d.qvel[self._dofadr_ix].copy(),
+            joints=self._qpos[self._qadr_ix].copy(),
+            joint_velocities=self._qvel[self._dofadr_ix].copy(),
             cups=self.cup_contacts().astype(float),
         )
 
@@ -404,25 +410,27 @@ class PhysicsPlant:
         ramp[-1] = qc.ravel()  # exactly the targets at the tick end
         act_q, qadr, hooks = self._act_q_ix, self._qadr_ix, self.disturbance_hooks
         flat, flat_qd, dofadr, sbuf = self._qbuf_flat, self._qdbuf_flat, self._dofadr_ix, self._sbuf
+        ctrl, qpos, qvel, sensordata = self._ctrl, self._qpos, self._qvel, self._sensordata
         step = self.mj.mj_step
-        warn = d.warning.number
+        warn = self._warn
+        w0, w1, w2 = self._bad_ids
         limit = self._target_step
         target = self._servo_target
         for s in range(nsub):
             if limit is None:
-                d.ctrl[act_q] = ramp[s]
+                ctrl[act_q] = ramp[s]
             else:
                 target += np.clip(ramp[s] - target, -limit, limit)
-                d.ctrl[act_q] = target
+                ctrl[act_q] = target
             if vacuum is not None:  # holding force = capacity x vacuum level
-                d.ctrl[act_s] = vacuum.step(d, suction, t + s * h)
+                ctrl[act_s] = vacuum.step(d, suction, t + s * h)
             for hook in hooks:
                 hook(self, t + s * h)
             step(m, d)
-            flat[s] = d.qpos[qadr]  # measured joints after every physics step
-            flat_qd[s] = d.qvel[dofadr]
-            sbuf[s] = d.sensordata
-            if warn[self._bad_state].any():  # diverged: MuJoCo reset the state
+            flat[s] = qpos[qadr]  # measured joints after every physics step
+            flat_qd[s] = qvel[dofadr]
+            sbuf[s] = sensordata
+            if warn[w0] or warn[w1] or warn[w2]:  # diverged: MuJoCo reset the state
                 self._diverged = True
                 flat[s:] = flat[s - 1] if s else flat[s]
                 flat_qd[s:] = 0.0
@@ -464,4 +472,9 @@ class PhysicsPlant:
         carries on, which would silently put the robot back at its home pose. Its
         warning counters (``mjWARN_BADQPOS / BADQVEL / BADQACC``) tell it apart.
         """
-        return self._diverged or not bool(np.all(np.isfinite(self.data.qpos)))
+        if self._diverged:
+            return True
+        # The sum is finite only if every coordinate is (a NaN or an infinity carries
+        # through); only a sum that is not finite needs the element-wise check.
+        q = self._qpos
+        return not math.isfinite(q.sum()) and not bool(np.all(np.isfinite(q)))

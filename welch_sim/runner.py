@@ -481,6 +481,7 @@ class Session:
         self.totals = {"violations": 0, "max_excess": 0.0, "clamps": 0, "detachments": 0}
         self.wall_time_s = 0.0
         self.support_plane = None  # the plane the plant measures in (None: the start's)
+        self._speeds_full = None  # the no-load speeds broadcast to the joint rates' shape
 
     @property
     def physics(self) -> bool:
@@ -656,7 +657,7 @@ class Session:
         rec["stretch"][k] = checks.max_stretch
         rec["detached"][k] = checks.detached
         if self.prepared.no_load_speeds is not None and tick.qd_steps is not None:
-            speed = speed_check(tick.qd_steps, self.prepared.no_load_speeds)
+            speed = speed_check(tick.qd_steps, self._no_load_speeds(tick.qd_steps.shape))
             rec["speed_over"][k] = speed.over
             rec["speed_ratio"][k] = speed.max_ratio
         tot = self.totals
@@ -680,6 +681,15 @@ class Session:
                 self.events.append((t, "robot fell (body height or tilt out of bounds)"))
                 return False
         return self.k < self.n
+
+    def _no_load_speeds(self, shape) -> np.ndarray:
+        """The no-load speeds broadcast to the joint rates' ``shape`` (made once per shape:
+        :func:`welch_sim.monitor.speed_check` then divides arrays of one shape)."""
+        full = self._speeds_full
+        if full is None or full.shape != shape:
+            full = np.broadcast_to(self.prepared.no_load_speeds, shape).copy()
+            self._speeds_full = full
+        return full
 
     def switch_support(self, plane: str, t: float) -> None:
         """Measure in the frame of the scene's plane ``plane`` from the next observation
