@@ -218,7 +218,10 @@ class PhysicsPlant:
         # The model's sensors after every physics step of the tick (welch_sim.loads).
         self._sbuf = np.zeros((self.nsub, self.model.nsensordata))
         self._accel_adr = None  # the accelerometer's slice of sensordata (found once)
-        self._ramp = (np.arange(1, self.nsub + 1) / self.nsub)[:, None, None]
+        # The hold's fractions 1/nsub .. 1 of every physics step, broadcast to the joints
+        # (nsub, 6, 4) once: the ramp's arithmetic then runs over whole rows.
+        frac = (np.arange(1, self.nsub + 1) / self.nsub)[:, None, None]
+        self._ramp = np.broadcast_to(frac, (self.nsub, 6, 4)).copy()
         self._frame_key = None  # root coordinates of the cached base frame
         self._frame_cache = None
         self._rot = np.zeros((3, 3))  # the base's rotation matrix (a buffer of _frame)
@@ -249,6 +252,7 @@ class PhysicsPlant:
         self._geom_cup = cup_of_body[m.geom_bodyid]
         # Contiguous address ranges as slices (the hot loop then copies, not gathers).
         self._act_q_ix = _as_slice(self.act_q)
+        self._act_s_ix = _as_slice(self.act_s)
         self._qadr_ix = _as_slice(self.qadr)
         self._dofadr_ix = _as_slice(np.asarray(welch_model.joint_dof_adr(m)))
         self.support_pos, self.support_rot = welch_model.support_frame(m)
@@ -403,9 +407,9 @@ class PhysicsPlant:
             q0 = self._q_prev
         suction = action.suction
         self.suction_command = suction  # the tick's cup commands (disturbance hooks read it)
-        vacuum, act_s = self.vacuum, self.act_s
+        vacuum, act_s = self.vacuum, self._act_s_ix
         if vacuum is None:
-            d.ctrl[act_s] = suction
+            self._ctrl[act_s] = suction
         ramp = (q0 + self._ramp * (qc - q0)).reshape(nsub, -1)  # (nsub, 24)
         ramp[-1] = qc.ravel()  # exactly the targets at the tick end
         act_q, qadr, hooks = self._act_q_ix, self._qadr_ix, self.disturbance_hooks
@@ -472,9 +476,4 @@ class PhysicsPlant:
         carries on, which would silently put the robot back at its home pose. Its
         warning counters (``mjWARN_BADQPOS / BADQVEL / BADQACC``) tell it apart.
         """
-        if self._diverged:
-            return True
-        # The sum is finite only if every coordinate is (a NaN or an infinity carries
-        # through); only a sum that is not finite needs the element-wise check.
-        q = self._qpos
-        return not math.isfinite(q.sum()) and not bool(np.all(np.isfinite(q)))
+        return self._diverged or not bool(np.all(np.isfinite(self._qpos)))

@@ -7,6 +7,7 @@ from the legs' forward kinematics (``RobotGeometry.foot_in_body``), not from the
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from pathlib import Path
 
@@ -14,7 +15,13 @@ import numpy as np
 import pytest
 
 from controllers.geometry import RobotGeometry
-from welch_sim.monitor import LIMIT_TOLERANCE, Monitor, horizontal_stretch, limit_excess
+from welch_sim.monitor import (
+    LIMIT_TOLERANCE,
+    Monitor,
+    horizontal_stretch,
+    limit_excess,
+    speed_check,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 _JOINTS = tomllib.loads((REPO / "models" / "welch" / "params.toml").read_text())["joints"]
@@ -167,3 +174,56 @@ def test_limit_excess_is_the_size_of_the_iks_signed_excess_bit_for_bit():
 
     q = np.random.default_rng(3).uniform(-3.0, 3.0, size=(50, 6, 4))
     assert np.array_equal(limit_excess(q, GEOM), np.abs(joint_range_excess(q, GEOM)))
+
+
+def test_the_counts_equal_the_iks_excess_counted_element_by_element():
+    """Random ticks of every kind (all inside, a few over the tolerance, many far out, one
+    joint NaN) and of the kinematic plant's one-step shape: violations are the joint-steps
+    whose |controllers.ik.joint_range_excess| exceeds the tolerance, max_excess its largest
+    value (NaN where a joint is NaN), whatever shortcut the monitor takes."""
+    from controllers.ik import joint_range_excess
+
+    rng = np.random.default_rng(11)
+    mid, half = (LO + HI) / 2.0, (HI - LO) / 2.0
+    ticks = [
+        mid + half * rng.uniform(-0.9, 0.9, size=(5, 6, 4)),  # all inside
+        mid + half * rng.uniform(-1.05, 1.05, size=(5, 6, 4)),  # a few just over
+        rng.uniform(-3.0, 3.0, size=(5, 6, 4)),  # many far out
+        mid + half * rng.uniform(-0.9, 0.9, size=(1, 6, 4)),  # the kinematic plant's shape
+    ]
+    nan_tick = rng.uniform(-3.0, 3.0, size=(5, 6, 4))
+    nan_tick[2, 4, 1] = np.nan
+    ticks.append(nan_tick)
+    mon = Monitor(GEOM)
+    for q in ticks:
+        exc = np.abs(joint_range_excess(q, GEOM))
+        checks = mon.check(q, ON, None)
+        want = sum(1 for e in exc.ravel() if e > LIMIT_TOLERANCE)  # NaN > tol is False
+        assert checks.violations == want
+        if np.isnan(exc).any():
+            assert math.isnan(checks.max_excess)
+        else:
+            assert checks.max_excess == max(0.0, max(exc.ravel()))
+    assert [mon.check(q, ON, None).violations > 0 for q in ticks[:3]] == [False, True, True]
+
+
+_ACT = tomllib.loads((REPO / "models" / "welch" / "params.toml").read_text())["actuator"]
+NO_LOAD = np.array([_ACT["no_load_speed"]] * 3 + [_ACT["cup_no_load_speed"]])
+
+
+def test_speed_check_counts_the_fast_joints_beside_a_nan_rate():
+    """A NaN rate (a broken measurement) makes the largest ratio NaN; the joints over
+    their speed in the same tick are still counted, one by one; speeds given already
+    broadcast to the rates' shape count the same."""
+    qd = np.zeros((5, 6, 4))
+    qd[1, 2, 0] = np.nan
+    qd[3, 4, 1] = 1.5 * NO_LOAD[1]
+    qd[4, 0, 3] = -3.0 * NO_LOAD[3]
+    for speeds in (NO_LOAD, np.broadcast_to(NO_LOAD, qd.shape)):
+        c = speed_check(qd, speeds)
+        assert c.over == 2
+        assert math.isnan(c.max_ratio)
+    slow = speed_check(0.5 * np.broadcast_to(NO_LOAD, (5, 6, 4)), NO_LOAD)
+    assert slow.over == 0 and slow.max_ratio == 0.5
+    qd[1, 2, 0] = 0.0
+    assert speed_check(qd, NO_LOAD).max_ratio == 3.0

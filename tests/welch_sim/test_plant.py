@@ -175,3 +175,77 @@ def test_physics_plant_moves_the_plan_with_the_stride_of_the_tick():
             if k == 0:  # tripod A (legs 1, 3, 5) lifts off at the period start
                 phase = action.diagnostics["phase"]
                 assert phase[[0, 2, 4]].tolist() == [1, 1, 1], phase
+
+
+def test_physics_plant_keeps_the_state_after_every_physics_step():
+    """The joints, joint rates and sensor readings of every step of a tick are those the
+    data holds after that step: read by a hook just before the next step (and after the
+    tick for the last), through the data's own attributes."""
+    from welch_sim.model import joint_dof_adr
+
+    plant = PhysicsPlant(GEOM, TS, "floor")
+    plant.reset(np.zeros(3), settle=0.1)
+    dof = np.asarray(joint_dof_adr(plant.model)).reshape(6, 4)
+    seen = []
+
+    def grab(p, t):
+        d = p.data
+        seen.append((d.qpos[p.qadr].copy(), d.qvel[dof].copy(), d.sensordata.copy()))
+
+    plant.disturbance_hooks.append(grab)
+    q = np.zeros((6, 4))
+    q[:, 1] = 0.2  # every femur up: the joints move in every step
+    for k in range(2):
+        seen.clear()
+        tick = plant.apply(k * TS, Action(q=q, suction=np.ones(6)))
+        d = plant.data
+        after = seen[1:] + [(d.qpos[plant.qadr], d.qvel[dof], d.sensordata)]
+        assert len(after) == plant.nsub
+        for s, (qs, qds, sens) in enumerate(after):
+            assert np.array_equal(tick.q_steps[s], qs)
+            assert np.array_equal(tick.qd_steps[s], qds)
+            assert np.array_equal(tick.sensors[s], sens)
+        assert not np.array_equal(tick.q_steps[0], tick.q_steps[-1])
+    ctrl = plant.data.ctrl[plant.act_q.ravel()].reshape(6, 4)
+    assert np.array_equal(ctrl, clamp_to_limits(q, GEOM)[0])
+
+
+def test_physics_plant_cup_contacts_are_the_cups_in_any_contact():
+    """Each cup body's flag against a loop over MuJoCo's contacts one by one (either geom
+    of a contact on the cup's body), standing and with two feet lifted."""
+    plant = PhysicsPlant(GEOM, TS, "floor")
+    plant.reset(np.zeros(3), settle=0.2)
+    m, d = plant.model, plant.data
+    q = np.zeros((6, 4))
+    q[[0, 3], 1] = 0.6  # legs 1 and 4 lift their feet
+    for k in range(30):
+        suction = np.ones(6)
+        suction[[0, 3]] = 0.0
+        plant.apply(k * TS, Action(q=q, suction=suction))
+    want = np.zeros(6, dtype=bool)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        for g in (c.geom1, c.geom2):
+            body = int(m.geom_bodyid[g])
+            if body in plant.cup_bodies:
+                want[list(plant.cup_bodies).index(body)] = True
+    got = plant.cup_contacts()
+    assert np.array_equal(got, want)
+    assert not got[0] and not got[3] and got[[1, 2, 4, 5]].all()
+
+
+def test_physics_plant_divergence_check_on_huge_and_non_finite_coordinates():
+    """Finite coordinates, however large, are not a divergence; one NaN or infinity is."""
+    plant = PhysicsPlant(GEOM, TS, "floor")
+    plant.reset(np.zeros(3), settle=0.0)
+    q = plant.data.qpos
+    assert not plant.diverged()
+    saved = q.copy()
+    q[7:10] = 1.7e308  # finite, however large
+    assert not plant.diverged()
+    for bad in (np.nan, np.inf, -np.inf):
+        q[:] = saved
+        q[12] = bad
+        assert plant.diverged()
+    q[:] = saved
+    assert not plant.diverged()
