@@ -14,10 +14,14 @@ changed): ``sense`` (the plant's measurement and the observation), the controlle
 ``act`` split into ``mpc`` (``StrideMpc.step``, from its own ``mpc_ms``), ``gait_ik``
 (``TripodGait.step``: the gait and the closed-form IK) and ``controller_other`` (task
 periods, the limb kernel, the action check), the plant's ``apply`` split into
-``physics_step`` (``mujoco.mj_step``) and ``plant_other`` (the safety clamp, the ramp,
-the monitor's limit, stretch and detachment checks, the kinematic plant's Eq. 3 step),
-and ``record``; ``setup`` is ``wall_s`` minus the loop. The timers cost about 0.1 us
-per call.
+``physics_step`` (``mujoco.mj_step``), the load monitor's recording and its chunked
+computation (``LoadMonitor.check``, timed on the class) split into
+``loads_leg_clearance`` (the adjacent legs' clearance at each tick end,
+``controllers.statics.adjacent_leg_separation``) and ``loads_other``, and
+``plant_other`` (the safety clamp, the ramp, the copies of every physics step's state,
+the monitor's limit, stretch, speed and detachment checks, the fall check, the kinematic
+plant's Eq. 3 step), and ``record``; ``setup`` is ``wall_s`` minus the loop. The timers
+cost about 0.1 us per call.
 
 ``mj_step_variants`` times ``mj_step`` from one mid-walk state (3 s into ``paper``)
 with the model's solver options as shipped (pyramidal cones, cups at condim 3, noslip)
@@ -53,7 +57,8 @@ sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from controllers.gait import TripodGait  # noqa: E402
-from welch_sim.loads import set_link_collisions  # noqa: E402
+from welch_sim import loads as loads_module  # noqa: E402
+from welch_sim.loads import LoadMonitor, set_link_collisions  # noqa: E402
 from welch_sim.runner import default_plant_factory, run_loop  # noqa: E402
 from welch_sim.scenario import load_scenario, with_overrides  # noqa: E402
 
@@ -64,11 +69,15 @@ RESULT = ROOT / "benchmarks" / "results" / "scenario.json"
 
 
 class _Timers:
-    """Seconds spent in the gait/IK and in ``mj_step``, collected around the calls."""
+    """Seconds spent in the gait/IK, in ``mj_step`` and in the load monitor (its leg
+    clearance apart), collected around the calls."""
 
     def __init__(self):
         self.gait = 0.0
         self.step = 0.0
+        self.loads = 0.0
+        self.clearance = 0.0
+        self.in_loads = False  # inside LoadMonitor.check (the loop's share of the loads)
 
 
 class _TimedMujoco:
@@ -123,13 +132,36 @@ def timed_run(s):
         timers.gait += time.perf_counter() - t0
         return out
 
+    check = LoadMonitor.check
+    separation = loads_module.adjacent_leg_separation
+
+    def timed_check(self, *args, **kwargs):
+        timers.in_loads = True
+        t0 = time.perf_counter()
+        try:
+            return check(self, *args, **kwargs)
+        finally:
+            timers.loads += time.perf_counter() - t0
+            timers.in_loads = False
+
+    def timed_separation(*args, **kwargs):
+        t0 = time.perf_counter()
+        out = separation(*args, **kwargs)
+        if timers.in_loads:  # the final flush after the loop is not loop time
+            timers.clearance += time.perf_counter() - t0
+        return out
+
     TripodGait.step = timed_step
+    LoadMonitor.check = timed_check
+    loads_module.adjacent_leg_separation = timed_separation
     try:
         t0 = time.perf_counter()
         res = run_loop(s, plant_factory=timed_plant_factory(timers))
         wall = time.perf_counter() - t0
     finally:
         TripodGait.step = step
+        LoadMonitor.check = check
+        loads_module.adjacent_leg_separation = separation
     sim = res.n * s.controller.ts
     mpc = float(np.sum(res.mpc_ms)) * 1e-3
     tm = res.timing
@@ -139,7 +171,9 @@ def timed_run(s):
         "gait_ik": timers.gait,
         "controller_other": tm["controller"] - mpc - timers.gait,
         "physics_step": timers.step,
-        "plant_other": tm["plant"] - timers.step,
+        "loads_leg_clearance": timers.clearance,
+        "loads_other": timers.loads - timers.clearance,
+        "plant_other": tm["plant"] - timers.step - timers.loads,
         "record": tm["record"],
         "loop_other": res.wall_time_s - sum(tm.values()),
         "setup": wall - res.wall_time_s,
