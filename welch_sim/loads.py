@@ -61,6 +61,10 @@ HOLD_SETTLE_S = 0.02  # [s] after a touch-down before a cup's margins count
 SATURATION_TOL = 1e-6  # relative: |tau| >= limit (1 - tol) counts as saturated
 LINK_ROLES = ("coxa", "femur", "tibia", "shank")
 CHUNK_TICKS = 100  # ticks buffered before they are computed (vectorised) in one go
+# Ticks per call of the leg clearance: its temporaries, (ticks, 6, 5, 5, 3) floats, stay
+# near 70 kB and in a core's cache (100 ticks: 360 kB each, several at once); the values
+# are the same, tick by tick, whatever the batch.
+CLEARANCE_TICKS = 20
 
 
 def _sensor_adr(model, name: str, dim: int) -> np.ndarray:
@@ -375,9 +379,11 @@ class LoadMonitor:
         r.slip_margin[ks] = -tick_max(-slip_m)
         # adjacent legs' clearance at each tick's end (geometric: in either collision mode)
         q_end = Q3[:, -1].reshape(m, 6, 4)
-        r.leg_clearance[ks] = adjacent_leg_separation(
-            self.geom, q_end, self.radii, self.cup_height
-        ).min(axis=-1)
+        for i in range(0, m, CLEARANCE_TICKS):
+            j = min(i + CLEARANCE_TICKS, m)
+            r.leg_clearance[k0 + i : k0 + j] = adjacent_leg_separation(
+                self.geom, q_end[i:j], self.radii, self.cup_height
+            ).min(axis=-1)
         # contacts
         n_cup = cf[..., 0].sum(axis=1)
         r.link_steps[ks] = np.count_nonzero(

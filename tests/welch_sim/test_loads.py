@@ -282,3 +282,31 @@ def test_leg_clearance_agrees_with_mujoco_contacts():
             clear += 1
             assert not contact
     assert touching >= 5 and clear >= 5  # both sides were tried
+
+
+def test_leg_clearance_of_every_tick_is_that_of_its_final_joints():
+    """Over more ticks than a chunk (and a batch that does not divide them), each tick's
+    recorded clearance is the adjacent legs' clearance of the joints measured at its end,
+    computed for that tick alone; legs 1 and 2 swing their q1 towards each other, so it
+    changes from tick to tick."""
+    from controllers.statics import adjacent_leg_separation
+
+    ticks = loads.CHUNK_TICKS + 37
+    plant = PhysicsPlant(GEOM, 0.01, "floor", 0.002, params=PARAMS)
+    plant.reset((0.0, 0.0, 0.0), settle=0.1)
+    mon = loads.LoadMonitor(plant, ticks)
+    radii, height = loads.part_radii(plant.model)
+    suction = np.ones(6)
+    suction[[0, 1]] = 0.0
+    want = []
+    for k in range(ticks):
+        q = np.zeros((6, 4))
+        a = 0.6 + 0.4 * np.sin(0.2 * k)
+        q[0, 0], q[1, 0] = a, -a  # legs 1 and 2, lifted, swing towards each other and back
+        q[[0, 1], 1] = 0.5
+        tick = plant.apply(k * 0.01, Action(q=q, suction=suction))
+        want.append(float(adjacent_leg_separation(GEOM, tick.q_steps[-1], radii, height).min()))
+        mon.check(k, tick)
+    mon.flush()
+    assert np.array_equal(mon.rec.leg_clearance, np.array(want))
+    assert np.ptp(want) > 1e-3
