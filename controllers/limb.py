@@ -244,6 +244,76 @@ def _leg_constants(geom: RobotGeometry) -> dict:
     return k
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class _EventRows:
+    """What a :class:`GaitLimbKernel` needs of its pattern, geometry and which legs have
+    lifted and landed: everything but Gamma, the body pose and the footholds (arrays of
+    the rows of :func:`limb_rows`, read-only)."""
+
+    legs: np.ndarray  # (m,) int, each row pair's leg
+    n_rows: int  # 2 m
+    td: np.ndarray  # (m,) touch-down phase d_j of each row's leg
+    free: np.ndarray  # (m,) bool, a touch-down row still ahead: at max(Gamma, d_j)
+    target: np.ndarray  # (m,) the other rows' instant: lift-off a_j, or 1 after landing
+    fixed: np.ndarray  # (m,) bool, a lift-off row after lift-off (nominal, constant)
+    end_foot: np.ndarray  # (m,) bool, the end foothold (p0 at B(1)) before touch-down
+    latched: np.ndarray  # (m,) bool, neither: a latched foothold
+    a0: np.ndarray  # (m,) complex, A0 of the rows that are not latched
+    b0: np.ndarray  # (m,) complex, B0
+    ea: np.ndarray  # (m,) complex, e^{-i alpha} of each row's leg
+    hip: np.ndarray  # (m,) complex, H0
+
+
+@functools.lru_cache(maxsize=256)
+def _event_constants(geom: RobotGeometry, pattern: GaitPattern, lifted: bytes, landed: bytes):
+    """:class:`_EventRows` of a pattern for the legs ``lifted`` / ``landed`` (the bytes of
+    two (6,) bool arrays). Few combinations occur in a run (a leg's lift-off and
+    touch-down order them), so they are computed once each."""
+    k = _leg_constants(geom)
+    legs, kinds = limb_rows(pattern)
+    lift = np.asarray(pattern.lift, dtype=float)[legs]
+    td = np.asarray(pattern.touchdown, dtype=float)[legs]
+    lifted_r = np.frombuffer(lifted, dtype=bool)[legs]
+    landed_r = np.frombuffer(landed, dtype=bool)[legs]
+    is_td = kinds == 1
+    fixed = ~is_td & lifted_r
+    end_foot = is_td & ~landed_r
+    eap0 = k["ea_p0"][legs]
+    rows = _EventRows(
+        legs=legs,
+        n_rows=2 * len(legs),
+        td=td,
+        free=end_foot,
+        target=np.where(is_td, 1.0, lift),
+        fixed=fixed,
+        end_foot=end_foot,
+        latched=~(end_foot | fixed),
+        a0=np.where(fixed, eap0, 0.0),
+        b0=np.where(end_foot, eap0, 0.0),
+        ea=k["ea"][legs],
+        hip=k["ea_hip"][legs],
+    )
+    for f in dataclasses.fields(rows):
+        v = getattr(rows, f.name)
+        if isinstance(v, np.ndarray):
+            v.flags.writeable = False
+    return rows
+
+
+_TRIPOD_A_MASK = np.zeros(6, dtype=bool)
+_TRIPOD_A_MASK[list(TRIPOD_A_IDX)] = True
+_TRIPOD_A_MASK.flags.writeable = False
+
+
+@functools.lru_cache(maxsize=64)
+def _tripod_event_constants(geom: RobotGeometry, first_half: bool, a_landed: bool):
+    """:func:`_event_constants` of a :class:`PeriodState` (as
+    :meth:`GaitState.from_period_state` has it)."""
+    lifted = _TRIPOD_A_MASK | (not first_half)
+    landed = _TRIPOD_A_MASK & a_landed
+    return _event_constants(geom, TRIPOD, lifted.tobytes(), landed.tobytes())
+
+
 class GaitLimbKernel:
     """Stretch and yaw of every leg at its own lift-off and touch-down still ahead.
 
@@ -270,21 +340,18 @@ class GaitLimbKernel:
     """
 
     def __init__(self, geom: RobotGeometry, state: GaitState):
-        self.geom = geom
         self.state = state
-        k = _leg_constants(geom)
-        legs, kinds = limb_rows(state.pattern)
-        self.legs = legs
-        self.n_rows = 2 * len(legs)
-        g = float(state.gamma)
-        lift = np.asarray(state.pattern.lift, dtype=float)[legs]
-        td = np.asarray(state.pattern.touchdown, dtype=float)[legs]
-        lifted = np.asarray(state.lifted, dtype=bool)[legs]
-        landed = np.asarray(state.landed, dtype=bool)[legs]
-        is_td = kinds == 1
-        fixed = ~is_td & lifted
-        end_foot = is_td & ~landed
-        target = np.where(is_td, np.where(landed, 1.0, np.maximum(g, td)), lift)
+        lifted = np.asarray(state.lifted, dtype=bool)
+        landed = np.asarray(state.landed, dtype=bool)
+        rows = _event_constants(geom, state.pattern, lifted.tobytes(), landed.tobytes())
+        self._build(geom, rows, state.gamma, state.body, state.footholds)
+
+    def _build(self, geom: RobotGeometry, rows: _EventRows, gamma, body, footholds) -> None:
+        """The per-row constants of the functions below (class docstring) for one state."""
+        self.geom = geom
+        self.legs = rows.legs
+        self.n_rows = rows.n_rows
+        g = float(gamma)
         # Horizontal vectors as complex numbers (a rotation by a is a product by e^{ia}).
         # With v = S_l e^{i phi} the body translation per unit Gamma, ``tau`` the Gamma
         # ahead of now at each row's instant and ``te = 1 - Gamma`` the one to the end,
@@ -293,22 +360,28 @@ class GaitLimbKernel:
         # with per-row constants: a latched foothold f has A0 = e^{-i(alpha + b_theta)}
         # (f - b), A1 = -tau e^{-i(alpha + b_theta)}, B0 = 0; an end foothold (p0 at
         # B(1)) A0 = 0, A1 = (te - tau) e^{-i(alpha + b_theta)}, B0 = e^{-i alpha} p0; a
-        # fixed row (nominal) tau = A1 = B0 = 0 and A0 - H0 its constant vector.
-        b = np.asarray(state.body, dtype=float).reshape(3)
-        f = np.asarray(state.footholds, dtype=float).reshape(6, 2)[legs]
-        ea, eap0 = k["ea"][legs], k["ea_p0"][legs]
-        eab = ea * complex(math.cos(b[2]), -math.sin(b[2]))
-        tau = np.where(fixed, 0.0, target - g)  # [-] Gamma ahead of now, per row
+        # fixed row (nominal) tau = A1 = B0 = 0 and A0 - H0 its constant vector. The
+        # instant of a touch-down row still ahead is max(Gamma, d_j) (the others' are
+        # constants of the pattern and the legs' events, :func:`_event_constants`).
+        bx, by, bt = np.asarray(body, dtype=float).reshape(3).tolist()
+        f = np.asarray(footholds, dtype=float).reshape(6, 2)[rows.legs]
+        eab = rows.ea * complex(math.cos(bt), -math.sin(bt))
+        target = np.where(rows.free, np.maximum(g, rows.td), rows.target)
+        tau = np.where(rows.fixed, 0.0, target - g)  # [-] Gamma ahead of now, per row
         te = 1.0 - g
         fc = f[:, 0] + 1j * f[:, 1]
-        a0 = np.where(end_foot, 0.0, eab * (fc - complex(b[0], b[1])))
-        a1 = np.where(end_foot, te - tau, -tau) * eab
-        b0 = np.where(end_foot, eap0, 0.0)
-        a0 = np.where(fixed, eap0, a0)
-        a1 = np.where(fixed, 0.0, a1)
-        hipc = k["ea_hip"][legs]
-        self._tau, self._te, self._g, self._bt = tau, te, g, float(b[2])
-        self._a0, self._a1, self._b0, self._h0 = a0, a1, b0, hipc
+        a0 = np.where(rows.latched, eab * (fc - complex(bx, by)), rows.a0)
+        a1 = np.where(rows.end_foot, te - tau, -tau) * eab
+        a1 = np.where(rows.fixed, 0.0, a1)
+        b0 = rows.b0
+        self._tau, self._te, self._g, self._bt = tau, te, g, bt
+        self._a0, self._a1, self._b0, self._h0 = a0, a1, b0, rows.hip
+        # Products of per-kernel constants that _eval would otherwise form at every call
+        # (the same operations on the same operands, so the same values).
+        self._jte = 1j * te
+        self._mjtau = -1j * tau
+        self._te_b0 = te * b0
+        self._g_a1 = g * a1
 
     @classmethod
     def period_start(cls, geom: RobotGeometry, pattern: GaitPattern) -> GaitLimbKernel:
@@ -322,8 +395,8 @@ class GaitLimbKernel:
         s_l, s_z = u[:, 0:1], u[:, 2:3]  # (N, 1)
         e_phi = np.exp(1j * (u[:, 1:2] + (self._bt - self._g * s_z)))
         v = s_l * e_phi
-        e_te = np.exp(1j * self._te * s_z)
-        e_tau = np.exp(-1j * self._tau * s_z)  # (N, m)
+        e_te = np.exp(self._jte * s_z)
+        e_tau = np.exp(self._mjtau * s_z)  # (N, m)
         inner = self._a0 + self._a1 * v + self._b0 * e_te
         d = e_tau * inner - self._h0
         n = u.shape[0]
@@ -338,8 +411,7 @@ class GaitLimbKernel:
         dd[..., 0] = a1e * e_phi
         dd[..., 1] = 1j * a1e * v
         dd[..., 2] = 1j * (
-            e_tau * (self._te * self._b0 * e_te - self._g * self._a1 * v)
-            - self._tau * (d + self._h0)
+            e_tau * (self._te_b0 * e_te - self._g_a1 * v) - self._tau * (d + self._h0)
         )
         c = d.conj()[..., None] * dd
         jacm = np.empty((n, 2 * m, 3))
@@ -374,5 +446,6 @@ class PeriodLimbKernel(GaitLimbKernel):
     """
 
     def __init__(self, geom: RobotGeometry, state: PeriodState):
-        super().__init__(geom, GaitState.from_period_state(state))
         self.state = state
+        rows = _tripod_event_constants(geom, bool(state.first_half), bool(state.a_landed))
+        self._build(geom, rows, state.gamma, state.body, state.footholds)
