@@ -291,7 +291,7 @@ class _LeanOSQP(osqp.OSQP):
 
     def update(self, **kwargs):
         ext = self._lean
-        if ext is None or set(kwargs) - {"q", "l", "u", "Px", "Ax"}:
+        if ext is None or not _LEAN_UPDATE.issuperset(kwargs):
             return super().update(**kwargs)
         _compiled_update(ext, **kwargs)
         return None
@@ -303,6 +303,7 @@ class _LeanOSQP(osqp.OSQP):
         return _compiled_solve(ext)
 
 
+_LEAN_UPDATE = frozenset(("q", "l", "u", "Px", "Ax"))  # the fields _compiled_update takes
 _COMPILED_CALLS = ("update_data_vec", "update_data_mat", "solve", "info", "solution")
 
 
@@ -404,6 +405,11 @@ class _QpResult:
     info: object  # OSQP's info (status_val, status, iter, ...)
 
 
+def _finite(a: np.ndarray) -> bool:
+    """``np.isfinite(a).all()`` for a small float array (scalar loop: fewer NumPy calls)."""
+    return all(map(math.isfinite, a.ravel().tolist()))
+
+
 def _vec3(v) -> np.ndarray:
     """``v`` as a float (3,) array (possibly a view: never written to), NaN if unreadable."""
     try:
@@ -495,6 +501,10 @@ class StrideMpc:
         self._row_lo, self._row_hi = row_lo, row_hi
         self._lo_tol = row_lo - c.feas_tol
         self._hi_tol = row_hi + c.feas_tol
+        self._lo_active = row_lo + c.active_tol  # reported active within active_tol
+        self._hi_active = row_hi - c.active_tol
+        if self._row_legs is not None:  # the flag (L_s or q1 of a leg) of each event row
+            self._row_flag_of = np.concatenate([self._row_legs, self._row_legs + 6])
         self._tile_nu = np.tile(np.arange(_NU), n_c)  # index that tiles a (3,) over N_c
         self._lo_limb = np.tile(row_lo, self._n_moves)
         self._hi_limb = np.tile(row_hi, self._n_moves)
@@ -546,6 +556,7 @@ class StrideMpc:
             shape=(m, n),
         )
         self._eye_n = np.eye(n)
+        self._kkt_limb_free = False  # the last accepted KKT point's set has no limb row
         self._p_inv = None  # P^-1 of the current step (Schur-complement KKT solves)
         self._x_unc = np.zeros(n)  # unconstrained minimiser -P^-1 q of the current step
         self._dual_tol = 0.0
@@ -643,7 +654,10 @@ class StrideMpc:
             finite = (
                 math.isfinite(gamma_f)
                 and math.isfinite(gamma_dot_f)
-                and np.isfinite(np.concatenate((xi_v, z_ref_v, u_ref_v, ups_prev_v))).all()
+                and _finite(xi_v)
+                and _finite(z_ref_v)
+                and _finite(u_ref_v)
+                and _finite(ups_prev_v)
             )
             if not finite:
                 return self._fallback("fallback_nonfinite", u_ref_v, ups_prev_v, t0, 0, 0)
@@ -678,15 +692,12 @@ class StrideMpc:
     def _active_from(self, g) -> np.ndarray:
         if g is None:
             return np.zeros(_NG, dtype=bool)
-        tol = self.config.active_tol
-        flags = (g >= self._row_hi - tol) | (g <= self._row_lo + tol)
+        flags = (g >= self._hi_active) | (g <= self._lo_active)
         if self._row_legs is None:
             return flags
         # Rows of a gait's events: a leg's stretch (yaw) is active if any of its rows is.
         out = np.zeros(_NG, dtype=bool)
-        m = self._row_legs.shape[0]
-        np.logical_or.at(out, self._row_legs, flags[:m])
-        np.logical_or.at(out, self._row_legs + 6, flags[m : 2 * m])
+        out[self._row_flag_of[flags[: self._row_flag_of.shape[0]]]] = True
         return out
 
     def _solve(self, xi, z_ref, u_ref, gamma, gamma_dot, ups_prev, t0) -> MpcResult:
@@ -714,7 +725,7 @@ class StrideMpc:
         self._p_inv = p_inv if info == 0 else None
         if info == 0:
             self._x_unc = -(p_inv @ q)
-        self._dual_tol = 1e-8 * (1.0 + float(abs(q).max()))
+        self._dual_tol = 1e-8 * (1.0 + max(map(abs, q.tolist())))  # q is finite here
 
         x = self._x_warm
         g_x = None  # limb functions of the applied move of x
@@ -749,7 +760,7 @@ class StrideMpc:
                 if failed is not None:
                     return self._fallback(failed, u_ref, ups_prev, t0, it + 1, qp_iters)
                 x_new = np.array(sol_x, dtype=float)
-                if not np.isfinite(x_new).all():
+                if not _finite(x_new):
                     return self._fallback(
                         "fallback_nonfinite", u_ref, ups_prev, t0, it + 1, qp_iters
                     )
@@ -766,10 +777,8 @@ class StrideMpc:
             # under the other (linear) rows alone, so if it also meets the nonlinear
             # limb constraints it solves the whole problem (module docstring). The
             # relaxation's limb rows are unbounded, so this is its acceptance test too.
-            limb_free = work is not None and not (
-                work[0][self._r_limb].any() or work[1][self._r_limb].any()
-            )
-            if limb_free or (x_ok and float(abs(x_new - x).max()) <= c.sqp_tol):
+            limb_free = work is not None and self._kkt_limb_free
+            if limb_free or (x_ok and max(map(abs, (x_new - x).tolist())) <= c.sqp_tol):
                 # Converged if the newest iterate passes the nonlinear check on every
                 # constrained move; otherwise the linearisation is not accurate yet.
                 g_new = self._limb.values(self._moves(base, x_new))
@@ -830,28 +839,28 @@ class StrideMpc:
         """Solve the current QP: ``(failure status or None, iterations, x, y)``."""
         if self._dense is not None:
             return self._dense.solve(self._p, q, self._A, self._l, self._u)
-        status, n_iter, sol_x, sol_y, status_name = self._osqp(q, px) if new_cost else self._osqp()
+        status, n_iter, sol_x, sol_y, info = self._osqp(q, px) if new_cost else self._osqp()
         if status not in _SOLVED:
-            return _FAIL_STATUS.get(status, f"fallback_osqp_{status_name}"), n_iter, None, None
+            return _FAIL_STATUS.get(status, f"fallback_osqp_{info.status}"), n_iter, None, None
         return None, n_iter, sol_x, sol_y
 
     def _osqp(self, q=None, px=None):
         """Load the current QP into OSQP (``q`` and ``P`` only when given) and solve it.
 
         Returns:
-            ``(status_val, iterations, x, y, status)``.
+            ``(status_val, iterations, x, y, info)``.
         """
-        kw = {"l": self._l, "u": self._u, "Ax": self._A.ravel(order="F")}
-        if q is not None:
-            kw.update(q=q, Px=px)
-        self._solver.update(**kw)
-        res = self._solver.solve(raise_error=False)
-        info = res.info
-        y = res.y
+        solver = self._solver
+        if q is None:
+            solver.update(l=self._l, u=self._u, Ax=self._A.ravel(order="F"))
+        else:
+            solver.update(q=q, l=self._l, u=self._u, Px=px, Ax=self._A.ravel(order="F"))
+        res = solver.solve(raise_error=False)
+        info, x, y = res.info, res.x, res.y
         tiny = np.abs(y) < _DUAL_FLUSH
-        if tiny.any() and np.count_nonzero(y[tiny]):  # decayed duals: an exact 0 instead
-            self._solver.warm_start(y=np.where(tiny, 0.0, y))
-        return int(info.status_val), int(info.iter), res.x, y, info.status
+        if np.count_nonzero(tiny) and np.count_nonzero(y[tiny]):  # decayed duals: exact 0
+            solver.warm_start(y=np.where(tiny, 0.0, y))
+        return int(info.status_val), int(info.iter), x, y, info
 
     def _moves(self, base, x):
         """The constrained moves ``u_n = u_r + upsilon_{k-1} + sum_{i<=n} Delta upsilon_i``."""
@@ -878,7 +887,7 @@ class StrideMpc:
         g, jac = self._limb.with_jacobian(self._moves(base, x))
         rows = self._limb_rows(jac)
         offset = rows @ x - g.ravel()  # NaN/inf anywhere in g or the Jacobian shows here
-        if not np.isfinite(offset).all():
+        if not _finite(offset):
             return None
         self._A[self._r_limb] = rows
         self._l[self._r_limb] = self._lo_limb + offset
@@ -933,7 +942,9 @@ class StrideMpc:
             viol = np.maximum(below, above)
             j = int(viol.argmax())
             if not viol[j] > _REFINE_TOL:  # also False for NaN: checked below
-                if np.isfinite(xs).all():
+                if _finite(xs):
+                    # the limb rows are the last ones: none in the set if its last is not
+                    self._kkt_limb_free = idx.size == 0 or int(idx[-1]) < self._r_limb.start
                     return xs, (low, up)
                 return None, None
             if below[j] > above[j]:
