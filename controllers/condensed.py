@@ -185,13 +185,14 @@ class NilpotentCost:
         self._n = 3 * n_c
         self._nc = n_c
         self._kc = np.empty((3, 6))  # [K1 K2]
+        self._v = np.empty((3, 3))
 
     def terms(self, G, H, xi, upsilon_prev):
         """``(H~^T Q~ H~, H~^T Q~ e0)`` for (G, H), or ``None`` when ``(G - I)^2 != 0``."""
         G = np.asarray(G, dtype=float)
         H = np.asarray(H, dtype=float)
         N = G - _eye(3)
-        if (N @ N).any():
+        if np.count_nonzero(N @ N):  # (N^2 != 0).any(), without a reduction's overhead
             return None
         nc = self._nc
         kc = self._kc
@@ -201,7 +202,7 @@ class NilpotentCost:
         t = kc.T @ qkc  # blocks K_k^T Q K_l, (6, 6)
         t4 = t.reshape(2, 3, 2, 3).transpose(0, 2, 1, 3).reshape(4, 9)
         hqh = (self._s4t @ t4).reshape(nc, nc, 3, 3).transpose(0, 2, 1, 3).reshape(self._n, self._n)
-        v = np.empty((3, 3))
+        v = self._v  # rows xi, v1, v2 (overwritten at every call)
         v[0] = xi
         v[1] = N @ xi + H @ upsilon_prev
         v[2] = kc[:, 3:] @ upsilon_prev

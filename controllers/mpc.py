@@ -533,6 +533,7 @@ class StrideMpc:
         self._l[self._r_del], self._u[self._r_del] = self._del_min, self._del_max
         # Upper triangle of P in CSC (column-major) order.
         self._p_cols, self._p_rows = np.tril_indices(n)
+        self._p_flat = self._p_rows * n + self._p_cols  # the same entries of P.ravel()
 
         # Representative data for the setup (scaling is computed from it once).
         u_rep = np.array([0.2, 0.0, 0.0])
@@ -684,6 +685,10 @@ class StrideMpc:
         """Nonlinear limb constraints satisfied within ``feas_tol`` (per stride of ``g``)."""
         return ((g >= self._lo_tol) & (g <= self._hi_tol)).all(axis=-1)
 
+    def _all_feasible(self, g) -> bool:
+        """``self._feasible(g).all()``: every stride of ``g`` satisfies them."""
+        return bool(((g >= self._lo_tol) & (g <= self._hi_tol)).all())
+
     def _active(self, u) -> np.ndarray:
         if not self.config.limb_constraints:
             return np.zeros(_NG, dtype=bool)
@@ -718,7 +723,7 @@ class StrideMpc:
         self._u[self._r_ups] = self._ups_max - ups_tiled
         base = u_ref + ups_prev
         limb_on = c.limb_constraints
-        px = p[self._p_rows, self._p_cols]
+        px = p.ravel().take(self._p_flat)  # the upper triangle in CSC order
         self._p = p
         # P^-1 by Cholesky (P = 2 (H~^T Q~ H~ + R~) is positive definite when R > 0).
         _, p_inv, info = lapack.dposv(p, self._eye_n)
@@ -782,7 +787,7 @@ class StrideMpc:
                 # Converged if the newest iterate passes the nonlinear check on every
                 # constrained move; otherwise the linearisation is not accurate yet.
                 g_new = self._limb.values(self._moves(base, x_new))
-                if self._feasible(g_new).all():
+                if self._all_feasible(g_new):
                     x, g_x, converged = x_new, g_new[0], True
                     break
             if relaxed:  # the relaxation's optimum is not the solution: SQP from x^0
@@ -876,8 +881,9 @@ class StrideMpc:
         g = self._linearise(base, x)
         if g is None:
             return None
-        ok = self._feasible(g)
-        return g[0], bool(ok.all()), bool(ok[0])
+        ok = (g >= self._lo_tol) & (g <= self._hi_tol)  # as _feasible, per row
+        all_ok = bool(ok.all())
+        return g[0], all_ok, all_ok or bool(ok[0].all())
 
     def _linearise(self, base, x):
         """Limb functions at the moves of ``x``; writes their linearisation into A, l, u.
