@@ -116,6 +116,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import typing
 
 import numpy as np
 import osqp
@@ -396,9 +397,9 @@ def _check_compiled(solver: osqp.OSQP, problem, settings):
     return ext
 
 
-@dataclasses.dataclass(frozen=True)
-class _QpResult:
-    """What :meth:`_LeanOSQP.solve` returns: the fields of OSQP's result used here."""
+class _QpResult(typing.NamedTuple):
+    """What :meth:`_LeanOSQP.solve` returns: the fields of OSQP's result used here (a
+    named tuple: cheaper to make than a dataclass, once per QP)."""
 
     x: np.ndarray
     y: np.ndarray
@@ -557,6 +558,7 @@ class StrideMpc:
             shape=(m, n),
         )
         self._eye_n = np.eye(n)
+        self._eye3 = np.eye(_NU)
         self._kkt_limb_free = False  # the last accepted KKT point's set has no limb row
         self._p_inv = None  # P^-1 of the current step (Schur-complement KKT solves)
         self._x_unc = np.zeros(n)  # unconstrained minimiser -P^-1 q of the current step
@@ -708,7 +710,7 @@ class StrideMpc:
     def _solve(self, xi, z_ref, u_ref, gamma, gamma_dot, ups_prev, t0) -> MpcResult:
         c = self.config
         a, b = error_model(z_ref, u_ref, gamma, gamma_dot)
-        g_mat, h_mat = discretise(a, b, c.ts)
+        g_mat, h_mat = self._eye3 + c.ts * a, c.ts * b  # discretise (Eq. 12), inline
         closed = self._nil_cost.terms(g_mat, h_mat, xi, ups_prev)
         if closed is not None:  # Eq. 4's (G - I)^2 = 0: the closed form
             p = 2.0 * closed[0] + self._r2_mat
