@@ -135,3 +135,24 @@ def test_gait_state_rows_are_the_stretch_the_ik_will_see():
     assert np.allclose(stretch[A], rows[A], atol=1e-6)
     yaw = cmd.q[:, 0]
     assert np.allclose(yaw[A], rows[6:][A], atol=1e-6)
+
+
+def test_kernels_of_each_event_state_in_turn_match_the_construction():
+    """The constants of which legs have lifted and landed are cached per such state:
+    kernels of the three tripod states, built in turn and revisited, each give the rows
+    built from poses and points (a cache that mixed the states up would fail here)."""
+    rng = np.random.default_rng(7)
+    u = np.array([0.15, 0.4, 0.2])
+    order = [(True, False), (False, False), (False, True)] * 2 + [(False, False), (True, False)]
+    for first, landed in order:
+        state = PeriodState(
+            gamma=0.3 if first else 0.7,
+            body=rng.normal(0, [0.05, 0.05, 0.1]),
+            footholds=GEOM.nominal_foot_in_body[:, :2] + rng.normal(0, 0.02, (6, 2)),
+            first_half=first,
+            a_landed=landed,
+        )
+        g = PeriodLimbKernel(GEOM, state).values(u)
+        ref = brute(state, u)
+        dq = (g[6:] - ref[6:] + np.pi) % (2 * np.pi) - np.pi
+        assert np.allclose(g[:6], ref[:6], atol=1e-12) and np.allclose(dq, 0.0, atol=1e-12)
