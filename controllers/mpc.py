@@ -116,6 +116,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import typing
 
 import numpy as np
 import osqp
@@ -291,7 +292,7 @@ class _LeanOSQP(osqp.OSQP):
 
     def update(self, **kwargs):
         ext = self._lean
-        if ext is None or set(kwargs) - {"q", "l", "u", "Px", "Ax"}:
+        if ext is None or not _LEAN_UPDATE.issuperset(kwargs):
             return super().update(**kwargs)
         _compiled_update(ext, **kwargs)
         return None
@@ -303,6 +304,7 @@ class _LeanOSQP(osqp.OSQP):
         return _compiled_solve(ext)
 
 
+_LEAN_UPDATE = frozenset(("q", "l", "u", "Px", "Ax"))  # the fields _compiled_update takes
 _COMPILED_CALLS = ("update_data_vec", "update_data_mat", "solve", "info", "solution")
 
 
@@ -395,13 +397,18 @@ def _check_compiled(solver: osqp.OSQP, problem, settings):
     return ext
 
 
-@dataclasses.dataclass(frozen=True)
-class _QpResult:
-    """What :meth:`_LeanOSQP.solve` returns: the fields of OSQP's result used here."""
+class _QpResult(typing.NamedTuple):
+    """What :meth:`_LeanOSQP.solve` returns: the fields of OSQP's result used here (a
+    named tuple: cheaper to make than a dataclass, once per QP)."""
 
     x: np.ndarray
     y: np.ndarray
     info: object  # OSQP's info (status_val, status, iter, ...)
+
+
+def _finite(a: np.ndarray) -> bool:
+    """``np.isfinite(a).all()`` for a small float array (scalar loop: fewer NumPy calls)."""
+    return all(map(math.isfinite, a.ravel().tolist()))
 
 
 def _vec3(v) -> np.ndarray:
@@ -495,6 +502,10 @@ class StrideMpc:
         self._row_lo, self._row_hi = row_lo, row_hi
         self._lo_tol = row_lo - c.feas_tol
         self._hi_tol = row_hi + c.feas_tol
+        self._lo_active = row_lo + c.active_tol  # reported active within active_tol
+        self._hi_active = row_hi - c.active_tol
+        if self._row_legs is not None:  # the flag (L_s or q1 of a leg) of each event row
+            self._row_flag_of = np.concatenate([self._row_legs, self._row_legs + 6])
         self._tile_nu = np.tile(np.arange(_NU), n_c)  # index that tiles a (3,) over N_c
         self._lo_limb = np.tile(row_lo, self._n_moves)
         self._hi_limb = np.tile(row_hi, self._n_moves)
@@ -523,6 +534,7 @@ class StrideMpc:
         self._l[self._r_del], self._u[self._r_del] = self._del_min, self._del_max
         # Upper triangle of P in CSC (column-major) order.
         self._p_cols, self._p_rows = np.tril_indices(n)
+        self._p_flat = self._p_rows * n + self._p_cols  # the same entries of P.ravel()
 
         # Representative data for the setup (scaling is computed from it once).
         u_rep = np.array([0.2, 0.0, 0.0])
@@ -546,6 +558,8 @@ class StrideMpc:
             shape=(m, n),
         )
         self._eye_n = np.eye(n)
+        self._eye3 = np.eye(_NU)
+        self._kkt_limb_free = False  # the last accepted KKT point's set has no limb row
         self._p_inv = None  # P^-1 of the current step (Schur-complement KKT solves)
         self._x_unc = np.zeros(n)  # unconstrained minimiser -P^-1 q of the current step
         self._dual_tol = 0.0
@@ -643,7 +657,10 @@ class StrideMpc:
             finite = (
                 math.isfinite(gamma_f)
                 and math.isfinite(gamma_dot_f)
-                and np.isfinite(np.concatenate((xi_v, z_ref_v, u_ref_v, ups_prev_v))).all()
+                and _finite(xi_v)
+                and _finite(z_ref_v)
+                and _finite(u_ref_v)
+                and _finite(ups_prev_v)
             )
             if not finite:
                 return self._fallback("fallback_nonfinite", u_ref_v, ups_prev_v, t0, 0, 0)
@@ -670,6 +687,10 @@ class StrideMpc:
         """Nonlinear limb constraints satisfied within ``feas_tol`` (per stride of ``g``)."""
         return ((g >= self._lo_tol) & (g <= self._hi_tol)).all(axis=-1)
 
+    def _all_feasible(self, g) -> bool:
+        """``self._feasible(g).all()``: every stride of ``g`` satisfies them."""
+        return bool(((g >= self._lo_tol) & (g <= self._hi_tol)).all())
+
     def _active(self, u) -> np.ndarray:
         if not self.config.limb_constraints:
             return np.zeros(_NG, dtype=bool)
@@ -678,21 +699,18 @@ class StrideMpc:
     def _active_from(self, g) -> np.ndarray:
         if g is None:
             return np.zeros(_NG, dtype=bool)
-        tol = self.config.active_tol
-        flags = (g >= self._row_hi - tol) | (g <= self._row_lo + tol)
+        flags = (g >= self._hi_active) | (g <= self._lo_active)
         if self._row_legs is None:
             return flags
         # Rows of a gait's events: a leg's stretch (yaw) is active if any of its rows is.
         out = np.zeros(_NG, dtype=bool)
-        m = self._row_legs.shape[0]
-        np.logical_or.at(out, self._row_legs, flags[:m])
-        np.logical_or.at(out, self._row_legs + 6, flags[m : 2 * m])
+        out[self._row_flag_of[flags[: self._row_flag_of.shape[0]]]] = True
         return out
 
     def _solve(self, xi, z_ref, u_ref, gamma, gamma_dot, ups_prev, t0) -> MpcResult:
         c = self.config
         a, b = error_model(z_ref, u_ref, gamma, gamma_dot)
-        g_mat, h_mat = discretise(a, b, c.ts)
+        g_mat, h_mat = self._eye3 + c.ts * a, c.ts * b  # discretise (Eq. 12), inline
         closed = self._nil_cost.terms(g_mat, h_mat, xi, ups_prev)
         if closed is not None:  # Eq. 4's (G - I)^2 = 0: the closed form
             p = 2.0 * closed[0] + self._r2_mat
@@ -707,14 +725,14 @@ class StrideMpc:
         self._u[self._r_ups] = self._ups_max - ups_tiled
         base = u_ref + ups_prev
         limb_on = c.limb_constraints
-        px = p[self._p_rows, self._p_cols]
+        px = p.ravel().take(self._p_flat)  # the upper triangle in CSC order
         self._p = p
         # P^-1 by Cholesky (P = 2 (H~^T Q~ H~ + R~) is positive definite when R > 0).
         _, p_inv, info = lapack.dposv(p, self._eye_n)
         self._p_inv = p_inv if info == 0 else None
         if info == 0:
             self._x_unc = -(p_inv @ q)
-        self._dual_tol = 1e-8 * (1.0 + float(abs(q).max()))
+        self._dual_tol = 1e-8 * (1.0 + max(map(abs, q.tolist())))  # q is finite here
 
         x = self._x_warm
         g_x = None  # limb functions of the applied move of x
@@ -749,7 +767,7 @@ class StrideMpc:
                 if failed is not None:
                     return self._fallback(failed, u_ref, ups_prev, t0, it + 1, qp_iters)
                 x_new = np.array(sol_x, dtype=float)
-                if not np.isfinite(x_new).all():
+                if not _finite(x_new):
                     return self._fallback(
                         "fallback_nonfinite", u_ref, ups_prev, t0, it + 1, qp_iters
                     )
@@ -766,14 +784,12 @@ class StrideMpc:
             # under the other (linear) rows alone, so if it also meets the nonlinear
             # limb constraints it solves the whole problem (module docstring). The
             # relaxation's limb rows are unbounded, so this is its acceptance test too.
-            limb_free = work is not None and not (
-                work[0][self._r_limb].any() or work[1][self._r_limb].any()
-            )
-            if limb_free or (x_ok and float(abs(x_new - x).max()) <= c.sqp_tol):
+            limb_free = work is not None and self._kkt_limb_free
+            if limb_free or (x_ok and max(map(abs, (x_new - x).tolist())) <= c.sqp_tol):
                 # Converged if the newest iterate passes the nonlinear check on every
                 # constrained move; otherwise the linearisation is not accurate yet.
                 g_new = self._limb.values(self._moves(base, x_new))
-                if self._feasible(g_new).all():
+                if self._all_feasible(g_new):
                     x, g_x, converged = x_new, g_new[0], True
                     break
             if relaxed:  # the relaxation's optimum is not the solution: SQP from x^0
@@ -830,28 +846,28 @@ class StrideMpc:
         """Solve the current QP: ``(failure status or None, iterations, x, y)``."""
         if self._dense is not None:
             return self._dense.solve(self._p, q, self._A, self._l, self._u)
-        status, n_iter, sol_x, sol_y, status_name = self._osqp(q, px) if new_cost else self._osqp()
+        status, n_iter, sol_x, sol_y, info = self._osqp(q, px) if new_cost else self._osqp()
         if status not in _SOLVED:
-            return _FAIL_STATUS.get(status, f"fallback_osqp_{status_name}"), n_iter, None, None
+            return _FAIL_STATUS.get(status, f"fallback_osqp_{info.status}"), n_iter, None, None
         return None, n_iter, sol_x, sol_y
 
     def _osqp(self, q=None, px=None):
         """Load the current QP into OSQP (``q`` and ``P`` only when given) and solve it.
 
         Returns:
-            ``(status_val, iterations, x, y, status)``.
+            ``(status_val, iterations, x, y, info)``.
         """
-        kw = {"l": self._l, "u": self._u, "Ax": self._A.ravel(order="F")}
-        if q is not None:
-            kw.update(q=q, Px=px)
-        self._solver.update(**kw)
-        res = self._solver.solve(raise_error=False)
-        info = res.info
-        y = res.y
+        solver = self._solver
+        if q is None:
+            solver.update(l=self._l, u=self._u, Ax=self._A.ravel(order="F"))
+        else:
+            solver.update(q=q, l=self._l, u=self._u, Px=px, Ax=self._A.ravel(order="F"))
+        res = solver.solve(raise_error=False)
+        info, x, y = res.info, res.x, res.y
         tiny = np.abs(y) < _DUAL_FLUSH
-        if tiny.any() and np.count_nonzero(y[tiny]):  # decayed duals: an exact 0 instead
-            self._solver.warm_start(y=np.where(tiny, 0.0, y))
-        return int(info.status_val), int(info.iter), res.x, y, info.status
+        if np.count_nonzero(tiny) and np.count_nonzero(y[tiny]):  # decayed duals: exact 0
+            solver.warm_start(y=np.where(tiny, 0.0, y))
+        return int(info.status_val), int(info.iter), x, y, info
 
     def _moves(self, base, x):
         """The constrained moves ``u_n = u_r + upsilon_{k-1} + sum_{i<=n} Delta upsilon_i``."""
@@ -867,8 +883,9 @@ class StrideMpc:
         g = self._linearise(base, x)
         if g is None:
             return None
-        ok = self._feasible(g)
-        return g[0], bool(ok.all()), bool(ok[0])
+        ok = (g >= self._lo_tol) & (g <= self._hi_tol)  # as _feasible, per row
+        all_ok = bool(ok.all())
+        return g[0], all_ok, all_ok or bool(ok[0].all())
 
     def _linearise(self, base, x):
         """Limb functions at the moves of ``x``; writes their linearisation into A, l, u.
@@ -878,7 +895,7 @@ class StrideMpc:
         g, jac = self._limb.with_jacobian(self._moves(base, x))
         rows = self._limb_rows(jac)
         offset = rows @ x - g.ravel()  # NaN/inf anywhere in g or the Jacobian shows here
-        if not np.isfinite(offset).all():
+        if not _finite(offset):
             return None
         self._A[self._r_limb] = rows
         self._l[self._r_limb] = self._lo_limb + offset
@@ -933,7 +950,9 @@ class StrideMpc:
             viol = np.maximum(below, above)
             j = int(viol.argmax())
             if not viol[j] > _REFINE_TOL:  # also False for NaN: checked below
-                if np.isfinite(xs).all():
+                if _finite(xs):
+                    # the limb rows are the last ones: none in the set if its last is not
+                    self._kkt_limb_free = idx.size == 0 or int(idx[-1]) < self._r_limb.start
                     return xs, (low, up)
                 return None, None
             if below[j] > above[j]:
