@@ -136,7 +136,7 @@ import math
 import numpy as np
 
 from controllers.exceptions import WelchError
-from controllers.frames import express, place, relative_pose
+from controllers.frames import express, place, relative_pose, relative_pose3
 from controllers.gait_pattern import GaitPattern, GaitPatternError, make_pattern
 from controllers.geometry import N_LEGS, RobotGeometry
 from controllers.ik import IkResult, leg_ik
@@ -311,6 +311,7 @@ class Gait:
     def _set_pattern(self, pattern: GaitPattern) -> None:
         self.pattern = pattern
         self._groups = tuple((np.array(legs), a, d) for legs, a, d in pattern.groups)
+        self._group_p0 = tuple(self._p0[idx] for idx, _, _ in self._groups)  # (n_k, 2) each
         self._leg_group = np.zeros(N_LEGS, dtype=int)
         for k, (idx, _, _) in enumerate(self._groups):
             self._leg_group[idx] = k
@@ -381,13 +382,15 @@ class Gait:
         ``Theta - Gamma_B S_z + Psi`` is constant), so the prediction is exact:
         ``b + (gamma - gamma_b) [S_l cos(phi), S_l sin(phi), S_z]``.
         """
-        s_l, psi, s_z = float(u[0]), float(u[1]), float(u[2])
-        b = self._plan_pose
+        return np.array(self._pose(u, gamma))
+
+    def _pose(self, u, gamma) -> tuple[float, float, float]:
+        """:meth:`_predict` as a tuple of floats (``u`` a float array (3,))."""
+        s_l, psi, s_z = u.tolist()
+        b0, b1, b2 = self._plan_pose.tolist()
         dg = float(gamma) - self._plan_gamma
-        phi = b[2] - self._plan_gamma * s_z + psi
-        return np.array(
-            [b[0] + dg * s_l * math.cos(phi), b[1] + dg * s_l * math.sin(phi), b[2] + dg * s_z]
-        )
+        phi = b2 - self._plan_gamma * s_z + psi
+        return (b0 + dg * s_l * math.cos(phi), b1 + dg * s_l * math.sin(phi), b2 + dg * s_z)
 
     def _advance_plan(self, gamma) -> None:
         """Move the plan to ``gamma`` with the stride in force since the last call.
@@ -396,7 +399,7 @@ class Gait:
         along the last stride (exact when the stride did not change in between).
         """
         if gamma != self._plan_gamma:
-            self._plan_pose = self._predict(self._u_last, gamma)
+            self._plan_pose = np.array(self._pose(self._u_last, gamma))
             self._plan_gamma = float(gamma)
 
     def commit(self, t, u) -> None:
@@ -446,7 +449,7 @@ class Gait:
             raise GaitError("controllers/gait.py: limb_state requested before start_period")
         tau = float(t) - self._t0
         g, _ = gamma_b(tau, self._period)
-        body = self.planned_body_pose(t, self._u_last)
+        body = self._predict(self._u_last, float(g))  # planned_body_pose(t, self._u_last)
         footholds = self._footholds.copy()
         lifted = np.zeros(N_LEGS, dtype=bool)
         landed = np.zeros(N_LEGS, dtype=bool)
@@ -454,8 +457,8 @@ class Gait:
         for k, (idx, a, d) in enumerate(self._groups):
             lifted[idx] = self._lifted[k] or tau >= a * self._period
             if tau >= d * self._period and not self._landed[k]:  # lands then (_switch)
-                end = self._predict(self._u_last, 1.0) if end is None else end
-                footholds[idx] = place(end, self._p0[idx])
+                end = self._pose(self._u_last, 1.0) if end is None else end
+                footholds[idx] = place(end, self._group_p0[k])
                 landed[idx] = True
             else:
                 landed[idx] = self._landed[k]
@@ -568,7 +571,8 @@ class Gait:
         suction = self._suction(tau)
         foot_body = np.empty((N_LEGS, 3))
         foot_body[:, :2] = express(body, feet[:, :2])
-        feet[:, 2] -= cfg.press_depth
+        if cfg.press_depth:  # (x - 0.0 is x: nothing to do without a press depth)
+            feet[:, 2] -= cfg.press_depth
         foot_body[:, 2] = feet[:, 2] - self.geom.height
         if surface_in_body is not None and not self._nominal_surface(surface_in_body):
             held = self._landing_weight(tau, phase)
@@ -657,21 +661,21 @@ class Gait:
         T = self._period
         for k, (idx, a, d) in enumerate(self._groups):
             if a > 0.0 and tau >= a * T and not self._lifted[k]:
-                self._lo_rel[idx] = express(self._predict(self._u_last, a), self._footholds[idx])
+                self._lo_rel[idx] = express(self._pose(self._u_last, a), self._footholds[idx])
                 self._lifted[k] = True
             if tau >= d * T and not self._landed[k]:
-                end = self._predict(self._u_last, 1.0)
-                self._footholds[idx] = place(end, self._p0[idx])
+                end = self._pose(self._u_last, 1.0)
+                self._footholds[idx] = place(end, self._group_p0[k])
                 self._landed[k] = True
 
     def _td_rel(self, k, u) -> np.ndarray:
         """Touch-down targets of group k in the body frame: its end footholds seen from
         the planned body at touch-down ``d_k``, (n_k, 2)."""
-        idx, _, d = self._groups[k]
-        e = self._predict(u, 1.0)
-        m = self._predict(u, d)
+        d = self._groups[k][2]
+        e = self._pose(u, 1.0)
+        m = self._pose(u, d)
         # The end pose seen from the touch-down pose, then p0 placed in it: one transform.
-        return place(relative_pose(m, e), self._p0[idx])
+        return place(relative_pose3(m, e), self._group_p0[k])
 
     def _suction(self, tau) -> np.ndarray:
         """Cup commands at ``tau`` after the period start (module docstring): group k's cups

@@ -89,13 +89,14 @@ class GaitPattern:
 
     @property
     def lift(self) -> np.ndarray:
-        """Lift-off phases a_j, shape (6,)."""
-        return np.asarray(self.offsets, dtype=float)
+        """Lift-off phases a_j, shape (6,), read-only (computed once per pattern)."""
+        return _phases(self.offsets, self.duty)[0]
 
     @property
     def touchdown(self) -> np.ndarray:
-        """Touch-down phases d_j = a_j + 1 - beta, shape (6,) (:func:`_touchdown`)."""
-        return np.asarray([_touchdown(a, self.duty, self.offsets) for a in self.offsets])
+        """Touch-down phases d_j = a_j + 1 - beta, shape (6,) (:func:`_touchdown`),
+        read-only (computed once per pattern)."""
+        return _phases(self.offsets, self.duty)[1]
 
     @property
     def groups(self) -> tuple[tuple[tuple[int, ...], float, float], ...]:
@@ -140,6 +141,19 @@ def _touchdown(a: float, duty: float, offsets) -> float:
         if abs(d - other) <= 1e-9:
             return float(other)
     return d
+
+
+@functools.lru_cache(maxsize=64)
+def _phases(offsets, duty) -> tuple[np.ndarray, np.ndarray]:
+    """Read-only arrays (lift-off a_j, touch-down d_j) of a pattern: the limb kernels ask
+    for them at every control step."""
+    out = (
+        np.asarray(offsets, dtype=float),
+        np.asarray([_touchdown(a, duty, offsets) for a in offsets], dtype=float),
+    )
+    for v in out:
+        v.flags.writeable = False
+    return out
 
 
 @functools.lru_cache(maxsize=64)
