@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 _TWO_PI = 2.0 * np.pi
+_F64 = np.dtype(np.float64)
 _SMALL = 16  # [-] up to this many points take the scalar path of place and express
 
 
@@ -116,8 +117,8 @@ def _few(points) -> bool:
     """Points take the scalar path: a float64 array of shape (n, 2) with 0 < n <= _SMALL."""
     return (
         type(points) is np.ndarray
-        and points.dtype == np.float64
+        and points.dtype is _F64
         and points.ndim == 2
-        and 0 < points.shape[0] <= _SMALL
         and points.shape[1] == 2
+        and 0 < len(points) <= _SMALL
     )

@@ -544,7 +544,7 @@ class Gait:
 
         feet = np.zeros((N_LEGS, 3))
         feet[:, :2] = self._footholds
-        phase = np.full(N_LEGS, STANCE, dtype=np.int8)
+        phase = np.zeros(N_LEGS, dtype=np.int8)  # STANCE = 0
         swing_gf = np.zeros(N_LEGS)  # Gamma_F of each swing foot (for the measured surface)
         for k, (idx, a, d) in enumerate(self._groups):
             lo_t, td_t = a * T, d * T
@@ -628,7 +628,7 @@ class Gait:
         """
         n = np.asarray(surface[0], dtype=float).reshape(3)
         h = float(surface[1])
-        nx, ny, nz = float(n[0]), float(n[1]), float(n[2])
+        nx, ny, nz = n.tolist()
         if not (
             math.isfinite(nx)
             and math.isfinite(ny)
@@ -640,13 +640,22 @@ class Gait:
                 "controllers/gait.py: surface_in_body needs a finite unit normal with n_z > 0.5"
                 f" and a finite height, got n = {n.tolist()!r}, h = {h!r}"
             )
-        z_m = -(h + nx * foot_body[:, 0] + ny * foot_body[:, 1]) / nz
-        shift = z_m + self.geom.height
+        height = self.geom.height
         stance_w = 1.0 if self.config.surface_legs == "all" else 0.0
-        w = np.where(phase == SWING, swing_gf, stance_w)
-        if held is not None:
-            w = np.maximum(w, held)
-        return w * shift
+        held = [-math.inf] * N_LEGS if held is None else held.tolist()
+        out = []
+        # Six legs: per-leg floats, the operations of the array expressions
+        #   z_m = -(h + n_x x + n_y y) / n_z,  w = max(gf if swing else stance_w, held)
+        # in their order (Python's max is numpy's maximum here: no NaN can occur).
+        for (x, y, _), ph, gf, hd in zip(
+            foot_body.tolist(), phase.tolist(), swing_gf.tolist(), held, strict=True
+        ):
+            z_m = -(h + nx * x + ny * y) / nz
+            w = gf if ph == SWING else stance_w
+            if hd > w:
+                w = hd
+            out.append(w * (z_m + height))
+        return np.array(out)
 
     def _switch(self, tau) -> None:
         """Lift-offs and touch-downs at exactly ``a_k T`` and ``d_k T``, however the calls

@@ -34,6 +34,7 @@ import dataclasses
 import numpy as np
 
 from controllers.exceptions import WelchError
+from controllers.frames import wrap_angle
 from controllers.geometry import N_LEGS, RobotGeometry
 
 
@@ -57,48 +58,6 @@ class IkResult:
         return self.reachable & self.in_range
 
 
-_last_constants: list = [None, None]  # (geometry, its constants): the last one asked for
-
-
-def _ik_constants(geom: RobotGeometry) -> dict:
-    """Per-geometry constants of :func:`leg_ik` (contiguous, read-only); a run asks for
-    one geometry at every tick, so the last one is kept (hashing the frozen geometry
-    would cost more than the rest of the lookup)."""
-    if _last_constants[0] is geom:
-        return _last_constants[1]
-    k = _compute_constants(geom)
-    _last_constants[0], _last_constants[1] = geom, k
-    return k
-
-
-def _compute_constants(geom: RobotGeometry) -> dict:
-    hip = geom.hip_in_body
-    l2, l3 = geom.l2, geom.l3
-    k = {
-        "hip_x": np.ascontiguousarray(hip[:, 0]),
-        "hip_y": np.ascontiguousarray(hip[:, 1]),
-        "alpha": np.array(geom.alpha, dtype=float),
-        "d_max": l2 + l3,
-        "d_min": abs(l2 - l3),
-        "l2_sq": l2 * l2,
-        "l3_sq": l3 * l3,
-        "two_l2_l3": 2.0 * l2 * l3,
-        "minus_l3": -l3,
-    }
-    for v in k.values():
-        if isinstance(v, np.ndarray):
-            v.flags.writeable = False
-    return k
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """:func:`controllers.frames.wrap_angle` of a float array, in place (same operations)."""
-    a += np.pi
-    np.remainder(a, 2.0 * np.pi, out=a)
-    a -= np.pi
-    return a
-
-
 def joint_range_excess(q, geom: RobotGeometry) -> np.ndarray:
     """Signed excess of joint angles over their limits, ``q[..., 6, 4]`` -> ``[..., 6, 4]``.
 
@@ -107,9 +66,7 @@ def joint_range_excess(q, geom: RobotGeometry) -> np.ndarray:
     """
     q = np.asarray(q, dtype=float)
     lo, hi = geom.joint_bounds
-    out = np.maximum(q - hi, 0.0)
-    out += np.minimum(q - lo, 0.0)
-    return out
+    return np.maximum(q - hi, 0.0) + np.minimum(q - lo, 0.0)
 
 
 def leg_ik(foot_in_body, geom: RobotGeometry) -> IkResult:
@@ -134,45 +91,28 @@ def leg_ik(foot_in_body, geom: RobotGeometry) -> IkResult:
         )
     if not np.isfinite(p).all():
         raise KinematicsError("controllers/ik.py: foot_in_body holds non-finite values")
-    k = _ik_constants(geom)
     l1, l2, l3, l4 = geom.l1, geom.l2, geom.l3, geom.l4
-    # Each line evaluates the expressions of the module docstring in the order they are
-    # written there (the in-place operations round exactly as the expressions would).
-    rel_x = p[..., 0] - k["hip_x"]
-    rel_y = p[..., 1] - k["hip_y"]
-    q1 = np.arctan2(rel_y, rel_x)
-    q1 -= k["alpha"]
-    q1 = _wrap(q1)
+    hip = geom.hip_in_body
+    rel_x = p[..., 0] - hip[:, 0]
+    rel_y = p[..., 1] - hip[:, 1]
+    q1 = wrap_angle(np.arctan2(rel_y, rel_x) - geom.alpha)
     # Ankle relative to joint 2 in the leg plane.
-    ax = np.hypot(rel_x, rel_y)
-    ax -= l1
+    ax = np.hypot(rel_x, rel_y) - l1
     az = p[..., 2] + l4
     d = np.hypot(ax, az)
-    reach_excess = np.maximum(d - k["d_max"], 0.0)
-    reach_excess += np.maximum(k["d_min"] - d, 0.0)
+    d_max = l2 + l3
+    d_min = abs(l2 - l3)
+    reach_excess = np.maximum(d - d_max, 0.0) + np.maximum(d_min - d, 0.0)
     reachable = reach_excess == 0.0
-    s3 = d * d
-    s3 -= k["l2_sq"]
-    s3 -= k["l3_sq"]
-    s3 /= k["two_l2_l3"]
-    np.maximum(s3, -1.0, out=s3)
-    np.minimum(s3, 1.0, out=s3)
+    s3 = np.minimum(np.maximum((d * d - l2 * l2 - l3 * l3) / (2.0 * l2 * l3), -1.0), 1.0)
     q3 = np.arcsin(s3)
-    c3 = s3 * s3
-    np.subtract(1.0, c3, out=c3)
-    np.sqrt(c3, out=c3)
-    c3 *= k["minus_l3"]
-    t = l3 * s3
-    t += l2
-    q2 = np.arctan2(az, ax)
-    q2 -= np.arctan2(c3, t)
-    q2 = _wrap(q2)
+    c3 = np.sqrt(1.0 - s3 * s3)
+    q2 = wrap_angle(np.arctan2(az, ax) - np.arctan2(-l3 * c3, l2 + l3 * s3))
+    q4 = -(q2 + q3)
     q = np.empty(q1.shape + (4,))
-    q[..., 0], q[..., 1], q[..., 2] = q1, q2, q3
-    np.add(q2, q3, out=q[..., 3])
-    np.negative(q[..., 3], out=q[..., 3])
+    q[..., 0], q[..., 1], q[..., 2], q[..., 3] = q1, q2, q3, q4
     excess = joint_range_excess(q, geom)
-    in_range = ~np.logical_or.reduce(excess, axis=-1)
+    in_range = ~excess.any(axis=-1)
     return IkResult(
         q=q,
         reachable=reachable,

@@ -228,7 +228,10 @@ class PaperStridePolicy:
         than half a turn must turn on the way it lags, not back the short way; 0 (the
         wrapped value exactly) whenever the lag is under half a turn.
         """
-        k = np.round((angle - wrapped) / (2.0 * np.pi))
+        # Python's round of a float is numpy's: to the nearest integer, halves to even
+        # (a non-finite value passes as numpy's round would pass it).
+        x = float((angle - wrapped) / (2.0 * np.pi))
+        k = round(x) if math.isfinite(x) else x
         return float(2.0 * np.pi * k) if k != 0 else 0.0
 
     def stride(self, observation: Observation, context: StrideContext):
@@ -422,7 +425,8 @@ class StrideGaitController:
             now = prev
         diagnostics = dict(diag) if diag else {}
         diagnostics["u"] = u
-        diagnostics["ik_unreachable"] = int(np.count_nonzero(~cmd.ik.reachable))
+        reachable = cmd.ik.reachable
+        diagnostics["ik_unreachable"] = reachable.size - int(np.count_nonzero(reachable))
         diagnostics["phase"] = now.phase
         diagnostics["plan_pose"] = cmd.body_pose
         return Action(
