@@ -80,12 +80,9 @@ def place(pose, points):
     ``pose`` is one pose (x, y, theta) (any sequence of three numbers); the result has
     the shape and type of ``points``.
     """
-    c, s = math.cos(pose[2]), math.sin(pose[2])
     if _few(points):
-        x0, y0 = float(pose[0]), float(pose[1])
-        return np.array(
-            [[c * px - s * py + x0, s * px + c * py + y0] for px, py in points.tolist()]
-        )
+        return np.array(place_xy(pose, points.tolist()))
+    c, s = math.cos(pose[2]), math.sin(pose[2])
     out = np.empty_like(points)
     out[..., 0] = c * points[..., 0] - s * points[..., 1] + pose[0]
     out[..., 1] = s * points[..., 0] + c * points[..., 1] + pose[1]
@@ -97,19 +94,32 @@ def express(pose, points):
 
     The inverse of :func:`place`; ``pose`` is one pose (x, y, theta).
     """
-    c, s = math.cos(pose[2]), math.sin(pose[2])
     if _few(points):
-        x0, y0 = float(pose[0]), float(pose[1])
-        out = []
-        for px, py in points.tolist():
-            dx, dy = px - x0, py - y0
-            out.append([c * dx + s * dy, -s * dx + c * dy])
-        return np.array(out)
+        return np.array(express_xy(pose, points.tolist()))
+    c, s = math.cos(pose[2]), math.sin(pose[2])
     dx = points[..., 0] - pose[0]
     dy = points[..., 1] - pose[1]
     out = np.empty_like(points)
     out[..., 0] = c * dx + s * dy
     out[..., 1] = -s * dx + c * dy
+    return out
+
+
+def place_xy(pose, points) -> list[list[float]]:
+    """:func:`place` of a few points given as ``[[x, y], ...]`` floats; a list the same."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    x0, y0 = float(pose[0]), float(pose[1])
+    return [[c * px - s * py + x0, s * px + c * py + y0] for px, py in points]
+
+
+def express_xy(pose, points) -> list[list[float]]:
+    """:func:`express` of a few points given as ``[[x, y], ...]`` floats; a list the same."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    x0, y0 = float(pose[0]), float(pose[1])
+    out = []
+    for px, py in points:
+        dx, dy = px - x0, py - y0
+        out.append([c * dx + s * dy, -s * dx + c * dy])
     return out
 
 

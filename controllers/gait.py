@@ -136,7 +136,7 @@ import math
 import numpy as np
 
 from controllers.exceptions import WelchError
-from controllers.frames import express, place, relative_pose, relative_pose3
+from controllers.frames import express, express_xy, place, place_xy, relative_pose3
 from controllers.gait_pattern import GaitPattern, GaitPatternError, make_pattern
 from controllers.geometry import N_LEGS, RobotGeometry
 from controllers.ik import IkResult, leg_ik
@@ -312,6 +312,7 @@ class Gait:
         self.pattern = pattern
         self._groups = tuple((np.array(legs), a, d) for legs, a, d in pattern.groups)
         self._group_p0 = tuple(self._p0[idx] for idx, _, _ in self._groups)  # (n_k, 2) each
+        self._group_legs = tuple(idx.tolist() for idx, _, _ in self._groups)
         self._leg_group = np.zeros(N_LEGS, dtype=int)
         for k, (idx, _, _) in enumerate(self._groups):
             self._leg_group[idx] = k
@@ -442,27 +443,37 @@ class Gait:
         return self._predict(np.asarray(u, dtype=float).reshape(3), float(g))
 
     def _state_at(self, t):
-        """Gamma_B, planned body, footholds (plane) and per-leg lifted/landed at ``t``,
-        with the groups that lift or land by ``t`` (still to be switched by the next
-        step) already switched as :meth:`_switch` will switch them."""
+        """Gamma_B, planned body (3 floats), footholds (plane) and per-group lifted/landed
+        flags at ``t``, with the groups that lift or land by ``t`` (still to be switched
+        by the next step) already switched as :meth:`_switch` will switch them. The
+        footholds are the gait's own array unless a group lands (then a copy): callers
+        only read them."""
         if self._footholds is None:
             raise GaitError("controllers/gait.py: limb_state requested before start_period")
         tau = float(t) - self._t0
         g, _ = gamma_b(tau, self._period)
-        body = self._predict(self._u_last, float(g))  # planned_body_pose(t, self._u_last)
-        footholds = self._footholds.copy()
-        lifted = np.zeros(N_LEGS, dtype=bool)
-        landed = np.zeros(N_LEGS, dtype=bool)
+        body = self._pose(self._u_last, float(g))  # planned_body_pose(t, self._u_last)
+        footholds = self._footholds
+        lifted, landed = [], []
         end = None
         for k, (idx, a, d) in enumerate(self._groups):
-            lifted[idx] = self._lifted[k] or tau >= a * self._period
+            lifted.append(self._lifted[k] or tau >= a * self._period)
             if tau >= d * self._period and not self._landed[k]:  # lands then (_switch)
-                end = self._pose(self._u_last, 1.0) if end is None else end
+                if end is None:
+                    end = self._pose(self._u_last, 1.0)
+                    footholds = footholds.copy()
                 footholds[idx] = place(end, self._group_p0[k])
-                landed[idx] = True
+                landed.append(True)
             else:
-                landed[idx] = self._landed[k]
+                landed.append(self._landed[k])
         return tau, float(g), body, footholds, lifted, landed
+
+    def _per_leg(self, flags) -> np.ndarray:
+        """Per-group flags as a (6,) bool array over the legs."""
+        out = np.zeros(N_LEGS, dtype=bool)
+        for (idx, _, _), flag in zip(self._groups, flags, strict=True):
+            out[idx] = flag
+        return out
 
     def limb_state(self, t) -> PeriodState:
         """Where the tripod gait stands at ``t`` for :class:`controllers.limb.PeriodLimbKernel`.
@@ -475,10 +486,10 @@ class Gait:
         tau, g, body, footholds, _, landed = self._state_at(t)
         return PeriodState(
             gamma=g,
-            body=relative_pose(self._start, body),
+            body=np.array(relative_pose3(self._start.tolist(), body)),
             footholds=express(self._start, footholds),
             first_half=tau < 0.5 * self._period,
-            a_landed=bool(landed[self._groups[0][0][0]]),
+            a_landed=bool(landed[0]),  # group 0 is tripod A (lifts at 0)
         )
 
     def gait_state(self, t) -> GaitState:
@@ -486,11 +497,11 @@ class Gait:
         _, g, body, footholds, lifted, landed = self._state_at(t)
         return GaitState(
             gamma=g,
-            body=relative_pose(self._start, body),
+            body=np.array(relative_pose3(self._start.tolist(), body)),
             footholds=express(self._start, footholds),
             pattern=self.pattern,
-            lifted=lifted,
-            landed=landed,
+            lifted=self._per_leg(lifted),
+            landed=self._per_leg(landed),
         )
 
     def _end_footholds(self, u) -> np.ndarray:
@@ -542,10 +553,12 @@ class Gait:
                     self._lifted[k] = True
         body_swing = cfg.swing_frame == "body"
 
-        feet = np.zeros((N_LEGS, 3))
-        feet[:, :2] = self._footholds
-        phase = np.zeros(N_LEGS, dtype=np.int8)  # STANCE = 0
-        swing_gf = np.zeros(N_LEGS)  # Gamma_F of each swing foot (for the measured surface)
+        # Six feet as floats (lists) until the IK: the operations of the array form,
+        # in its order, without the small-array calls.
+        feet_xy = self._footholds.tolist()  # stance feet stand on their footholds
+        feet_z = [0.0] * N_LEGS
+        phase = [STANCE] * N_LEGS
+        swing_gf = [0.0] * N_LEGS  # Gamma_F of each swing foot (for the measured surface)
         for k, (idx, a, d) in enumerate(self._groups):
             lo_t, td_t = a * T, d * T
             # A group lifting at the period start swings from it (also for tau < 0).
@@ -559,25 +572,40 @@ class Gait:
             s = min(max((tau - lo_t) / (td_t - lo_t), 0.0), 1.0)
             gf, lift = swing_profile(s)
             if body_swing:
-                lo_rel = self._lo_rel[idx]
-                feet[idx, :2] = place(body, lo_rel + gf * (self._td_rel(k, u) - lo_rel))
+                # lo_rel + gf (td_rel - lo_rel), placed under the body
+                lo_rel = self._lo_rel[idx].tolist()
+                td_rel = self._td_rel(k, u).tolist()
+                mid = [
+                    [lx + gf * (tx - lx), ly + gf * (ty - ly)]
+                    for (lx, ly), (tx, ty) in zip(lo_rel, td_rel, strict=True)
+                ]
+                swing_xy = place_xy(body, mid)
             else:
                 lo = self._footholds[idx]
-                feet[idx, :2] = lo + gf * (self._end_footholds(u)[idx] - lo)
-            feet[idx, 2] = (self.swing_lift(td_t - lo_t) + cfg.press_depth) * lift
-            phase[idx] = SWING
-            swing_gf[idx] = gf
+                swing_xy = (lo + gf * (self._end_footholds(u)[idx] - lo)).tolist()
+            z = (self.swing_lift(td_t - lo_t) + cfg.press_depth) * lift
+            for j, xy in zip(self._group_legs[k], swing_xy, strict=True):
+                feet_xy[j] = xy
+                feet_z[j] = z
+                phase[j] = SWING
+                swing_gf[j] = gf
+        phase = np.array(phase, dtype=np.int8)
 
         suction = self._suction(tau)
-        foot_body = np.empty((N_LEGS, 3))
-        foot_body[:, :2] = express(body, feet[:, :2])
-        if cfg.press_depth:  # (x - 0.0 is x: nothing to do without a press depth)
-            feet[:, 2] -= cfg.press_depth
-        foot_body[:, 2] = feet[:, 2] - self.geom.height
+        if cfg.press_depth:
+            feet_z = [z - cfg.press_depth for z in feet_z]
+        height = self.geom.height
+        feet = np.array([[x, y, z] for (x, y), z in zip(feet_xy, feet_z, strict=True)])
+        foot_body = np.array(
+            [
+                [x, y, z - height]
+                for (x, y), z in zip(express_xy(body, feet_xy), feet_z, strict=True)
+            ]
+        )
         if surface_in_body is not None and not self._nominal_surface(surface_in_body):
             held = self._landing_weight(tau, phase)
             foot_body[:, 2] += self._surface_offset(
-                foot_body, phase, surface_in_body, swing_gf, held
+                foot_body, phase, surface_in_body, np.array(swing_gf), held
             )
         ik = leg_ik(foot_body, self.geom)
         return GaitCommand(
