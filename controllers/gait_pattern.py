@@ -87,16 +87,22 @@ class GaitPattern:
     duty: float  # [-] beta, the fraction of the period a leg stands
     offsets: tuple[float, float, float, float, float, float]  # [-] lift-off phase a_j
 
-    @property
+    # The limb kernels ask for the phases at every control step: computed once per
+    # pattern, kept outside the fields (equality, hash and repr are the fields') and
+    # not pickled (:meth:`__getstate__`).
+    @functools.cached_property
     def lift(self) -> np.ndarray:
-        """Lift-off phases a_j, shape (6,), read-only (computed once per pattern)."""
+        """Lift-off phases a_j, shape (6,), read-only."""
         return _phases(self.offsets, self.duty)[0]
 
-    @property
+    @functools.cached_property
     def touchdown(self) -> np.ndarray:
         """Touch-down phases d_j = a_j + 1 - beta, shape (6,) (:func:`_touchdown`),
-        read-only (computed once per pattern)."""
+        read-only."""
         return _phases(self.offsets, self.duty)[1]
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k not in ("lift", "touchdown")}
 
     @property
     def groups(self) -> tuple[tuple[tuple[int, ...], float, float], ...]:

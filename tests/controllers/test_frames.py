@@ -84,3 +84,36 @@ def test_wrap_angle_range():
     np.testing.assert_allclose(w[inner], rem[inner], atol=1e-12)
     assert wrap_angle(math.pi) == pytest.approx(-math.pi)
     assert wrap_angle(-math.pi) == pytest.approx(-math.pi)
+
+
+def _bits(a) -> bytes:
+    return np.asarray(a, dtype=np.float64).tobytes()
+
+
+def test_the_scalar_paths_give_the_bits_of_the_array_paths():
+    # A few points, one pose and one angle take a path of Python floats; the array path
+    # (many points, batched poses, arrays of angles) evaluates the same IEEE operations,
+    # so the two must agree to the last bit (the shipped runs' outputs depend on it).
+    rng = np.random.default_rng(11)
+    poses = rng.uniform([-5, -5, -20], [5, 5, 20], size=(200, 3))
+    for pose in poses:
+        pts = rng.uniform(-2, 2, size=(int(rng.integers(1, 17)), 2))
+        # the same points repeated past the scalar path's size take the array path
+        many = np.tile(pts, (40 // len(pts) + 1, 1))[:40]
+        n = len(pts)
+        assert _bits(place(pose, pts)) == _bits(place(pose, many)[:n])
+        assert _bits(express(pose, pts)) == _bits(express(pose, many)[:n])
+        assert place(pose, pts).shape == pts.shape
+    w = rng.uniform([-5, -5, -20], [5, 5, 20], size=(200, 3))
+    comp, rel = compose(poses[:, None], w[:, None]), relative_pose(poses[:, None], w[:, None])
+    for i in range(200):
+        assert _bits(compose(poses[i], w[i])) == _bits(comp[i, 0])
+        assert _bits(relative_pose(poses[i], w[i])) == _bits(rel[i, 0])
+    angles = np.concatenate(
+        [rng.uniform(-40, 40, 500), [math.pi, -math.pi, 0.0, -0.0, 3 * math.pi]]
+    )
+    wrapped = wrap_angle(angles)
+    for a, want in zip(angles, wrapped, strict=True):
+        assert _bits(wrap_angle(float(a))) == _bits(want)
+        assert _bits(wrap_angle(a)) == _bits(want)  # a numpy float64
+        assert isinstance(wrap_angle(float(a)), np.float64)

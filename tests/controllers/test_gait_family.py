@@ -47,6 +47,26 @@ def test_shipped_stance_count_and_duty(name):
 
 
 @pytest.mark.parametrize("name", SHIPPED)
+def test_pattern_phases_are_shared_read_only_and_not_pickled(name):
+    import pickle
+
+    pat = preset(name)
+    beta = pat.duty
+    # d_j = a_j + 1 - beta, from the offsets as given
+    want = [a + 1.0 - beta for a in pat.offsets]
+    np.testing.assert_allclose(pat.touchdown, want, rtol=0, atol=1e-9)
+    assert pat.lift.tolist() == list(pat.offsets)
+    assert pat.lift is pat.lift and pat.touchdown is pat.touchdown  # computed once
+    for v in (pat.lift, pat.touchdown):
+        with pytest.raises(ValueError):
+            v[0] = 0.25
+    copy = pickle.loads(pickle.dumps(pat))
+    assert copy == pat and hash(copy) == hash(pat)
+    assert "lift" not in copy.__dict__ and "touchdown" not in copy.__dict__
+    assert copy.touchdown.tobytes() == pat.touchdown.tobytes()
+
+
+@pytest.mark.parametrize("name", SHIPPED)
 def test_no_two_groups_swing_at_a_switching_instant(name):
     """At each touch-down the next group lifts off exactly then, not 1 ulp later."""
     pat = preset(name)
