@@ -66,7 +66,9 @@ def joint_range_excess(q, geom: RobotGeometry) -> np.ndarray:
     """
     q = np.asarray(q, dtype=float)
     lo, hi = geom.joint_bounds
-    return np.maximum(q - hi, 0.0) + np.minimum(q - lo, 0.0)
+    # q minus q clamped into the range: the bits of max(q - hi, 0) + min(q - lo, 0) for
+    # every q (inside the range both are +0), in three array operations instead of five.
+    return q - np.minimum(np.maximum(q, lo), hi)
 
 
 def leg_ik(foot_in_body, geom: RobotGeometry) -> IkResult:

@@ -306,3 +306,15 @@ def test_single_precision_targets_are_solved_in_double_precision():
     for name in ("q", "reachable", "reach_excess", "in_range", "range_excess"):
         assert getattr(got, name).dtype == getattr(ref, name).dtype
         np.testing.assert_array_equal(getattr(got, name), getattr(ref, name))
+
+
+def test_joint_range_excess_is_the_signed_distance_to_the_range_to_the_bit():
+    geom = RobotGeometry.from_params()
+    lo, hi = geom.joint_bounds
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-4.0, 4.0, size=(2000, 6, 4))
+    q[:50], q[50:100], q[100:150] = lo, hi, -0.0  # on the limits, a signed zero
+    q[150:200], q[200:250] = np.nextafter(hi, 9.0), np.nextafter(lo, -9.0)
+    # positive above the upper limit, negative below the lower one, zero inside
+    want = np.maximum(q - hi, 0.0) + np.minimum(q - lo, 0.0)
+    assert joint_range_excess(q, geom).tobytes() == want.tobytes()
