@@ -243,7 +243,10 @@ def finite_array(value, shape, who, name, what, exact: bool = False) -> np.ndarr
     ``exact``: the value must have that shape already (else any shape of that size).
     """
     if type(value) is np.ndarray and value.dtype is _F64 and value.shape == shape:
-        if math.isfinite(float(value.sum())):  # a NaN or infinity makes the sum so
+        # A NaN or an infinity makes the sum non-finite (so may an overflow of finite
+        # values: the full check below decides then); Python's sum of these few values
+        # is faster than numpy's reduction.
+        if math.isfinite(sum(value.ravel().tolist())):
             return value
         arr = value
     else:
