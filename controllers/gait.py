@@ -136,7 +136,7 @@ import math
 import numpy as np
 
 from controllers.exceptions import WelchError
-from controllers.frames import express, place, relative_pose
+from controllers.frames import express, express_xy, place, place_xy, relative_pose3
 from controllers.gait_pattern import GaitPattern, GaitPatternError, make_pattern
 from controllers.geometry import N_LEGS, RobotGeometry
 from controllers.ik import IkResult, leg_ik
@@ -311,6 +311,8 @@ class Gait:
     def _set_pattern(self, pattern: GaitPattern) -> None:
         self.pattern = pattern
         self._groups = tuple((np.array(legs), a, d) for legs, a, d in pattern.groups)
+        self._group_p0 = tuple(self._p0[idx] for idx, _, _ in self._groups)  # (n_k, 2) each
+        self._group_legs = tuple(idx.tolist() for idx, _, _ in self._groups)
         self._leg_group = np.zeros(N_LEGS, dtype=int)
         for k, (idx, _, _) in enumerate(self._groups):
             self._leg_group[idx] = k
@@ -381,13 +383,15 @@ class Gait:
         ``Theta - Gamma_B S_z + Psi`` is constant), so the prediction is exact:
         ``b + (gamma - gamma_b) [S_l cos(phi), S_l sin(phi), S_z]``.
         """
-        s_l, psi, s_z = float(u[0]), float(u[1]), float(u[2])
-        b = self._plan_pose
+        return np.array(self._pose(u, gamma))
+
+    def _pose(self, u, gamma) -> tuple[float, float, float]:
+        """:meth:`_predict` as a tuple of floats (``u`` a float array (3,))."""
+        s_l, psi, s_z = u.tolist()
+        b0, b1, b2 = self._plan_pose.tolist()
         dg = float(gamma) - self._plan_gamma
-        phi = b[2] - self._plan_gamma * s_z + psi
-        return np.array(
-            [b[0] + dg * s_l * math.cos(phi), b[1] + dg * s_l * math.sin(phi), b[2] + dg * s_z]
-        )
+        phi = b2 - self._plan_gamma * s_z + psi
+        return (b0 + dg * s_l * math.cos(phi), b1 + dg * s_l * math.sin(phi), b2 + dg * s_z)
 
     def _advance_plan(self, gamma) -> None:
         """Move the plan to ``gamma`` with the stride in force since the last call.
@@ -396,7 +400,7 @@ class Gait:
         along the last stride (exact when the stride did not change in between).
         """
         if gamma != self._plan_gamma:
-            self._plan_pose = self._predict(self._u_last, gamma)
+            self._plan_pose = np.array(self._pose(self._u_last, gamma))
             self._plan_gamma = float(gamma)
 
     def commit(self, t, u) -> None:
@@ -439,27 +443,37 @@ class Gait:
         return self._predict(np.asarray(u, dtype=float).reshape(3), float(g))
 
     def _state_at(self, t):
-        """Gamma_B, planned body, footholds (plane) and per-leg lifted/landed at ``t``,
-        with the groups that lift or land by ``t`` (still to be switched by the next
-        step) already switched as :meth:`_switch` will switch them."""
+        """Gamma_B, planned body (3 floats), footholds (plane) and per-group lifted/landed
+        flags at ``t``, with the groups that lift or land by ``t`` (still to be switched
+        by the next step) already switched as :meth:`_switch` will switch them. The
+        footholds are the gait's own array unless a group lands (then a copy): callers
+        only read them."""
         if self._footholds is None:
             raise GaitError("controllers/gait.py: limb_state requested before start_period")
         tau = float(t) - self._t0
         g, _ = gamma_b(tau, self._period)
-        body = self.planned_body_pose(t, self._u_last)
-        footholds = self._footholds.copy()
-        lifted = np.zeros(N_LEGS, dtype=bool)
-        landed = np.zeros(N_LEGS, dtype=bool)
+        body = self._pose(self._u_last, float(g))  # planned_body_pose(t, self._u_last)
+        footholds = self._footholds
+        lifted, landed = [], []
         end = None
         for k, (idx, a, d) in enumerate(self._groups):
-            lifted[idx] = self._lifted[k] or tau >= a * self._period
+            lifted.append(self._lifted[k] or tau >= a * self._period)
             if tau >= d * self._period and not self._landed[k]:  # lands then (_switch)
-                end = self._predict(self._u_last, 1.0) if end is None else end
-                footholds[idx] = place(end, self._p0[idx])
-                landed[idx] = True
+                if end is None:
+                    end = self._pose(self._u_last, 1.0)
+                    footholds = footholds.copy()
+                footholds[idx] = place(end, self._group_p0[k])
+                landed.append(True)
             else:
-                landed[idx] = self._landed[k]
+                landed.append(self._landed[k])
         return tau, float(g), body, footholds, lifted, landed
+
+    def _per_leg(self, flags) -> np.ndarray:
+        """Per-group flags as a (6,) bool array over the legs."""
+        out = np.zeros(N_LEGS, dtype=bool)
+        for (idx, _, _), flag in zip(self._groups, flags, strict=True):
+            out[idx] = flag
+        return out
 
     def limb_state(self, t) -> PeriodState:
         """Where the tripod gait stands at ``t`` for :class:`controllers.limb.PeriodLimbKernel`.
@@ -472,10 +486,10 @@ class Gait:
         tau, g, body, footholds, _, landed = self._state_at(t)
         return PeriodState(
             gamma=g,
-            body=relative_pose(self._start, body),
+            body=np.array(relative_pose3(self._start.tolist(), body)),
             footholds=express(self._start, footholds),
             first_half=tau < 0.5 * self._period,
-            a_landed=bool(landed[self._groups[0][0][0]]),
+            a_landed=bool(landed[0]),  # group 0 is tripod A (lifts at 0)
         )
 
     def gait_state(self, t) -> GaitState:
@@ -483,11 +497,11 @@ class Gait:
         _, g, body, footholds, lifted, landed = self._state_at(t)
         return GaitState(
             gamma=g,
-            body=relative_pose(self._start, body),
+            body=np.array(relative_pose3(self._start.tolist(), body)),
             footholds=express(self._start, footholds),
             pattern=self.pattern,
-            lifted=lifted,
-            landed=landed,
+            lifted=self._per_leg(lifted),
+            landed=self._per_leg(landed),
         )
 
     def _end_footholds(self, u) -> np.ndarray:
@@ -539,10 +553,12 @@ class Gait:
                     self._lifted[k] = True
         body_swing = cfg.swing_frame == "body"
 
-        feet = np.zeros((N_LEGS, 3))
-        feet[:, :2] = self._footholds
-        phase = np.full(N_LEGS, STANCE, dtype=np.int8)
-        swing_gf = np.zeros(N_LEGS)  # Gamma_F of each swing foot (for the measured surface)
+        # Six feet as floats (lists) until the IK: the operations of the array form,
+        # in its order, without the small-array calls.
+        feet_xy = self._footholds.tolist()  # stance feet stand on their footholds
+        feet_z = [0.0] * N_LEGS
+        phase = [STANCE] * N_LEGS
+        swing_gf = [0.0] * N_LEGS  # Gamma_F of each swing foot (for the measured surface)
         for k, (idx, a, d) in enumerate(self._groups):
             lo_t, td_t = a * T, d * T
             # A group lifting at the period start swings from it (also for tau < 0).
@@ -556,24 +572,40 @@ class Gait:
             s = min(max((tau - lo_t) / (td_t - lo_t), 0.0), 1.0)
             gf, lift = swing_profile(s)
             if body_swing:
-                lo_rel = self._lo_rel[idx]
-                feet[idx, :2] = place(body, lo_rel + gf * (self._td_rel(k, u) - lo_rel))
+                # lo_rel + gf (td_rel - lo_rel), placed under the body
+                lo_rel = self._lo_rel[idx].tolist()
+                td_rel = self._td_rel(k, u).tolist()
+                mid = [
+                    [lx + gf * (tx - lx), ly + gf * (ty - ly)]
+                    for (lx, ly), (tx, ty) in zip(lo_rel, td_rel, strict=True)
+                ]
+                swing_xy = place_xy(body, mid)
             else:
                 lo = self._footholds[idx]
-                feet[idx, :2] = lo + gf * (self._end_footholds(u)[idx] - lo)
-            feet[idx, 2] = (self.swing_lift(td_t - lo_t) + cfg.press_depth) * lift
-            phase[idx] = SWING
-            swing_gf[idx] = gf
+                swing_xy = (lo + gf * (self._end_footholds(u)[idx] - lo)).tolist()
+            z = (self.swing_lift(td_t - lo_t) + cfg.press_depth) * lift
+            for j, xy in zip(self._group_legs[k], swing_xy, strict=True):
+                feet_xy[j] = xy
+                feet_z[j] = z
+                phase[j] = SWING
+                swing_gf[j] = gf
+        phase = np.array(phase, dtype=np.int8)
 
         suction = self._suction(tau)
-        foot_body = np.empty((N_LEGS, 3))
-        foot_body[:, :2] = express(body, feet[:, :2])
-        feet[:, 2] -= cfg.press_depth
-        foot_body[:, 2] = feet[:, 2] - self.geom.height
+        if cfg.press_depth:
+            feet_z = [z - cfg.press_depth for z in feet_z]
+        height = self.geom.height
+        feet = np.array([[x, y, z] for (x, y), z in zip(feet_xy, feet_z, strict=True)])
+        foot_body = np.array(
+            [
+                [x, y, z - height]
+                for (x, y), z in zip(express_xy(body, feet_xy), feet_z, strict=True)
+            ]
+        )
         if surface_in_body is not None and not self._nominal_surface(surface_in_body):
             held = self._landing_weight(tau, phase)
             foot_body[:, 2] += self._surface_offset(
-                foot_body, phase, surface_in_body, swing_gf, held
+                foot_body, phase, surface_in_body, np.array(swing_gf), held
             )
         ik = leg_ik(foot_body, self.geom)
         return GaitCommand(
@@ -624,7 +656,7 @@ class Gait:
         """
         n = np.asarray(surface[0], dtype=float).reshape(3)
         h = float(surface[1])
-        nx, ny, nz = float(n[0]), float(n[1]), float(n[2])
+        nx, ny, nz = n.tolist()
         if not (
             math.isfinite(nx)
             and math.isfinite(ny)
@@ -636,13 +668,22 @@ class Gait:
                 "controllers/gait.py: surface_in_body needs a finite unit normal with n_z > 0.5"
                 f" and a finite height, got n = {n.tolist()!r}, h = {h!r}"
             )
-        z_m = -(h + nx * foot_body[:, 0] + ny * foot_body[:, 1]) / nz
-        shift = z_m + self.geom.height
+        height = self.geom.height
         stance_w = 1.0 if self.config.surface_legs == "all" else 0.0
-        w = np.where(phase == SWING, swing_gf, stance_w)
-        if held is not None:
-            w = np.maximum(w, held)
-        return w * shift
+        held = [-math.inf] * N_LEGS if held is None else held.tolist()
+        out = []
+        # Six legs: per-leg floats, the operations of the array expressions
+        #   z_m = -(h + n_x x + n_y y) / n_z,  w = max(gf if swing else stance_w, held)
+        # in their order (Python's max is numpy's maximum here: no NaN can occur).
+        for (x, y, _), ph, gf, hd in zip(
+            foot_body.tolist(), phase.tolist(), swing_gf.tolist(), held, strict=True
+        ):
+            z_m = -(h + nx * x + ny * y) / nz
+            w = gf if ph == SWING else stance_w
+            if hd > w:
+                w = hd
+            out.append(w * (z_m + height))
+        return np.array(out)
 
     def _switch(self, tau) -> None:
         """Lift-offs and touch-downs at exactly ``a_k T`` and ``d_k T``, however the calls
@@ -657,21 +698,21 @@ class Gait:
         T = self._period
         for k, (idx, a, d) in enumerate(self._groups):
             if a > 0.0 and tau >= a * T and not self._lifted[k]:
-                self._lo_rel[idx] = express(self._predict(self._u_last, a), self._footholds[idx])
+                self._lo_rel[idx] = express(self._pose(self._u_last, a), self._footholds[idx])
                 self._lifted[k] = True
             if tau >= d * T and not self._landed[k]:
-                end = self._predict(self._u_last, 1.0)
-                self._footholds[idx] = place(end, self._p0[idx])
+                end = self._pose(self._u_last, 1.0)
+                self._footholds[idx] = place(end, self._group_p0[k])
                 self._landed[k] = True
 
     def _td_rel(self, k, u) -> np.ndarray:
         """Touch-down targets of group k in the body frame: its end footholds seen from
         the planned body at touch-down ``d_k``, (n_k, 2)."""
-        idx, _, d = self._groups[k]
-        e = self._predict(u, 1.0)
-        m = self._predict(u, d)
+        d = self._groups[k][2]
+        e = self._pose(u, 1.0)
+        m = self._pose(u, d)
         # The end pose seen from the touch-down pose, then p0 placed in it: one transform.
-        return place(relative_pose(m, e), self._p0[idx])
+        return place(relative_pose3(m, e), self._group_p0[k])
 
     def _suction(self, tau) -> np.ndarray:
         """Cup commands at ``tau`` after the period start (module docstring): group k's cups

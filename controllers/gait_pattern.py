@@ -87,15 +87,22 @@ class GaitPattern:
     duty: float  # [-] beta, the fraction of the period a leg stands
     offsets: tuple[float, float, float, float, float, float]  # [-] lift-off phase a_j
 
-    @property
+    # The limb kernels ask for the phases at every control step: computed once per
+    # pattern, kept outside the fields (equality, hash and repr are the fields') and
+    # not pickled (:meth:`__getstate__`).
+    @functools.cached_property
     def lift(self) -> np.ndarray:
-        """Lift-off phases a_j, shape (6,)."""
-        return np.asarray(self.offsets, dtype=float)
+        """Lift-off phases a_j, shape (6,), read-only."""
+        return _phases(self.offsets, self.duty)[0]
 
-    @property
+    @functools.cached_property
     def touchdown(self) -> np.ndarray:
-        """Touch-down phases d_j = a_j + 1 - beta, shape (6,) (:func:`_touchdown`)."""
-        return np.asarray([_touchdown(a, self.duty, self.offsets) for a in self.offsets])
+        """Touch-down phases d_j = a_j + 1 - beta, shape (6,) (:func:`_touchdown`),
+        read-only."""
+        return _phases(self.offsets, self.duty)[1]
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k not in ("lift", "touchdown")}
 
     @property
     def groups(self) -> tuple[tuple[tuple[int, ...], float, float], ...]:
@@ -140,6 +147,19 @@ def _touchdown(a: float, duty: float, offsets) -> float:
         if abs(d - other) <= 1e-9:
             return float(other)
     return d
+
+
+@functools.lru_cache(maxsize=64)
+def _phases(offsets, duty) -> tuple[np.ndarray, np.ndarray]:
+    """Read-only arrays (lift-off a_j, touch-down d_j) of a pattern: the limb kernels ask
+    for them at every control step."""
+    out = (
+        np.asarray(offsets, dtype=float),
+        np.asarray([_touchdown(a, duty, offsets) for a in offsets], dtype=float),
+    )
+    for v in out:
+        v.flags.writeable = False
+    return out
 
 
 @functools.lru_cache(maxsize=64)
