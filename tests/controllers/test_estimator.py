@@ -11,8 +11,8 @@ from controllers.estimator import (
     LegOdometry,
     TwistDrift,
     gravity_heading,
-    ring_drift_ratio,
     rigid_fit_2d,
+    ring_drift_ratio,
     stance_normal,
     zero_rate_bias,
 )
@@ -161,7 +161,7 @@ def test_the_ring_drift_law_against_its_closed_forms_and_quadrature():
     assert _ring_friction(1.0) == pytest.approx(2.0 / np.pi, rel=1e-6)
     # Elsewhere: the inverse of the quadrature's rho(s), found by root finding.
     for rho in (0.1, 0.21, 0.45, 0.8, 0.95):
-        s = optimize.brentq(lambda x: _ring_friction(x) - rho, 0.0, 100.0, xtol=1e-10)
+        s = optimize.brentq(lambda x, rho=rho: _ring_friction(x) - rho, 0.0, 100.0, xtol=1e-10)
         assert ring_drift_ratio(rho) == pytest.approx(s, rel=2e-3)
     assert ring_drift_ratio(0.0) == 0.0
     assert ring_drift_ratio(1.5) > 1e3  # at or beyond mu N the cup slides without twist

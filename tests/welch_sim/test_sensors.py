@@ -66,7 +66,6 @@ def test_gravity_holds_the_heading_on_the_wall_against_a_gyro_bias(monkeypatch):
     assert with_g["estimator_rms_error_m"] < without["estimator_rms_error_m"]
 
 
-
 def _watched(monkeypatch, s):
     """Run ``s`` with a second estimator beside the controller's that only watches: the
     same measurements and the same noise (the same seed, drawn in the same order), no

@@ -63,6 +63,9 @@ def readme_text(params: ModelParams) -> str:
     friction_margin = hold["adhesion"] / hold["friction_adhesion"]
     peel_margin = hold["adhesion"] / hold["peel_tension"]
     w = hold["weight"]
+    # The stance cups' twist drift on the wall (gravity's even share over a tripod).
+    rho_w = w / 3.0 / (params.contact.friction * params.cup.adhesion_force)
+    s_w = float(ring_drift_ratio(rho_w))
 
     def rng(r: tuple[float, float]) -> str:
         lo, hi = math.degrees(r[0]), math.degrees(r[1])
@@ -286,16 +289,14 @@ def readme_text(params: ModelParams) -> str:
         f"2 / pi at s = 1). A cup carrying F_t moves by r s per radian of turn with "
         f"rho(s) = F_t / (mu N). On the wall, with gravity's even share W / 3 = "
         f"{_f(w / 3.0, 1)} N per tripod cup and N = F = {_f(c.adhesion_force, 0)} N, "
-        f"rho = {_f(w / 3.0 / (ct.friction * c.adhesion_force))}, s = "
-        f"{_f(float(ring_drift_ratio(w / 3.0 / (ct.friction * c.adhesion_force))))}: "
-        f"{_f(1e3 * c.radius * float(ring_drift_ratio(w / 3.0 / (ct.friction * c.adhesion_force))), 1)}"
+        f"rho = {_f(rho_w)}, s = {_f(s_w)}: {_f(1e3 * c.radius * s_w, 1)}"
         f" mm per radian. Over the stances measured above, from each cup's own turn, it "
         f"predicts 3.1 / 2.2 mm per stance against the 2.7 / 2.0 mm measured; a stance's "
         f"own value scatters by 3.5 / 4.5 mm about it (the legs' internal forces), and "
         f"while the robot closes its start offset at full stride the legs' forces "
         f"dominate (`wall_climb` 0-2 s: 1.8 mm up per stance against 2.1 mm predicted "
         f"down). The "
-        f"leg odometry can use it (`[physics] odometry_slip = \"twist\"`, "
+        f'leg odometry can use it (`[physics] odometry_slip = "twist"`, '
         f"`controllers/estimator.py`).",
         "",
     ]
