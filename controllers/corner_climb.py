@@ -34,9 +34,12 @@ import math
 
 import numpy as np
 
+from controllers.corner_plan import TransitionDesign
 from controllers.corner_transition import CornerTransition, TransitionTiming
 from controllers.feasible import FeasibleRegion
-from controllers.geometry import RobotGeometry
+from controllers.gait import GaitConfig, swing_profile
+from controllers.geometry import N_LEGS, TRIPOD_A, TRIPOD_B, RobotGeometry
+from controllers.ik import leg_ik
 from controllers.interface import Action, Observation, Task
 from controllers.limb import LimbBounds
 from controllers.paper import PaperControllerConfig, paper_controller
@@ -45,31 +48,46 @@ from controllers.references import LineReference, Reference, RetimedReference
 
 WALL = "wall"
 HOLD = 1.0  # [s] standing on the wall after the transition, before the switch
+#: [m] a start farther than this from the stop (the reference's end) walks there first
+WALK_TOLERANCE = 0.005
+
+
+def line_reference(start, goal_xy, t0: float, speed: float) -> Reference:
+    """From ``start`` (x, y, theta) at ``t0`` in a straight line to ``goal_xy`` (x, y) at
+    ``speed`` [m/s], the heading held; held at both ends (a line reference shifted to
+    ``t0``)."""
+    x, y, th = (float(v) for v in start)
+    d = np.asarray(goal_xy, dtype=float) - (x, y)
+    distance = float(np.hypot(*d))
+    if not distance > 0.0:
+        raise ValueError("controllers/corner_climb.py: a line reference needs a goal off its start")
+    duration = distance / speed
+    line = LineReference((x, y), d / duration, heading=th, duration=duration)
+    return RetimedReference(line, [t0, t0 + duration], [0.0, duration])
 
 
 def climb_reference(start, t0: float, distance: float, speed: float) -> Reference:
     """From ``start`` (x, y, theta) at ``t0``: ``distance`` [m] along +y at ``speed``
     [m/s], the heading held; held at both ends (a line reference shifted to ``t0``)."""
-    x, y, th = (float(v) for v in start)
-    duration = distance / speed
-    line = LineReference((x, y), (0.0, speed), heading=th, duration=duration)
-    return RetimedReference(line, [t0, t0 + duration], [0.0, duration])
+    x, y, _ = (float(v) for v in start)
+    return line_reference(start, (x, y + distance), t0, speed)
 
 
-def climb_task(
+def line_task(
     start,
+    goal_xy,
     t0: float,
-    distance: float,
     speed: float,
     geom: RobotGeometry,
     config: PaperControllerConfig,
 ) -> Task:
-    """The climb as the paper's controller's task, from ``t0`` to the climb's end: Eq.
-    16's mean stride of the feasible region (the MPC's margins), Eq. 17's periods (the
-    last ends at the climb's end), boundaries on the control grid."""
+    """The straight line of :func:`line_reference` as the paper's controller's task,
+    from ``t0`` to the line's end: Eq. 16's mean stride of the feasible region (the MPC's
+    margins), Eq. 17's periods (the last ends at the line's end), boundaries on the
+    control grid."""
     ts = config.mpc.ts
-    ref = climb_reference(start, t0, distance, speed)
-    until = t0 + distance / speed
+    ref = line_reference(start, goal_xy, t0, speed)
+    until = ref.t_end
     bounds = LimbBounds.from_geometry(
         geom,
         stretch_max=geom.s_hor_max - config.mpc.stretch_margin,
@@ -93,8 +111,88 @@ def climb_task(
     )
 
 
+def climb_task(
+    start,
+    t0: float,
+    distance: float,
+    speed: float,
+    geom: RobotGeometry,
+    config: PaperControllerConfig,
+) -> Task:
+    """The climb (:func:`climb_reference`) as the paper's controller's task
+    (:func:`line_task`)."""
+    x, y, _ = (float(v) for v in start)
+    return line_task(start, (x, y + distance), t0, speed, geom, config)
+
+
+@dataclasses.dataclass(frozen=True)
+class RehomeTiming:
+    """The re-homing between the walk and the transition [s, m]."""
+
+    swing: float = 1.0  # [s] one tripod's swing from where the walk left it to p0
+    settle: float = 0.3  # [s] after a tripod lands, before the next lifts
+    lift: float = 0.03  # [m] the swing's peak lift (the gait's lift_height)
+
+
+class Rehome:
+    """Every foot back to its nominal p0 under the body, one tripod at a time.
+
+    From the joint targets ``q_start`` (6, 4) the walk ended on, tripod A (legs 1, 3, 5),
+    then tripod B swings: each foot from where ``q_start`` puts it in the body frame to
+    p0 on the nominal surface, on the gait's cycloid (:func:`controllers.gait.
+    swing_profile`: horizontal ``Gamma_F``, lift ``lift (1 - cos)/2``), while the other
+    tripod holds its targets. The suction follows the tripod's schedule
+    (:class:`controllers.gait.GaitConfig`): a swinging cup off from ``suction_lead``
+    before its lift-off, on again from ``suction_engage`` before touch-down. Ends with
+    every joint 0 (p0 at the nominal height is the home posture) and six cups on.
+    """
+
+    def __init__(self, geom: RobotGeometry, q_start, t0: float, timing=None, gait=None):
+        self.geom = geom
+        self.timing = RehomeTiming() if timing is None else timing
+        self.gait = GaitConfig() if gait is None else gait
+        self.q_start = np.array(q_start, dtype=float).reshape(N_LEGS, 4)
+        self.t0 = float(t0)
+        self.feet0 = geom.foot_in_body(self.q_start)
+        self.home = np.asarray(geom.nominal_foot_in_body, dtype=float)
+        self.groups = (TRIPOD_A, TRIPOD_B)
+
+    @property
+    def end(self) -> float:
+        """[s] the last tripod's landing plus the settle time."""
+        tm = self.timing
+        return self.t0 + len(self.groups) * (tm.swing + tm.settle)
+
+    def targets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Joint targets (6, 4) [rad] and suction (6,) at time ``t`` [s]."""
+        tm, cfg = self.timing, self.gait
+        feet = self.feet0.copy()
+        suction = np.ones(N_LEGS)
+        tau = float(t) - self.t0
+        for k, legs in enumerate(self.groups):
+            idx = list(legs)
+            t_lift = k * (tm.swing + tm.settle)
+            t_land = t_lift + tm.swing
+            if tau >= t_land:
+                feet[idx] = self.home[idx]
+            elif tau >= t_lift:
+                gf, lift = swing_profile((tau - t_lift) / tm.swing)
+                feet[idx] = self.feet0[idx] + gf * (self.home[idx] - self.feet0[idx])
+                feet[idx, 2] += tm.lift * lift
+            if t_lift - cfg.suction_lead <= tau < t_land - cfg.suction_engage:
+                suction[idx] = 0.0
+        if tau >= len(self.groups) * (tm.swing + tm.settle) - tm.settle:
+            return np.zeros((N_LEGS, 4)), suction
+        q = leg_ik(feet, self.geom).q
+        # The tripod not yet moved keeps the walk's targets exactly.
+        for k, legs in enumerate(self.groups):
+            if tau < k * (tm.swing + tm.settle):
+                q[list(legs)] = self.q_start[list(legs)]
+        return q, suction
+
+
 class CornerClimb:
-    """The transition, the support switch and the climb (module docstring)."""
+    """The walk, the transition, the support switch and the climb (module docstring)."""
 
     def __init__(
         self,
@@ -104,34 +202,75 @@ class CornerClimb:
         hold: float = HOLD,
         climb: float = 1.0,
         climb_speed: float = 0.05,
+        walk_speed: float = 0.05,
+        rehome: RehomeTiming | None = None,
+        design: TransitionDesign | None = None,
     ):
         self.geom = RobotGeometry.from_params() if geom is None else geom
-        self.transition = CornerTransition(self.geom, timing=timing)
+        self.timing = timing
+        self.design = TransitionDesign() if design is None else design
+        self.transition = CornerTransition(self.geom, design=self.design, timing=timing)
         self.config = PaperControllerConfig() if config is None else config
         self.hold = float(hold)
         self.climb = float(climb)
         self.climb_speed = float(climb_speed)
+        self.walk_speed = float(walk_speed)
+        self.rehome_timing = RehomeTiming() if rehome is None else rehome
         self._last: Action | None = None  # the paper controller's last action
         self.paper = paper_controller(self.geom, self.config)
         self.phase = "transition"
         self.task: Task | None = None
+        self.rehome: Rehome | None = None
+        self.stop: np.ndarray | None = None  # [m, m, rad] where the transition starts
+        self.t_walk_end: float | None = None  # [s] the walk's last period end
+        self.t_transition: float | None = None  # [s] the transition's start
         self.t_switch: float | None = None  # [s] first tick in the wall frame
-        self._period = 0  # the climb task's period of the last tick (period_at's hint)
+        self._period = 0  # the current task's period of the last tick (period_at's hint)
 
     @property
     def switch_time(self) -> float:
-        """[s] after the start: the transition's end plus the hold."""
+        """[s] after the transition's start: the transition's end plus the hold."""
         return self.transition.duration + self.hold
 
     def reset(self, observation, task=None) -> None:
-        self.transition.reset(observation, task)
+        """The stop is the end of ``task``'s reference (the scenario's ``[reference]``;
+        without a task, the measured pose): from farther than :data:`WALK_TOLERANCE` the
+        robot walks there first."""
         self._last = None
-        self.phase = "transition"
         self.task = None
-        self.t_switch = None
-        self._period = 0  # the climb task's period of the last tick (period_at's hint)
+        self.rehome = None
+        self.t_walk_end = self.t_transition = self.t_switch = None
+        self._period = 0
+        pose = np.asarray(observation.pose, dtype=float)
+        if task is None:
+            self.stop = pose.copy()
+        else:
+            self.stop = np.asarray(task.reference.pose(task.reference.t_end), dtype=float)
+        if np.hypot(*(self.stop[:2] - pose[:2])) > WALK_TOLERANCE:
+            self.phase = "walk"
+            t = float(observation.t)
+            self.task = line_task(pose, self.stop[:2], t, self.walk_speed, self.geom, self.config)
+            self.paper.reset(self._task_observation(observation), self.task)
+        else:
+            self._start_transition(observation)
 
-    def _climb_observation(self, obs: Observation) -> Observation:
+    def _start_transition(self, observation) -> None:
+        """The transition planned from the measured pose: the wall lies where the stop
+        puts it (``approach_distance`` from the stop, ``wall_azimuth`` off its leg 1), so
+        the plan takes the measured distance from it and azimuth of it."""
+        d = self.design
+        pose = np.asarray(observation.pose, dtype=float)
+        wall_dir = float(self.stop[2]) + d.wall_azimuth
+        u = np.array([math.cos(wall_dir), math.sin(wall_dir)])
+        distance = d.approach_distance - float((pose[:2] - self.stop[:2]) @ u)
+        azimuth = math.atan2(math.sin(wall_dir - pose[2]), math.cos(wall_dir - pose[2]))
+        design = dataclasses.replace(d, approach_distance=distance, wall_azimuth=azimuth)
+        self.transition = CornerTransition(self.geom, design=design, timing=self.timing)
+        self.transition.reset(observation)
+        self.t_transition = float(observation.t)
+        self.phase = "transition"
+
+    def _task_observation(self, obs: Observation) -> Observation:
         task = self.task
         i = task.period_at(obs.t, self._period)
         self._period = i
@@ -146,6 +285,19 @@ class CornerClimb:
 
     def act(self, observation: Observation) -> Action:
         t = float(observation.t)
+        if self.phase == "walk":
+            if t < self.task.period_times[-1] - 1e-9:
+                a = self.paper.act(self._task_observation(observation))
+                self._last = a
+                return a
+            self.phase = "rehome"
+            self.t_walk_end = t
+            self.rehome = Rehome(self.geom, self._last.q, t, self.rehome_timing, self.config.gait)
+        if self.phase == "rehome":
+            if t < self.rehome.end - 1e-9:
+                q, suction = self.rehome.targets(t)
+                return Action(q=q, suction=suction, diagnostics={"corner_phase": "rehome"})
+            self._start_transition(observation)
         if self.phase == "transition":
             a = self.transition.act(observation)
             if t - self.transition.t0 < self.switch_time - 1e-9:
@@ -159,7 +311,7 @@ class CornerClimb:
             )
             self.phase = "climb"
             self._period = 0
-            self.paper.reset(self._climb_observation(observation), self.task)
+            self.paper.reset(self._task_observation(observation), self.task)
         if self.phase == "climb" and t >= self.task.period_times[-1] - 1e-9:
             self.phase = "stand"
         if self.phase == "stand":  # at the top: the last stance held, six cups on
@@ -167,7 +319,7 @@ class CornerClimb:
             return Action(
                 q=last.q, suction=np.ones(last.suction.shape), diagnostics={"support_plane": WALL}
             )
-        a = self.paper.act(self._climb_observation(observation))
+        a = self.paper.act(self._task_observation(observation))
         diag = dict(a.diagnostics)
         diag["support_plane"] = WALL
         self._last = a
@@ -222,5 +374,7 @@ def make(**options) -> CornerClimb:
     """The plug-in factory (``[controller.options]``: ``hold``, ``climb``,
     ``climb_speed`` and the fields of
     :class:`controllers.corner_transition.TransitionTiming`)."""
-    own = {k: options.pop(k) for k in ("hold", "climb", "climb_speed") if k in options}
+    own = {
+        k: options.pop(k) for k in ("hold", "climb", "climb_speed", "walk_speed") if k in options
+    }
     return CornerClimb(timing=TransitionTiming(**options), **own)

@@ -209,6 +209,43 @@ def floor_to_wall_plan(
     return TransitionPlan(az, start_pose_of(start), holds, tuple(steps))
 
 
+def reversed_plan(plan: TransitionPlan) -> TransitionPlan:
+    """``plan`` backwards in time: it starts in ``plan``'s last pose and footholds and
+    passes through the same states in the opposite order. A body move goes back to the
+    pose before it, a cup step takes its cup from the step's target back to where it was
+    before (its source: a foothold on either plane, or tucked in the air). At most one
+    cup moves at a time, so the cups that hold at every instant are those of ``plan``: a
+    cup arrives and grips on its new plane before the next one lets go of the old. Each
+    cup's path is planned again for its own direction (:func:`plan_swing`), lift-off
+    along the old plane's normal, arrival along the new one's."""
+    holds = list(plan.start_holds)
+    pose = plan.start_pose
+    before = []  # (pose, holds) before each step
+    for step in plan.steps:
+        before.append((pose, tuple(holds)))
+        if step.leg is None:
+            pose = step.pose
+        else:
+            holds[step.leg - 1] = step.target
+    steps = []
+    for step, (pose0, holds0) in zip(reversed(plan.steps), reversed(before), strict=True):
+        label = f"undo: {step.label}"
+        if step.leg is None:
+            steps.append(PlanStep(label, pose0))
+        else:
+            steps.append(PlanStep(label, pose0, step.leg, holds0[step.leg - 1]))
+    return TransitionPlan(plan.wall_azimuth, pose, tuple(holds), tuple(steps))
+
+
+def wall_to_floor_plan(
+    geom: RobotGeometry, design: TransitionDesign | None = None
+) -> TransitionPlan:
+    """The wall-to-floor transition: :func:`floor_to_wall_plan` of ``design`` backwards
+    (:func:`reversed_plan`). It starts in the walk's nominal stance on the wall and ends in
+    the walk's nominal stance on the floor, ``approach_distance`` from the wall."""
+    return reversed_plan(floor_to_wall_plan(geom, design))
+
+
 def start_pose_of(pose: CornerPose) -> tuple[float, float, float]:
     """``(distance, height, pitch)`` of a :class:`CornerPose` as floats."""
     return (float(pose.distance), float(pose.height), float(pose.pitch))
@@ -476,4 +513,6 @@ __all__ = [
     "check_plan",
     "floor_to_wall_plan",
     "nominal_foothold",
+    "reversed_plan",
+    "wall_to_floor_plan",
 ]

@@ -89,12 +89,15 @@ class CornerTransition:
         design: TransitionDesign | None = None,
         timing: TransitionTiming | None = None,
         clearance: CornerClearance | None = None,
+        plan: TransitionPlan | None = None,
     ):
         self.geom = RobotGeometry.from_params() if geom is None else geom
         self.design = TransitionDesign() if design is None else design
         self.timing = TransitionTiming() if timing is None else timing
         self.clearance = CornerClearance() if clearance is None else clearance
-        self.plan: TransitionPlan = floor_to_wall_plan(self.geom, self.design)
+        if plan is None:
+            plan = floor_to_wall_plan(self.geom, self.design)
+        self.plan: TransitionPlan = plan
         self.segments = self._schedule()
         self.t0 = 0.0
 

@@ -10,7 +10,9 @@ works in the support frame and is unchanged; only the direction of gravity diffe
 ``corner`` and ``corner:DIST`` are generated at load time too: the floor scene with a
 glass wall ahead of the robot, its face the plane x = DIST [m] of the floor's support
 frame (default :data:`CORNER_DISTANCE`), meeting the floor at an inside 90-degree edge
-(:mod:`welch_sim.model.generated`).
+(:mod:`welch_sim.model.generated`). ``corner_wall`` and ``corner_wall:DIST`` are the
+same corner with the robot's start (the ``support`` site) on the wall
+(:func:`corner_start`).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ CORNER_RANGE = (0.5, 100.0)  # [m]
 #: The forms ``--scene`` and ``[run] scene`` accept, for error messages.
 SCENE_FORMS = (
     "floor, wall, ceiling, incline:DEG with DEG in [0, 180], corner, "
-    "corner:DIST with DIST in [0.5, 100] m"
+    "corner:DIST with DIST in [0.5, 100] m, corner_wall, corner_wall:DIST"
 )
 _DECIMAL = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)")
 
@@ -57,9 +59,22 @@ def corner_distance(name: str) -> float | None:
     :data:`CORNER_DISTANCE`, ``corner:DIST``: DIST in :data:`CORNER_RANGE`), or None
     for any other name (including a malformed ``corner:...``, which
     :func:`scene_inclination` rejects)."""
-    if name == "corner":
+    if name in ("corner", "corner_wall"):
         return CORNER_DISTANCE
-    return _suffix_in(name, "corner:", CORNER_RANGE)
+    for prefix in ("corner:", "corner_wall:"):
+        dist = _suffix_in(name, prefix, CORNER_RANGE)
+        if dist is not None:
+            return dist
+    return None
+
+
+def corner_start(name: str) -> str | None:
+    """The plane a corner scene starts the robot on: ``"floor"`` (``corner``,
+    ``corner:DIST``) or ``"wall"`` (``corner_wall``, ``corner_wall:DIST``); None for any
+    other name."""
+    if corner_distance(name) is None:
+        return None
+    return "wall" if name.startswith("corner_wall") else "floor"
 
 
 def _suffix_in(name: str, prefix: str, bounds: tuple[float, float]) -> float | None:

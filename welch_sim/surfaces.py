@@ -8,8 +8,9 @@ commanded on. ``summary.json`` of such a run gets:
 
 * ``final_surface``: the plane all six cups hold at the last tick (``"floor"`` or
   ``"wall"``), or None when they do not all hold the same one;
-* ``transition_time_s``: from the last tick at which all six held the floor to the first
-  at which all six held the wall (None if that never happens);
+* ``transition_time_s``: from the last tick at which all six held the plane they all
+  held first to the first at which all six held the other (floor to wall or wall to
+  floor; None if that never happens);
 * ``cup_both_planes_ticks``: ticks at which a cup touched both planes at once (0: every
   cup was kept to one plane).
 """
@@ -74,10 +75,11 @@ class CupSurfaces:
         all_wall = np.flatnonzero((held == WALL).all(axis=1))
         all_floor = np.flatnonzero((held == FLOOR).all(axis=1))
         transition = None
-        if all_wall.size and all_floor.size and all_floor[0] < all_wall[0]:
-            first_wall = all_wall[0]
-            last_floor = all_floor[all_floor < first_wall][-1]
-            transition = float(self.t[first_wall] - self.t[last_floor])
+        if all_wall.size and all_floor.size:
+            start, end = (all_floor, all_wall) if all_floor[0] < all_wall[0] else (all_wall, all_floor)
+            first_end = end[0]
+            last_start = start[start < first_end][-1]
+            transition = float(self.t[first_end] - self.t[last_start])
         return {
             "final_surface": final,
             "transition_time_s": transition,

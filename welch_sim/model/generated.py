@@ -12,6 +12,10 @@
   (world +z), z out of the glass (world -x); its origin is on the edge below the home
   pose, (DIST, 0, 0). The robot's start (``support``, the home keyframe) is the
   floor's. The camera ``video`` sees the edge from the side (:func:`add_edge_camera`).
+* ``corner_wall`` / ``corner_wall:DIST``: the same corner with the robot's start on the
+  wall: the wall's site is ``support`` and the floor's ``support_floor`` (same frames
+  as in ``corner``), and the home keyframe has the base at the wall's plane pose
+  (0, :data:`CORNER_WALL_HOME_Y`, 0), every joint 0, its cups on the glass.
 * ``ceiling`` / ``incline:DEG``: the camera ``video`` (:func:`add_upright_camera`) views
   the robot as the floor's video does but rolled so that gravity points down in the
   image: the tilt shows in the picture, not only in the physics.
@@ -53,6 +57,10 @@ CORNER_HALF_WIDTH = (WALL_X_RANGE[1] - WALL_X_RANGE[0]) / 2  # [m] along the edg
 EDGE_CAMERA_DISTANCE = 3.0  # [m]
 EDGE_CAMERA_PITCH = math.radians(12.0)
 EDGE_CAMERA_AIM = 0.4  # [m]
+#: ``corner_wall``'s home: the body centre this far above the floor, up the wall's y
+#: [m] (the transition's wall stance, controllers/corner_plan.py; the cups' rims, 0.47 m
+#: from the base axis, stay clear of the floor at every heading).
+CORNER_WALL_HOME_Y = 0.515
 
 
 def mat_quat(rot: np.ndarray) -> np.ndarray:
@@ -117,8 +125,9 @@ def add_edge_camera(spec: mujoco.MjSpec, com_home) -> None:
     _add_camera(spec, pos, camera_rotation(forward, (0.0, 0.0, 1.0)))
 
 
-def add_corner_wall(spec: mujoco.MjSpec, distance: float) -> None:
-    """The corner's glass wall at x = ``distance`` [m] (module docstring)."""
+def add_corner_wall(spec: mujoco.MjSpec, distance: float, start: str = "floor") -> None:
+    """The corner's glass wall at x = ``distance`` [m], the robot's start on the plane
+    ``start`` (``"floor"`` or ``"wall"``; module docstring)."""
     d, t, h, w = float(distance), WALL_THICKNESS, WALL_HEIGHT, CORNER_HALF_WIDTH
     rgba = np.array([float(v) for v in GLASS_MATERIAL["rgba"].split()])
     spec.add_material(
@@ -171,6 +180,15 @@ def add_corner_wall(spec: mujoco.MjSpec, distance: float) -> None:
             material="frame",
             **visual,
         )
-    world.add_site(
-        name="support_wall", pos=[d, 0.0, 0.0], quat=quat, size=[0.02, 0.02, 0.02], group=5
-    )
+    wall_site = "support_wall"
+    if start == "wall":
+        spec.site("support").name = "support_floor"
+        wall_site = "support"
+    world.add_site(name=wall_site, pos=[d, 0.0, 0.0], quat=quat, size=[0.02, 0.02, 0.02], group=5)
+    if start == "wall":
+        key = spec.keys[0]
+        qpos = np.array(key.qpos, dtype=float)
+        height = float(qpos[2])  # the floor's home: the base at the nominal height
+        qpos[:3] = np.array([d, 0.0, 0.0]) + CORNER_WALL_ROT @ [0.0, CORNER_WALL_HOME_Y, height]
+        qpos[3:7] = mat_quat(CORNER_WALL_ROT)
+        key.qpos = qpos

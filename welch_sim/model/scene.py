@@ -16,7 +16,12 @@ import numpy as np
 from controllers.geometry import N_JOINTS_PER_LEG, N_LEGS, joint_name
 from controllers.params import WelchParams
 from welch_sim.exceptions import ModelBuildError
-from welch_sim.inclination import corner_distance, gravity_in_support_frame, scene_inclination
+from welch_sim.inclination import (
+    corner_distance,
+    corner_start,
+    gravity_in_support_frame,
+    scene_inclination,
+)
 from welch_sim.model import generated
 from welch_sim.model.generate import MODEL_DIR, build_model_files, write_model_files
 from welch_sim.model.mjcf import SCENE_FILES
@@ -47,7 +52,7 @@ def _edit(name: str):
     def edit(spec: mujoco.MjSpec) -> None:
         base_home = np.array(list(spec.keys[0].qpos)[:3], dtype=float)
         if dist is not None:
-            generated.add_corner_wall(spec, dist)
+            generated.add_corner_wall(spec, dist, corner_start(name))
             generated.add_edge_camera(spec, base_home)
         else:
             generated.add_upright_camera(spec, deg, base_home)
