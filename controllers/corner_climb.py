@@ -1,9 +1,25 @@
-"""Floor to wall and up it: :class:`controllers.corner_transition.CornerTransition`, then
-the paper's controller (MPC, tripod gait, IK) climbing in the wall's support frame.
+"""Across the floor, onto the wall and up it: the paper's controller (MPC, tripod gait,
+IK) walking to the corner, :class:`controllers.corner_transition.CornerTransition`, then
+the paper's controller climbing in the wall's support frame.
 
 A joint-level plug-in (``[controller] policy = "controllers.corner_climb:make"``). Phases:
 
-* ``transition``: the corner transition, joint targets open loop in time, ending with all
+* ``walk``: the stop, where the transition starts, is the end of the task's reference
+  (the scenario's ``[reference]``: the plan's start pose, ``approach_distance`` from the
+  wall, the wall ``wall_azimuth`` off leg 1). A robot measured farther than
+  :data:`WALK_TOLERANCE` from it walks there first: the paper's controller is reset with
+  its own task, a straight line from the measured pose to the stop at ``walk_speed``
+  [m/s], the heading held (:func:`line_task`: Eq. 17's periods on the control grid, the
+  last ending at the line's end), to that last period's end.
+* ``rehome``: the walk's last targets put each foot where the gait latched it; a tripod
+  that landed before the stride's last change (tripod A lands at mid-period, the MPC
+  re-solves after it) stands off p0, so the joints are not exactly at the home posture
+  the transition starts from (floor_to_wall: up to 4 mrad on tripod A). :class:`Rehome`
+  puts tripod A, then tripod B, back to p0 under the body, three cups holding at every
+  instant.
+* ``transition``: the corner transition planned from the pose measured at its start (the
+  wall lies where the stop puts it: the plan takes the measured distance from it and
+  azimuth of it), joint targets open loop in time, ending with all
   six cups on the glass in the walk's nominal stance (every joint 0: the paper
   controller's home stance, now on the wall); then ``hold`` [s] standing in it.
 * the switch: the first tick after the hold, the action's diagnostics carry
@@ -23,8 +39,9 @@ A joint-level plug-in (``[controller] policy = "controllers.corner_climb:make"``
   which the MPC, seeing Gamma_B's slow rate over its horizon, takes the longest stride to
   catch up and overshoots the top: 69 mm measured.)
 
-:meth:`CornerClimb.run_summary` measures the climb from the run's record (``climb_*``
-keys of ``summary.json``).
+:meth:`CornerClimb.run_summary` measures the walk and the climb from the run's record
+(``walk_*`` and ``climb_*`` keys of ``summary.json``). Without a walk (the robot starts at
+the stop) the transition starts at the first tick.
 """
 
 from __future__ import annotations
@@ -220,6 +237,7 @@ class CornerClimb:
         self.paper = paper_controller(self.geom, self.config)
         self.phase = "transition"
         self.task: Task | None = None
+        self.walk_task: Task | None = None  # the walk's task (None: no walk)
         self.rehome: Rehome | None = None
         self.stop: np.ndarray | None = None  # [m, m, rad] where the transition starts
         self.t_walk_end: float | None = None  # [s] the walk's last period end
@@ -237,7 +255,7 @@ class CornerClimb:
         without a task, the measured pose): from farther than :data:`WALK_TOLERANCE` the
         robot walks there first."""
         self._last = None
-        self.task = None
+        self.task = self.walk_task = None
         self.rehome = None
         self.t_walk_end = self.t_transition = self.t_switch = None
         self._period = 0
@@ -250,6 +268,7 @@ class CornerClimb:
             self.phase = "walk"
             t = float(observation.t)
             self.task = line_task(pose, self.stop[:2], t, self.walk_speed, self.geom, self.config)
+            self.walk_task = self.task
             self.paper.reset(self._task_observation(observation), self.task)
         else:
             self._start_transition(observation)
@@ -326,11 +345,39 @@ class CornerClimb:
         return dataclasses.replace(a, diagnostics=diag)
 
     def run_summary(self, t: np.ndarray, pose: np.ndarray, settle: float = 5.0) -> dict:
-        """``climb_*`` figures of the record (``t`` (n,), measured ``pose`` (n, 3), in the
-        wall frame from ``t_switch`` on): the climb's start, the height gained along +y
+        """``walk_*`` and ``climb_*`` figures of the record (``t`` (n,), measured ``pose``
+        (n, 3): in the floor's frame up to ``t_switch``, in the wall's from then on).
+
+        The walk (None without one), against its line to the stop, from its start to its
+        last period's end: ``walk_end_s``, the position error's RMS, largest and last.
+        The climb (None where it never started): its start, the height gained along +y
         of the wall, the position error against the climb reference (RMS over the whole
         climb and after ``settle`` [s] of it, the largest, the last) and the heading
-        error's RMS. None where the climb never started."""
+        error's RMS."""
+        t = np.asarray(t, dtype=float)
+        pose = np.asarray(pose, dtype=float)
+        out = self._walk_summary(t, pose)
+        out.update(self._climb_summary(t, pose, settle))
+        return out
+
+    def _walk_summary(self, t, pose) -> dict:
+        keys = (
+            "walk_end_s",
+            "walk_rms_position_error_m",
+            "walk_max_position_error_m",
+            "walk_final_position_error_m",
+        )
+        task = self.walk_task
+        if task is None or self.t_walk_end is None:
+            return dict.fromkeys(keys)
+        on = (t >= task.t0 - 1e-9) & (t <= self.t_walk_end + 1e-9)
+        if not on.any():
+            return dict.fromkeys(keys)
+        e = np.hypot(*(pose[on, :2] - task.reference.pose(t[on])[:, :2]).T)
+        rms = float(math.sqrt(np.mean(e**2)))
+        return dict(zip(keys, (self.t_walk_end, rms, float(e.max()), float(e[-1])), strict=True))
+
+    def _climb_summary(self, t, pose, settle) -> dict:
         keys = (
             "climb_start_s",
             "climb_height_gained_m",
@@ -342,8 +389,6 @@ class CornerClimb:
         )
         if self.task is None or self.t_switch is None:
             return dict.fromkeys(keys)
-        t = np.asarray(t, dtype=float)
-        pose = np.asarray(pose, dtype=float)
         on = t >= self.t_switch - 1e-9
         if not on.any():
             return dict.fromkeys(keys)

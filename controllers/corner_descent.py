@@ -44,11 +44,13 @@ from controllers.reach import CornerPose
 
 FLOOR = "floor"
 HOLD = 1.0  # [s] standing on the floor after the transition, before the switch
+#: [m] an arriving cup's press into its plane (TransitionTiming.press). Measured on
+#: wall_to_floor: with the forward's 2 mm a cup arriving on the floor lifts a neighbour
+#: (smallest pull-off margin 0.0001); with 1 mm 0.095, every cup sealed on arrival.
+DESCENT_PRESS = 0.001
 
 
-def measured_plan(
-    geom: RobotGeometry, design: TransitionDesign, pose, stop
-) -> TransitionPlan:
+def measured_plan(geom: RobotGeometry, design: TransitionDesign, pose, stop) -> TransitionPlan:
     """The wall-to-floor plan from the measured wall-frame ``pose`` (x, y, theta), the
     plan's wall stance being at ``stop`` (x, y, theta): the wall azimuth turned by the
     heading's offset, the start's height above the floor moved by the offset up the
@@ -76,11 +78,11 @@ class CornerDescent:
         hold: float = HOLD,
     ):
         self.geom = RobotGeometry.from_params() if geom is None else geom
-        self.timing = timing
+        self.timing = TransitionTiming(press=DESCENT_PRESS) if timing is None else timing
         self.design = TransitionDesign() if design is None else design
         self.hold = float(hold)
         self.transition = CornerTransition(
-            self.geom, self.design, timing, plan=wall_to_floor_plan(self.geom, self.design)
+            self.geom, self.design, self.timing, plan=wall_to_floor_plan(self.geom, self.design)
         )
         self.phase = "transition"
         self.t_switch: float | None = None
@@ -112,6 +114,8 @@ class CornerDescent:
 
 def make(**options) -> CornerDescent:
     """The plug-in factory (``[controller.options]``: ``hold`` and the fields of
-    :class:`controllers.corner_transition.TransitionTiming`)."""
+    :class:`controllers.corner_transition.TransitionTiming`; ``press`` defaults to
+    :data:`DESCENT_PRESS`)."""
     own = {k: options.pop(k) for k in ("hold",) if k in options}
-    return CornerDescent(timing=TransitionTiming(**options), **own)
+    timing = TransitionTiming(**{"press": DESCENT_PRESS, **options})
+    return CornerDescent(timing=timing, **own)

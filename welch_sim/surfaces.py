@@ -76,7 +76,9 @@ class CupSurfaces:
         all_floor = np.flatnonzero((held == FLOOR).all(axis=1))
         transition = None
         if all_wall.size and all_floor.size:
-            start, end = (all_floor, all_wall) if all_floor[0] < all_wall[0] else (all_wall, all_floor)
+            start, end = (
+                (all_floor, all_wall) if all_floor[0] < all_wall[0] else (all_wall, all_floor)
+            )
             first_end = end[0]
             last_start = start[start < first_end][-1]
             transition = float(self.t[first_end] - self.t[last_start])
