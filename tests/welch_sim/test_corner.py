@@ -12,7 +12,8 @@ import pytest
 from welch_sim import loads
 from welch_sim import model as wm
 from welch_sim.cli import main
-from welch_sim.inclination import CORNER_DISTANCE, CORNER_RANGE, corner_distance
+from welch_sim.inclination import CORNER_DISTANCE, CORNER_RANGE, corner_distance, corner_start
+from welch_sim.model.generated import CORNER_WALL_HOME_Y
 from welch_sim.model.scene import support_planes
 
 
@@ -206,3 +207,60 @@ def test_cli_corner_far_away_equals_the_floor(tmp_path):
     a, b = _rows(outs["floor"] / "timeseries.csv"), _rows(outs["corner:20"] / "timeseries.csv")
     assert len(a) > 100
     assert a == b
+
+
+# ---- the corner with the robot's start on the wall -----------------------------------
+
+
+@pytest.mark.parametrize(
+    ("name", "dist", "start"),
+    [
+        ("corner", CORNER_DISTANCE, "floor"),
+        ("corner:2.5", 2.5, "floor"),
+        ("corner_wall", CORNER_DISTANCE, "wall"),
+        ("corner_wall:2.5", 2.5, "wall"),
+        ("floor", None, None),
+        ("corner_wall:0.1", None, None),
+    ],
+)
+def test_corner_start_forms(name, dist, start):
+    assert corner_distance(name) == dist
+    assert corner_start(name) == start
+
+
+@pytest.mark.parametrize("name", ["corner_wall:0.49", "corner_wall:", "corner_wall:x"])
+def test_bad_corner_wall_distance_is_refused(scene_refusal, name):
+    path, msg = scene_refusal(name)
+    for frag in (path, "run.scene", "corner_wall:DIST", "[0.5, 100] m"):
+        assert frag in msg
+
+
+def test_corner_wall_starts_the_robot_on_the_wall_of_the_same_corner():
+    """The same planes as ``corner`` (origins, axes), the start site on the wall; the home
+    keyframe puts the base at the wall's plane pose (0, CORNER_WALL_HOME_Y, 0) at the
+    nominal height L3 + L4 (body axes = the wall's frame), where every cup touches the
+    glass and nothing touches the floor."""
+    m, ref = wm.load_scene("corner_wall:2"), wm.load_scene("corner:2")
+    planes, ref_planes = support_planes(m), support_planes(ref)
+    assert list(planes) == ["wall", "floor"]
+    assert planes["wall"].site == "support" and planes["floor"].site == "support_floor"
+    for name in ("wall", "floor"):
+        np.testing.assert_allclose(planes[name].origin, ref_planes[name].origin, atol=1e-12)
+        np.testing.assert_allclose(planes[name].rotation, ref_planes[name].rotation, atol=1e-12)
+    pos, rot = wm.support_frame(m)
+    np.testing.assert_allclose(pos, [2.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(rot, planes["wall"].rotation, atol=1e-12)
+    d = mujoco.MjData(m)
+    wm.reset_to_home(m, d)
+    b = wm.base_body_id(m)
+    h = wm.nominal_height(m)
+    # Base at (0, y, h) of the wall's frame: world (2 - h, 0, y).
+    np.testing.assert_allclose(d.xpos[b], [2.0 - h, 0.0, CORNER_WALL_HOME_Y], atol=1e-9)
+    np.testing.assert_allclose(d.xmat[b].reshape(3, 3), rot, atol=1e-9)
+    wall_geom, floor_geom = _geom(m, "wall"), _geom(m, "floor")
+    assert not _contacts_with(m, d, floor_geom)
+    touching = {
+        m.geom(c.geom1 if c.geom2 == wall_geom else c.geom2).name
+        for c in _contacts_with(m, d, wall_geom)
+    }
+    assert touching == {f"leg{j}_cup_collision" for j in range(1, 7)}

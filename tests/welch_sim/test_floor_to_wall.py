@@ -1,6 +1,7 @@
-"""The floor-to-wall transition at the inside corner (scenario ``floor_to_wall``): its
-first phases in physics (default suite), the whole of it (slow), and the cup-surface
-record of the summary."""
+"""The floor-to-wall transition at the inside corner (scenario ``floor_to_wall``): the
+walk to the stop and the re-homing, and the transition's first phases from the stop, in
+physics (default suite), the whole of it (slow), and the cup-surface record of the
+summary."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from controllers.corner_climb import HOLD
+import controllers.corner_climb as corner_climb
+from controllers.corner_climb import HOLD, RehomeTiming
 from controllers.corner_transition import CornerTransition
 from controllers.reach import CornerPose
 from welch_sim.metrics import summarize
@@ -21,6 +23,34 @@ from welch_sim.surfaces import FLOOR, NONE, WALL, CupSurfaces
 
 SCENARIO = "floor_to_wall"
 CONTROLLER = CornerTransition()
+STOP = (0.485, 0.0, -math.pi / 6)  # the scenario's [reference]: 0.515 m from the wall
+WALL_X = 1.0  # corner:1
+REHOME = RehomeTiming()
+REHOME_TIME = 2 * (REHOME.swing + REHOME.settle)
+WALK = 0.4  # [m] the default suite's walk to the stop
+
+
+def _capture(monkeypatch):
+    """The scenario's CornerClimb instance (its factory wrapped)."""
+    made = {}
+    make = corner_climb.make
+
+    def wrapped(**options):
+        made["controller"] = c = make(**options)
+        return c
+
+    monkeypatch.setattr(corner_climb, "make", wrapped)
+    return made
+
+
+def _plant_factory(captured):
+    def factory(sc, geom, params):
+        from welch_sim.runner import default_plant_factory
+
+        captured["plant"] = plant = default_plant_factory(sc, geom, params)
+        return plant
+
+    return factory
 
 
 def _step_end(label: str) -> float:
@@ -37,21 +67,75 @@ def _base_pose(result_plant):
 
 @pytest.fixture(scope="module")
 def first_phases():
-    """Up to leg 1 on the wall: rear cups to their transfer footholds, the others closer
-    in, the body up to the pitch's start, the first cup onto the glass."""
+    """From the stop (no walk: the scenario's start moved there), up to leg 1 on the
+    wall: rear cups to their transfer footholds, the others closer in, the body up to the
+    pitch's start, the first cup onto the glass."""
     t_end = _step_end("leg 1: wall")
-    s = with_overrides(load_scenario(SCENARIO), run={"duration": round(t_end - 0.05, 2)})
+    s = with_overrides(
+        load_scenario(SCENARIO),
+        run={"duration": round(t_end - 0.05, 2)},
+        initial={"pose": list(STOP)},
+    )
     captured = {}
-
-    def factory(sc, geom, params):
-        from welch_sim.runner import default_plant_factory
-
-        plant = default_plant_factory(sc, geom, params)
-        captured["plant"] = plant
-        return plant
-
-    res = run_loop(s, plant_factory=factory)
+    res = run_loop(s, plant_factory=_plant_factory(captured))
     return res, summarize(res), captured["plant"]
+
+
+@pytest.fixture(scope="module")
+def walk_phases():
+    """A shorter walk than the scenario's (0.4 m to the stop instead of 1 m; the whole
+    scenario is the slow test's), the re-homing, the transition's first 0.5 s."""
+    mp = pytest.MonkeyPatch()
+    made = _capture(mp)
+    t_end = WALK / 0.05 + REHOME_TIME + 0.5  # at the default walk speed
+    s = with_overrides(
+        load_scenario(SCENARIO),
+        run={"duration": round(t_end, 2)},
+        initial={"pose": [STOP[0] - WALK, STOP[1], STOP[2]]},
+    )
+    captured = {}
+    try:
+        res = run_loop(s, plant_factory=_plant_factory(captured))
+    finally:
+        mp.undo()
+    return res, summarize(res), captured["plant"], made["controller"]
+
+
+def test_walk_reaches_the_stop_and_the_transition_starts_from_home(walk_phases):
+    res, summary, plant, c = walk_phases
+    assert not res.fell and not res.diverged
+    for key in (
+        "joint_limit_violations",
+        "link_surface_contacts",
+        "self_collisions",
+        "cup_detachments",
+        "cup_both_planes_ticks",
+        "command_clamps",
+    ):
+        assert summary[key] == 0, key
+    assert summary["walk_end_s"] == pytest.approx(WALK / 0.05, abs=0.011)
+    # The walk tracked its line better than the paper's run on the floor (RMS 7.4 mm,
+    # README's inclination table) and ended within 5 mm of the stop.
+    assert summary["walk_rms_position_error_m"] < 0.0074
+    assert summary["walk_final_position_error_m"] < 0.005
+    # Re-homed: the transition started one re-homing after the walk, from every joint
+    # at 0 (the measured joints within the servos' sag).
+    assert c.t_transition == pytest.approx(summary["walk_end_s"] + REHOME_TIME, abs=0.011)
+    k = int(round(c.t_transition / 0.01))
+    assert np.abs(res.q_cmd[k - 1]).max() < 1e-9  # the re-homing's last targets
+    assert np.abs(res.q[k - 1]).max() < 0.01
+    # The plan took the distance the plant measures: the base 0.515 m from the wall
+    # within the walk's error, the plan's approach distance the measured one.
+    assert c.transition.design.approach_distance == pytest.approx(0.515, abs=0.005)
+    # Six on the floor when the transition starts, then leg 4 lets go (the plan's first
+    # step), the other five hold; no cup on the wall.
+    held = res.surfaces.held[: res.n]
+    assert (held[k - 1] == FLOOR).all()
+    assert held[-1].tolist() == [FLOOR, FLOOR, FLOOR, NONE, FLOOR, FLOOR]
+    assert (held != WALL).all()
+    assert c.phase == "transition"
+    pos, _ = _base_pose(plant)
+    assert WALL_X - pos[0] == pytest.approx(c.transition.design.approach_distance, abs=0.005)
 
 
 def test_first_phases_hold_every_check(first_phases):
@@ -87,14 +171,13 @@ def test_whole_transition_ends_with_six_cups_on_the_wall_and_climbs():
     controller's 1 m climb (README, "the transition")."""
     s = load_scenario(SCENARIO)
     captured = {}
-
-    def factory(sc, geom, params):
-        from welch_sim.runner import default_plant_factory
-
-        captured["plant"] = plant = default_plant_factory(sc, geom, params)
-        return plant
-
-    res = run_loop(s, plant_factory=factory)
+    mp = pytest.MonkeyPatch()
+    made = _capture(mp)
+    try:
+        res = run_loop(s, plant_factory=_plant_factory(captured))
+    finally:
+        mp.undo()
+    c = made["controller"]
     summary = summarize(res)
     assert not res.fell
     assert summary["final_surface"] == "wall"
@@ -108,7 +191,9 @@ def test_whole_transition_ends_with_six_cups_on_the_wall_and_climbs():
     # The switch: after the transition and its hold, measured in the wall's frame.
     assert [w for _, w in res.events] == ["support frame: wall"]
     t_switch = res.events[0][0]
-    assert t_switch == pytest.approx(CONTROLLER.duration + HOLD, abs=0.011)
+    assert c.t_transition == pytest.approx(summary["walk_end_s"] + REHOME_TIME, abs=0.011)
+    assert t_switch == pytest.approx(c.t_transition + c.transition.duration + HOLD, abs=0.011)
+    assert summary["walk_final_position_error_m"] < 0.005
     # Six cups on the wall from the end of the transition to the switch.
     held = res.surfaces.held[: res.n]
     k_switch = int(round(t_switch / 0.01))
