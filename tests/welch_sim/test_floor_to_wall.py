@@ -280,3 +280,26 @@ def test_transition_controller_plays_the_checked_plan():
                 continue
             np.testing.assert_allclose(q[j - 1], c._hold_q(j, h, pose), atol=1e-3)
             assert suction[j - 1] == 1.0
+
+
+def test_cup_surfaces_transition_time_wall_to_floor():
+    """All six on the wall first: the transition time runs from the last all-wall tick to
+    the first all-floor tick."""
+    model = load_scene("corner_wall")
+
+    def gid(name):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+
+    floor, wall = gid("floor"), gid("wall")
+    cups = [gid(f"leg{j}_cup_collision") for j in range(1, 7)]
+    rec = CupSurfaces(model, 10)
+    on = np.ones(6)
+    rec.update(0.0, _Data([_Contact(c, wall) for c in cups]), on)
+    rec.update(0.1, _Data([_Contact(c, wall) for c in cups]), on)
+    mixed = [_Contact(c, floor) for c in cups[:2]] + [_Contact(c, wall) for c in cups[2:]]
+    rec.update(0.2, _Data(mixed), on)
+    rec.update(0.5, _Data([_Contact(c, floor) for c in cups]), on)
+    rec.update(0.6, _Data([_Contact(c, floor) for c in cups]), on)
+    out = rec.summary()
+    assert out["final_surface"] == "floor"
+    assert out["transition_time_s"] == pytest.approx(0.5 - 0.1)

@@ -10,7 +10,7 @@ Public API:
   :func:`write_model_files` ``(files) -> None`` (CLI: ``python -m welch_sim.model.build``);
 * :func:`scene_path` ``(name) -> Path`` and :func:`load_scene` ``(name, params=None) ->
   mujoco.MjModel`` for ``name`` in ``"floor"``, ``"wall"``, ``"ceiling"``,
-  ``"incline:DEG"``, ``"corner"``, ``"corner:DIST"``;
+  ``"incline:DEG"``, ``"corner"``, ``"corner:DIST"``, ``"corner_wall"``, ``"corner_wall:DIST"``;
 * :func:`support_planes` ``(model) -> dict[str, SupportPlane]``: each plane the cups can
   hold (the corner's floor and wall), its frame (origin, axes, normal) in the world;
   :func:`video_camera_id` ``(model) -> int | None``: the generated scenes' camera ``video``;

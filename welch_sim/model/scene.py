@@ -73,7 +73,9 @@ def load_scene(name: str, params: WelchParams | ModelParams | None = None) -> mu
 
     Args:
         name: ``"floor"``, ``"wall"``, ``"ceiling"``, ``"incline:DEG"`` (DEG in
-            [0, 180]), ``"corner"`` or ``"corner:DIST"`` (DIST in [0.5, 100] m).
+            [0, 180]), ``"corner"`` or ``"corner:DIST"`` (DIST in [0.5, 100] m), and
+            ``"corner_wall"``, ``"corner_wall:DIST"`` (the corner, the robot's start on
+            the wall).
             ``ceiling`` and ``incline:DEG`` are the floor scene with gravity turned by
             DEG about the support's x axis
             (:func:`welch_sim.inclination.gravity_in_support_frame`) and a camera
