@@ -1,5 +1,7 @@
 """Joint-level controller that carries WelCH from the floor onto the wall of an inside
-corner: :func:`controllers.corner_plan.floor_to_wall_plan` played out in time.
+corner: :func:`controllers.corner_plan.floor_to_wall_plan` played out in time (or any
+plan of that module given as ``plan``: :func:`controllers.corner_plan.wall_to_floor_plan`
+the other way).
 
 A plug-in of the testbed's joint level (``[controller] policy =
 "controllers.corner_transition:make"``, ``level = "joint"``). It starts where the plan
