@@ -2,9 +2,10 @@
 
     MUJOCO_GL=egl .venv/bin/python examples/corner_still.py [T [OUT]]
 
-Runs the scenario ``floor_to_wall`` in physics up to ``T`` [s] (default: halfway through
-the pitch, legs 1, 2 on the glass, 4, 5 on the floor, 3, 6 tucked) and draws the corner
-scene's camera ``video`` (the edge from the side).
+Runs the scenario ``floor_to_wall`` in physics from the stop (its start moved there, so
+without the walk) up to ``T`` [s] (default: halfway through the pitch, legs 1, 2 on the
+glass, 4, 5 on the floor, 3, 6 tucked) and draws the corner scene's camera ``video`` (the
+edge from the side).
 """
 
 from __future__ import annotations
@@ -32,7 +33,9 @@ def main(argv: list[str]) -> int:
         captured["plant"] = plant = default_plant_factory(sc, geom, params)
         return plant
 
-    run_loop(with_overrides(load_scenario("floor_to_wall"), run={"duration": t}), factory)
+    sc = load_scenario("floor_to_wall")
+    stop = [*sc.reference["start"], sc.reference["heading"]]
+    run_loop(with_overrides(sc, run={"duration": t}, initial={"pose": stop}), factory)
     plant = captured["plant"]
     model, data = plant.model, plant.data
     cam = mujoco.MjvCamera()
