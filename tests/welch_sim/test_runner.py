@@ -119,9 +119,14 @@ def test_every_shipped_scenario_runs_safely_for_a_few_seconds(name):
     m = summarize(r)
     assert r.n == 800
     assert np.all(np.isfinite(r.pose))
-    # A joint-level controller (floor_to_wall's) sends joints, no stride: u is NaN.
+    # A joint-level controller sends joints; u is recorded where it reports a stride in
+    # its diagnostics (floor_to_wall's walk with the paper's controller), NaN elsewhere.
     joint_level = s.plugin is not None and s.plugin.level == "joint"
-    assert np.all(np.isnan(r.u)) if joint_level else np.all(np.isfinite(r.u))
+    if joint_level:
+        u = r.u[: r.n]
+        assert np.all(np.isnan(u).all(axis=-1) | np.isfinite(u).all(axis=-1))
+    else:
+        assert np.all(np.isfinite(r.u))
     assert not m["fell"]
     if s.controller.mpc.limb_constraints:
         assert m["joint_limit_violations"] == 0

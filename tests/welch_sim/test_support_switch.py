@@ -42,7 +42,12 @@ class _Stand:
 
 
 def _run(plane: str, mode: str = "physics"):
-    s = with_overrides(load_scenario("floor_to_wall"), run={"duration": 0.08})
+    # At the scenario's stop, 0.515 m from the glass (its start is 1 m farther back).
+    s = with_overrides(
+        load_scenario("floor_to_wall"),
+        run={"duration": 0.08},
+        initial={"pose": [0.485, 0.0, -math.pi / 6]},
+    )
     if mode == "kinematic":
         s = with_overrides(s, run={"mode": "kinematic"})
     captured = {}
