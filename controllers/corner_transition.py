@@ -1,5 +1,7 @@
 """Joint-level controller that carries WelCH from the floor onto the wall of an inside
-corner: :func:`controllers.corner_plan.floor_to_wall_plan` played out in time.
+corner: :func:`controllers.corner_plan.floor_to_wall_plan` played out in time (or any
+plan of that module given as ``plan``: :func:`controllers.corner_plan.wall_to_floor_plan`
+the other way).
 
 A plug-in of the testbed's joint level (``[controller] policy =
 "controllers.corner_transition:make"``, ``level = "joint"``). It starts where the plan
@@ -89,12 +91,15 @@ class CornerTransition:
         design: TransitionDesign | None = None,
         timing: TransitionTiming | None = None,
         clearance: CornerClearance | None = None,
+        plan: TransitionPlan | None = None,
     ):
         self.geom = RobotGeometry.from_params() if geom is None else geom
         self.design = TransitionDesign() if design is None else design
         self.timing = TransitionTiming() if timing is None else timing
         self.clearance = CornerClearance() if clearance is None else clearance
-        self.plan: TransitionPlan = floor_to_wall_plan(self.geom, self.design)
+        if plan is None:
+            plan = floor_to_wall_plan(self.geom, self.design)
+        self.plan: TransitionPlan = plan
         self.segments = self._schedule()
         self.t0 = 0.0
 
