@@ -60,6 +60,16 @@ class TransitionTiming:
     joint_speed: float = 1.2  # [rad/s] mean speed of the fastest joint along a cup's path
     settle: float = 0.4  # [s] after a cup arrives, before the next step
     press: float = 0.002  # [m] an arriving cup's target lies this far inside its plane
+    #: "timed": every arriving cup is pressed ``press`` and eased back over ``settle``;
+    #: "contact": the press grows at ``press_rate`` from the plane until the cup's own
+    #: contact flag reports (at most ``press``), then eases back from there over what is
+    #: left of ``settle``: a cup that touches early is not pushed further.
+    arrival: str = "timed"
+    press_rate: float = 0.01  # [m/s] growth of the press in the "contact" arrival
+
+    def __post_init__(self):
+        if self.arrival not in ("timed", "contact"):
+            raise ValueError(f"arrival = {self.arrival!r}: allowed 'timed' or 'contact'")
 
 
 def _smooth(u: float) -> float:
@@ -169,6 +179,7 @@ class CornerTransition:
         """Start the plan at the first tick's time."""
         del task
         self.t0 = float(observation.t if hasattr(observation, "t") else observation["t"][0])
+        self._touched = {}  # (segment start, leg) -> (time after arrival, press) at touch
 
     def _hold_q(self, leg: int, hold: Foothold, pose: CornerPose, press: float = 0.0):
         n = SURFACE_NORMALS[hold.surface]
@@ -176,9 +187,12 @@ class CornerTransition:
         foot_b = pose.axes.T @ (point - pose.centre)
         return cup_ik(foot_b, pose.axes.T @ n, leg - 1, self.geom).q
 
-    def targets(self, t: float) -> tuple[np.ndarray, np.ndarray, str]:
+    def targets(
+        self, t: float, arrival_press: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray, str]:
         """Joint targets (6, 4) [rad], suction (6,) and the step's phase at time ``t``
-        [s] after the start."""
+        [s] after the start; ``arrival_press`` [m], when given, replaces the timed press
+        of a cup that has arrived and settles."""
         az = self.plan.wall_azimuth
         seg = next((s for s in self.segments if t < s.t1), None)
         if seg is None:
@@ -223,8 +237,10 @@ class CornerTransition:
             qj = (1 - w) * path[i] + w * path[i + 1]
             if frac >= 1.0 and seg.target is not None:
                 # Pressed on arrival, the press eased out over the settle time.
-                settled = (dt - tm.release - seg.swing_time) / max(tm.settle, 1e-9)
-                qj = self._hold_q(seg.leg, seg.target, cp, tm.press * (1.0 - _smooth(settled)))
+                if arrival_press is None:
+                    settled = (dt - tm.release - seg.swing_time) / max(tm.settle, 1e-9)
+                    arrival_press = tm.press * (1.0 - _smooth(settled))
+                qj = self._hold_q(seg.leg, seg.target, cp, arrival_press)
             elif frac == 0.0 and src is not None:
                 qj = self._hold_q(seg.leg, src, cp)
             q[seg.leg - 1] = qj
@@ -237,8 +253,32 @@ class CornerTransition:
 
     def act(self, observation) -> Action:
         t = float(observation.t if hasattr(observation, "t") else observation["t"][0])
-        q, suction, _ = self.targets(t - self.t0)
+        press = None
+        if self.timing.arrival == "contact":
+            cups = observation.cups if hasattr(observation, "cups") else observation["cups"]
+            press = self._contact_press(t - self.t0, cups)
+        q, suction, _ = self.targets(t - self.t0, press)
         return Action(q=q, suction=suction)
+
+    def _contact_press(self, t: float, cups) -> float | None:
+        """The "contact" arrival's press [m] at ``t`` [s] after the start (None outside an
+        arrival's settle): growing from the plane until the arriving cup's contact flag
+        first reports, then eased back from that depth over the rest of the settle."""
+        seg = next((s for s in self.segments if t < s.t1), None)
+        if seg is None or seg.leg is None or seg.target is None:
+            return None
+        tm = self.timing
+        tau = t - seg.t0 - tm.release - seg.swing_time  # [s] since the arrival
+        if tau < -1e-9:
+            return None
+        tau = max(tau, 0.0)
+        key = (seg.t0, seg.leg)
+        if key not in self._touched and float(cups[seg.leg - 1]) > 0.5:
+            self._touched[key] = (tau, min(tm.press, tm.press_rate * tau))
+        if key not in self._touched:
+            return min(tm.press, tm.press_rate * tau)
+        tau_c, depth = self._touched[key]
+        return depth * (1.0 - _smooth((tau - tau_c) / max(tm.settle - tau_c, 1e-9)))
 
     def surface_of_cups(self, t: float) -> tuple[str | None, ...]:
         """Plane each cup holds (None: in the air or moving) at time ``t`` [s] after the

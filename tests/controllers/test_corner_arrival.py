@@ -1,0 +1,83 @@
+"""The transition's "contact" arrival: an arriving cup's press grows until its own contact
+flag reports, then eases back; measured on the cup face by forward kinematics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.corner_transition import CornerTransition, TransitionTiming
+from controllers.cup_ik import leg_points_in_body
+from controllers.reach import SURFACE_NORMALS, CornerPose
+
+TIMING = TransitionTiming(arrival="contact")
+C = CornerTransition(timing=TIMING)
+# The plan's first cup step that arrives somewhere, and when its arrival starts.
+SEG = next(s for s in C.segments if s.leg is not None and s.target is not None)
+T_ARRIVE = SEG.t0 + TIMING.release + SEG.swing_time
+
+
+def _press_of_face(q, seg=SEG, c=C) -> float:
+    """How far [m] the arriving cup's face is inside its target plane, from its joints."""
+    pose = CornerPose(*seg.pose0, c.plan.wall_azimuth)
+    foot_b = leg_points_in_body(q[seg.leg - 1], seg.leg - 1, c.geom)[4]
+    foot = pose.centre + pose.axes @ foot_b
+    return float((np.asarray(seg.target.point) - foot) @ SURFACE_NORMALS[seg.target.surface])
+
+
+def _act(c, t, touching):
+    cups = np.zeros(6)
+    cups[SEG.leg - 1] = 1.0 if touching else 0.0
+    return c.act({"t": np.array([t]), "cups": cups}).q
+
+
+def test_press_grows_until_contact_then_eases_back():
+    c = CornerTransition(timing=TIMING)
+    c.reset({"t": np.array([0.0])})
+    rate, cap = TIMING.press_rate, TIMING.press
+    # Not touching: the press grows at press_rate from the plane, capped at press.
+    for tau in (0.0, 0.05, 0.1):
+        q = _act(c, T_ARRIVE + tau, touching=False)
+        assert _press_of_face(q) == pytest.approx(min(cap, rate * tau), abs=2e-5)
+    # Touching at tau_c: held at that depth at the touch, then eased to the plane by the
+    # end of the settle (smoothstep over what is left of it).
+    tau_c = 0.15
+    depth = min(cap, rate * tau_c)
+    q = _act(c, T_ARRIVE + tau_c, touching=True)
+    assert _press_of_face(q) == pytest.approx(depth, abs=2e-5)
+    left = TIMING.settle - tau_c
+    for frac in (0.25, 0.5, 0.9):
+        u = frac
+        want = depth * (1.0 - u * u * (3.0 - 2.0 * u))
+        q = _act(c, T_ARRIVE + tau_c + frac * left, touching=True)
+        assert _press_of_face(q) == pytest.approx(want, abs=2e-5)
+    # A later loss of the flag does not press again.
+    q = _act(c, T_ARRIVE + tau_c + 0.9 * left, touching=False)
+    assert _press_of_face(q) == pytest.approx(depth * (1 - 0.9 * 0.9 * (3 - 1.8)), abs=2e-5)
+
+
+def test_press_never_exceeds_its_cap():
+    c = CornerTransition(timing=TIMING)
+    c.reset({"t": np.array([0.0])})
+    q = _act(c, T_ARRIVE + 0.35, touching=False)  # rate * 0.35 s = 3.5 mm
+    assert _press_of_face(q) == pytest.approx(TIMING.press, abs=2e-5)
+
+
+def test_cup_touching_on_arrival_is_not_pressed():
+    c = CornerTransition(timing=TIMING)
+    c.reset({"t": np.array([0.0])})
+    for tau in (0.0, 0.1, 0.3):
+        q = _act(c, T_ARRIVE + tau, touching=True)
+        assert abs(_press_of_face(q)) < 2e-5
+
+
+def test_timed_arrival_presses_regardless_of_contact():
+    c = CornerTransition()
+    c.reset({"t": np.array([0.0])})
+    q = _act(c, T_ARRIVE + 1e-6, touching=True)
+    assert _press_of_face(q) == pytest.approx(TransitionTiming().press, abs=2e-5)
+
+
+def test_unknown_arrival_is_refused():
+    with pytest.raises(ValueError, match="'timed' or 'contact'"):
+        TransitionTiming(arrival="sensor")
