@@ -22,8 +22,12 @@ start: the previous solution shifted by one move). Results go to
 instead of 12, :class:`controllers.limb.GaitLimbKernel` at a period start, the form the
 tripod's benchmark uses too) on the same loop with the chord scaled by the ratio of the
 gait's Eq. 16 stride to the tripod's (so that the constraints bind about as often);
-results go to ``benchmarks/results/mpc_<gait>.json``. The MPC step within 1.5x of the
-tripod's median is the target for the wave gait.
+results go to ``benchmarks/results/mpc_<gait>.json``, with (``on_paper_<gait>_kinematic``)
+the step on the shipped ``paper_<gait>_kinematic`` run's own steps replayed against
+``paper_kinematic``'s, the two in turn. The MPC step within 1.5x of the
+tripod's median is the target for the wave gait; ``paired_with_tripod`` gives the ratio
+from ``PAIRS`` alternating passes of the two on this loop (each pair's ratio, their
+median).
 
 (3) The QP solvers side by side (``MpcConfig.qp_solver``) on the run's own problems:
 the MPC steps of the shipped ``paper_kinematic`` run (50 s, 5000 steps, the limb
@@ -40,6 +44,7 @@ import argparse
 import copy
 import dataclasses
 import json
+import math
 import os
 import sys
 import time
@@ -65,6 +70,7 @@ T_END = 30.0  # [s]
 STRIDE = 0.20  # [m] chord between period end points
 Z0 = np.array([0.0, -1.0, 0.0])  # [m, m, rad]
 PASSES = 3  # timed passes over the recorded states
+PAIRS = 8  # [-] alternating (tripod, gait) passes of --gait
 SOLVER_PASSES = 3  # timed passes per QP solver over the run's recorded steps
 RESULT = ROOT / "benchmarks" / "results" / "mpc.json"
 
@@ -243,6 +249,30 @@ def time_solvers(geom, cfg, steps):
     return out
 
 
+def time_own_runs(gait: str) -> dict:
+    """The MPC step on the shipped runs' own steps, OSQP: ``paper_<gait>_kinematic``
+    against ``paper_kinematic`` (the tripod), each replayed through a fresh controller,
+    the two taking turns pass by pass (the lowest median of ``SOLVER_PASSES``)."""
+    runs = {name: run_steps(name) for name in (f"paper_{gait}_kinematic", "paper_kinematic")}
+    best: dict[str, float] = {}
+    for _ in range(SOLVER_PASSES):
+        for name, (geom, cfg, steps) in runs.items():
+            mpc = StrideMpc(geom, cfg)
+            ms = []
+            for args, limb in steps:
+                t0 = time.perf_counter()
+                mpc.step(*args, limb=limb)
+                ms.append((time.perf_counter() - t0) * 1e3)
+            best[name] = min(best.get(name, math.inf), float(np.median(ms)))
+    own, tripod = best[f"paper_{gait}_kinematic"], best["paper_kinematic"]
+    return {
+        "n_steps": {name: len(r[2]) for name, r in runs.items()},
+        "step_ms_median": own,
+        "tripod_step_ms_median": tripod,
+        "ratio_to_tripod": own / tripod,
+    }
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--gait", choices=["tripod", "ripple", "wave"], default="tripod")
@@ -321,6 +351,23 @@ def main(argv=None) -> int:
         run_geom, run_cfg, steps = run_steps()
         solvers = time_solvers(run_geom, run_cfg, steps)
         out["solvers_on_paper_kinematic"] = {"n_steps": len(steps), **solvers}
+    else:
+        # Paired with the tripod on this loop, alternately (tripod pass, gait pass, ...):
+        # the machine's speed drifts over minutes, a pair's ratio much less.
+        tripod_records = record_states(StrideMpc(geom, cfg), STRIDE)
+        ratios, pairs = [], []
+        for _ in range(PAIRS):
+            t_ms = float(np.median(time_controller(geom, cfg, tripod_records)[2]))
+            g_ms = float(np.median(time_controller(geom, cfg, records, make_mpc)[2]))
+            pairs.append([t_ms, g_ms])
+            ratios.append(g_ms / t_ms)
+        out["paired_with_tripod"] = {
+            "pairs_ms": pairs,
+            "ratios": ratios,
+            "ratio_median": float(np.median(ratios)),
+        }
+        # The gait's own shipped run against the tripod's.
+        out[f"on_paper_{args.gait}_kinematic"] = time_own_runs(args.gait)
     out["wall_s"] = time.perf_counter() - t_start
     result.parent.mkdir(parents=True, exist_ok=True)
     result.write_text(json.dumps(out, indent=2) + "\n")
