@@ -69,6 +69,8 @@ def test_the_first_seconds_of_a_realistic_run(name):
     m = summarize(run_loop(with_overrides(load_scenario(name), run={"duration": 6.0})))
     _check(m)
     assert m["sensing"] == "realistic" and m["estimator_rms_error_m"] > 0.0
+    # Labelled: both realistic scenarios model the stance cups' twist drift.
+    assert m["odometry_slip"] == load_scenario(name).physics.odometry_slip == "twist"
     assert all(c["seals"] >= 1 for c in m["cup_seals"])
 
 

@@ -24,9 +24,12 @@ def test_realistic_sensing_hands_the_estimate_to_the_controller_and_reports_its_
     assert err[0] == 0.0  # the known start
     assert 1e-4 < err.max() < 0.05  # dead reckoning over 3 s drifts by millimetres
     m = summarize(real)
-    assert m["sensing"] == "realistic"
+    assert m["sensing"] == "realistic" and m["odometry_slip"] == "none"
     assert m["estimator_max_error_m"] == err.max()
     assert summarize(exact)["estimator_rms_error_m"] == 0.0
+    # Exact sensing has no odometry: the option is not applied, and the label says so.
+    twist = summarize(run_loop(with_overrides(base, physics={"odometry_slip": "twist"})))
+    assert twist["sensing"] == "exact" and twist["odometry_slip"] is None
     assert not m["fell"] and m["joint_limit_violations"] == 0
 
 
