@@ -30,6 +30,7 @@ put on, :attr:`CornerTransition.duration` the transition's time.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 
@@ -110,8 +111,14 @@ class CornerTransition:
         if plan is None:
             plan = floor_to_wall_plan(self.geom, self.design)
         self.plan: TransitionPlan = plan
-        self.segments = self._schedule()
+        self.segments = tuple(self._schedule())
+        self._ends = [seg.t1 for seg in self.segments]  # for the segment at a time
         self.t0 = 0.0
+
+    def _segment_at(self, t: float) -> _Segment | None:
+        """The first segment that ends after ``t`` [s] (None: the plan is over)."""
+        i = bisect.bisect_right(self._ends, t)
+        return self.segments[i] if i < len(self.segments) else None
 
     @property
     def duration(self) -> float:
@@ -194,7 +201,7 @@ class CornerTransition:
         [s] after the start; ``arrival_press`` [m], when given, replaces the timed press
         of a cup that has arrived and settles."""
         az = self.plan.wall_azimuth
-        seg = next((s for s in self.segments if t < s.t1), None)
+        seg = self._segment_at(t)
         if seg is None:
             seg = self.segments[-1]
             t = seg.t1
@@ -264,7 +271,7 @@ class CornerTransition:
         """The "contact" arrival's press [m] at ``t`` [s] after the start (None outside an
         arrival's settle): growing from the plane until the arriving cup's contact flag
         first reports, then eased back from that depth over the rest of the settle."""
-        seg = next((s for s in self.segments if t < s.t1), None)
+        seg = self._segment_at(t)
         if seg is None or seg.leg is None or seg.target is None:
             return None
         tm = self.timing
@@ -283,7 +290,7 @@ class CornerTransition:
     def surface_of_cups(self, t: float) -> tuple[str | None, ...]:
         """Plane each cup holds (None: in the air or moving) at time ``t`` [s] after the
         start, as planned."""
-        seg = next((s for s in self.segments if t < s.t1), None)
+        seg = self._segment_at(t)
         if seg is None:
             return tuple(h.surface if h else None for h in self.final_holds)
         return tuple(
