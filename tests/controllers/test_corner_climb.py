@@ -9,26 +9,9 @@ import numpy as np
 import pytest
 
 from controllers.corner_climb import CornerClimb, climb_reference, climb_task
-from controllers.interface import Observation
 from controllers.paper import PaperControllerConfig
 
 CLIMB = CornerClimb()
-
-
-def _obs(t, pose=(0.0, 0.0, 0.0)):
-    return Observation(
-        t=float(t),
-        pose=np.asarray(pose, dtype=float),
-        reference=np.zeros(3),
-        key_point=np.zeros(3),
-        period=0,
-        gamma=0.0,
-        height=0.31,
-        normal=np.array([0.0, 0.0, 1.0]),
-        joints=np.zeros(24),
-        joint_velocities=np.zeros(24),
-        cups=np.ones(6),
-    )
 
 
 def test_climb_reference_goes_straight_up_the_wall_at_its_speed():
@@ -56,44 +39,44 @@ def test_climb_task_cuts_strides_of_one_length_on_the_tick_grid():
     assert np.all(np.diff(task.period_times) > 0)
 
 
-def test_phases_transition_then_switch_then_the_paper_controller():
+def test_phases_transition_then_switch_then_the_paper_controller(obs_at):
     c = CLIMB
-    c.reset(_obs(0.0))
-    a = c.act(_obs(10.0))
+    c.reset(obs_at(0.0))
+    a = c.act(obs_at(10.0))
     q, s, _ = c.transition.targets(10.0)
     np.testing.assert_allclose(a.q, q)
     np.testing.assert_allclose(a.suction, s)
     assert "support_plane" not in a.diagnostics
     # At the switch: the transition's final stance (every joint 0, six cups on), and the
     # request to measure in the wall's frame.
-    a = c.act(_obs(c.switch_time))
+    a = c.act(obs_at(c.switch_time))
     assert a.diagnostics["support_plane"] == "wall"
     np.testing.assert_allclose(a.q, 0.0, atol=1e-12)
     np.testing.assert_allclose(a.suction, 1.0)
     # Next tick: the paper controller from the measured pose, its own climb reference.
     start = (0.1, 0.5, 1.2)
     t1 = c.switch_time + 0.01
-    a = c.act(_obs(t1, start))
+    a = c.act(obs_at(t1, start))
     assert c.phase == "climb" and c.t_switch == pytest.approx(t1)
     assert a.diagnostics["support_plane"] == "wall"
     assert a.diagnostics["mpc_status"]  # the MPC ran
     ref = c.task.reference.pose(t1 + 10.0)
     np.testing.assert_allclose(ref, [0.1, 0.5 + 0.05 * 10.0, 1.2], atol=1e-12)
     # After the climb's end (1 m at 0.05 m/s: 20 s): the last targets held, six cups on.
-    last = c.act(_obs(t1 + 0.01, start))
-    a = c.act(_obs(t1 + 20.0, start))
+    last = c.act(obs_at(t1 + 0.01, start))
+    a = c.act(obs_at(t1 + 20.0, start))
     assert c.phase == "stand"
     np.testing.assert_allclose(a.q, last.q)
     np.testing.assert_allclose(a.suction, 1.0)
     assert a.diagnostics["support_plane"] == "wall"
 
 
-def test_run_summary_measures_the_climb_against_its_reference():
+def test_run_summary_measures_the_climb_against_its_reference(obs_at):
     c = CLIMB
-    c.reset(_obs(0.0))
-    c.act(_obs(c.switch_time))
+    c.reset(obs_at(0.0))
+    c.act(obs_at(c.switch_time))
     t1 = c.switch_time + 0.01
-    c.act(_obs(t1, (0.0, 0.0, 0.0)))
+    c.act(obs_at(t1, (0.0, 0.0, 0.0)))
     t = t1 + 0.01 * np.arange(3000)
     pre = np.arange(-5, 0) * 0.01 + t1  # floor-frame ticks before the switch: ignored
     ref = c.task.reference.pose(t)
@@ -109,5 +92,5 @@ def test_run_summary_measures_the_climb_against_its_reference():
     assert out["climb_rms_heading_error_rad"] == pytest.approx(0.02)
     assert math.isfinite(out["climb_final_position_error_m"])
     # No climb (reset, the transition not over): every key None.
-    c.reset(_obs(0.0))
+    c.reset(obs_at(0.0))
     assert all(v is None for v in c.run_summary(tt, pp).values())

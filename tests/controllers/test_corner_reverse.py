@@ -17,7 +17,6 @@ from controllers.corner_plan import (
     wall_to_floor_plan,
 )
 from controllers.geometry import RobotGeometry
-from controllers.interface import Observation
 
 GEOM = RobotGeometry.from_params()
 STOP = (0.0, 0.515, math.pi / 3)  # wall_to_floor's stop (the wall's frame)
@@ -60,23 +59,7 @@ def test_wall_to_floor_plan_passes_every_check():
     assert r.min_clearance >= 0.0
 
 
-def _obs(t, pose):
-    return Observation(
-        t=float(t),
-        pose=np.asarray(pose, dtype=float),
-        reference=np.zeros(3),
-        key_point=np.zeros(3),
-        period=0,
-        gamma=0.0,
-        height=0.31,
-        normal=np.array([0.0, 0.0, 1.0]),
-        joints=np.zeros(24),
-        joint_velocities=np.zeros(24),
-        cups=np.ones(6),
-    )
-
-
-def test_measured_plan_moves_the_start_by_the_measured_offset():
+def test_measured_plan_moves_the_start_by_the_measured_offset(obs_at):
     """8 mm lower on the wall (the body's sag) and turned by +0.01 rad: the plan starts
     8 mm nearer the floor, its wall azimuth 0.01 rad smaller (a heading up the wall of
     pi/2 - azimuth), the cups at the nominal stance of that start (joints 0)."""
@@ -88,27 +71,27 @@ def test_measured_plan_moves_the_start_by_the_measured_offset():
     assert plan.start_pose[1] == pytest.approx(nominal.start_pose[1] - 0.008, abs=1e-12)
     assert plan.wall_azimuth == pytest.approx(d.wall_azimuth - 0.01, abs=1e-12)
     c = CornerDescent(design=d)
-    c.reset(_obs(0.0, pose))  # no task: the stop is the measured pose itself
+    c.reset(obs_at(0.0, pose))  # no task: the stop is the measured pose itself
     assert c.transition.plan.start_pose == pytest.approx(nominal.start_pose)
     assert check_plan(plan, GEOM).ok
 
 
-def test_descent_plays_the_plan_then_asks_for_the_floor_frame():
+def test_descent_plays_the_plan_then_asks_for_the_floor_frame(obs_at):
     c = make()
     assert c.timing.press == DESCENT_PRESS
-    c.reset(_obs(0.0, STOP))
-    a = c.act(_obs(0.0, STOP))
+    c.reset(obs_at(0.0, STOP))
+    a = c.act(obs_at(0.0, STOP))
     np.testing.assert_allclose(a.q, 0.0, atol=1e-9)  # the wall stance, every joint 0
     assert "support_plane" not in a.diagnostics
     mid = c.transition.duration / 2
-    a = c.act(_obs(mid, STOP))
+    a = c.act(obs_at(mid, STOP))
     q, s, _ = c.transition.targets(mid)
     np.testing.assert_allclose(a.q, q)
     np.testing.assert_allclose(a.suction, s)
     # After the transition and the hold: the floor's nominal stance, six cups on, and
     # the request to measure in the floor's frame, then kept.
     for t in (c.switch_time, c.switch_time + 5.0):
-        a = c.act(_obs(t, STOP))
+        a = c.act(obs_at(t, STOP))
         assert a.diagnostics["support_plane"] == "floor"
         np.testing.assert_allclose(a.q, 0.0, atol=1e-9)
         np.testing.assert_allclose(a.suction, 1.0)

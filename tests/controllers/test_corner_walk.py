@@ -12,29 +12,13 @@ from controllers.corner_climb import WALK_TOLERANCE, CornerClimb, Rehome, Rehome
 from controllers.gait import GaitConfig
 from controllers.geometry import TRIPOD_A, TRIPOD_B
 from controllers.ik import leg_ik
-from controllers.interface import Observation, Task
+from controllers.interface import Task
 from controllers.paper import PaperControllerConfig
 from controllers.references import LineReference
 
 CLIMB = CornerClimb()
 GEOM = CLIMB.geom
 STOP = (0.485, 0.0, -math.pi / 6)  # floor_to_wall's stop: 0.515 m from the wall at x = 1
-
-
-def _obs(t, pose, joints=None):
-    return Observation(
-        t=float(t),
-        pose=np.asarray(pose, dtype=float),
-        reference=np.zeros(3),
-        key_point=np.zeros(3),
-        period=0,
-        gamma=0.0,
-        height=0.31,
-        normal=np.array([0.0, 0.0, 1.0]),
-        joints=np.zeros(24) if joints is None else np.asarray(joints, dtype=float),
-        joint_velocities=np.zeros(24),
-        cups=np.ones(6),
-    )
 
 
 def _stop_task(stop=STOP, duration=200.0):
@@ -65,26 +49,26 @@ def test_line_task_goes_from_the_start_to_the_goal_at_its_speed():
     np.testing.assert_allclose(steps[:-1], task.stride_length, atol=1e-9)
 
 
-def test_a_start_away_from_the_stop_walks_there_then_rehomes_then_the_transition():
+def test_a_start_away_from_the_stop_walks_there_then_rehomes_then_the_transition(obs_at):
     c = CornerClimb()
     start = (STOP[0] - 1.0, 0.0, STOP[2])
-    c.reset(_obs(0.0, start), _stop_task())
+    c.reset(obs_at(0.0, start), _stop_task())
     assert c.phase == "walk"
     walk = c.walk_task
     end = walk.period_times[-1]
     assert end == pytest.approx(1.0 / c.walk_speed)
     np.testing.assert_allclose(walk.reference.pose(end), STOP, atol=1e-12)
-    a = c.act(_obs(0.01, start))
+    a = c.act(obs_at(0.01, start))
     assert a.diagnostics["mpc_status"]  # the paper controller walks
     # At the walk's end: the re-homing from the walk's last targets.
     q_last = np.array(c._last.q)
-    a = c.act(_obs(end, STOP))
+    a = c.act(obs_at(end, STOP))
     assert c.phase == "rehome" and c.t_walk_end == pytest.approx(end)
     np.testing.assert_allclose(a.q, q_last, atol=1e-12)
     # After it: the transition, planned from the measured pose: 3 mm nearer the wall
     # (+x, the wall's direction: heading + wall azimuth = 0) and turned by +0.01 rad.
     measured = (STOP[0] + 0.003, STOP[1] + 0.02, STOP[2] + 0.01)
-    a = c.act(_obs(c.rehome.end, measured))
+    a = c.act(obs_at(c.rehome.end, measured))
     assert c.phase == "transition" and c.t_transition == pytest.approx(c.rehome.end)
     d = c.transition.design
     assert d.approach_distance == pytest.approx(0.515 - 0.003, abs=1e-12)
@@ -93,9 +77,9 @@ def test_a_start_away_from_the_stop_walks_there_then_rehomes_then_the_transition
     np.testing.assert_allclose(a.suction, 1.0)
 
 
-def test_a_start_at_the_stop_starts_the_transition_at_once():
+def test_a_start_at_the_stop_starts_the_transition_at_once(obs_at):
     c = CornerClimb()
-    c.reset(_obs(0.0, (STOP[0] + 0.9 * WALK_TOLERANCE, STOP[1], STOP[2])), _stop_task())
+    c.reset(obs_at(0.0, (STOP[0] + 0.9 * WALK_TOLERANCE, STOP[1], STOP[2])), _stop_task())
     assert c.phase == "transition" and c.walk_task is None
     assert c.transition.design.approach_distance == pytest.approx(0.515 - 0.9 * WALK_TOLERANCE)
 
@@ -142,13 +126,13 @@ def test_rehome_moves_one_tripod_at_a_time_to_the_home_posture():
     np.testing.assert_allclose(s, 1.0)
 
 
-def test_walk_summary_measures_the_walk_against_its_line():
+def test_walk_summary_measures_the_walk_against_its_line(obs_at):
     c = CornerClimb()
     start = (STOP[0] - 1.0, 0.0, STOP[2])
-    c.reset(_obs(0.0, start), _stop_task())
+    c.reset(obs_at(0.0, start), _stop_task())
     end = c.walk_task.period_times[-1]
-    c.act(_obs(0.01, start))
-    c.act(_obs(end, STOP))
+    c.act(obs_at(0.01, start))
+    c.act(obs_at(end, STOP))
     t = np.arange(0, int(round(end / 0.01)) + 50) * 0.01
     pose = c.walk_task.reference.pose(t) + np.array([0.003, 0.004, 0.0])  # 5 mm off
     out = c.run_summary(t, pose)
