@@ -233,14 +233,18 @@ class _Data:
         self.ncon = len(contacts)
 
 
-def test_cup_surfaces_summary_from_synthetic_contacts():
-    model = load_scene("corner")
+def _scene_geoms(scene):
+    """A corner scene's model and the geom ids of its floor, its wall and the six cups."""
+    model = load_scene(scene)
 
     def gid(name):
         return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
 
-    floor, wall = gid("floor"), gid("wall")
-    cups = [gid(f"leg{j}_cup_collision") for j in range(1, 7)]
+    return model, gid("floor"), gid("wall"), [gid(f"leg{j}_cup_collision") for j in range(1, 7)]
+
+
+def test_cup_surfaces_summary_from_synthetic_contacts():
+    model, floor, wall, cups = _scene_geoms("corner")
     rec = CupSurfaces(model, 10)
     on = np.ones(6)
     rec.update(0.0, _Data([_Contact(c, floor) for c in cups]), on)  # all on the floor
@@ -285,13 +289,7 @@ def test_transition_controller_plays_the_checked_plan():
 def test_cup_surfaces_transition_time_wall_to_floor():
     """All six on the wall first: the transition time runs from the last all-wall tick to
     the first all-floor tick."""
-    model = load_scene("corner_wall")
-
-    def gid(name):
-        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
-
-    floor, wall = gid("floor"), gid("wall")
-    cups = [gid(f"leg{j}_cup_collision") for j in range(1, 7)]
+    model, floor, wall, cups = _scene_geoms("corner_wall")
     rec = CupSurfaces(model, 10)
     on = np.ones(6)
     rec.update(0.0, _Data([_Contact(c, wall) for c in cups]), on)
