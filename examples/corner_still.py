@@ -1,11 +1,14 @@
-"""Render a still of the floor-to-wall transition (README: ``models/welch/corner_transition.png``).
+"""Render a still of an inside-corner transition (README: ``models/welch/corner_transition.png``
+and ``models/welch/corner_descent.png``).
 
-    MUJOCO_GL=egl .venv/bin/python examples/corner_still.py [T [OUT]]
+    MUJOCO_GL=egl .venv/bin/python examples/corner_still.py [floor_to_wall | wall_to_floor] [T [OUT]]
 
-Runs the scenario ``floor_to_wall`` in physics from the stop (its start moved there, so
-without the walk) up to ``T`` [s] (default: halfway through the pitch, legs 1, 2 on the
-glass, 4, 5 on the floor, 3, 6 tucked) and draws the corner scene's camera ``video`` (the
-edge from the side).
+``floor_to_wall`` (the default) runs that scenario in physics from the stop (its start
+moved there, so without the walk) up to ``T`` [s] (default: halfway through the pitch,
+legs 1, 2 on the glass, 4, 5 on the floor, 3, 6 tucked); ``wall_to_floor`` runs that
+scenario from its start up to ``T`` (default: the body pitched 45 degrees on its way
+down, the same stance). Either draws the corner scene's camera ``video`` (the edge from
+the side).
 """
 
 from __future__ import annotations
@@ -15,27 +18,45 @@ from pathlib import Path
 
 import mujoco
 
+from controllers.corner_descent import CornerDescent
 from controllers.corner_transition import CornerTransition
 from welch_sim.model.generate import MODEL_DIR
 from welch_sim.model.scene import video_camera_id
 from welch_sim.runner import default_plant_factory, run_loop
 from welch_sim.scenario import load_scenario, with_overrides
 
+#: scenario -> (its transition's plan in time, the step whose start (0) or end (1) is
+#: the default still's time, the picture's file name)
+STILLS = {
+    "floor_to_wall": (lambda: CornerTransition(), "body: pitch 45 deg", 1, "corner_transition.png"),
+    "wall_to_floor": (
+        lambda: CornerDescent().transition,
+        "undo: body: pitch 45 deg",
+        0,
+        "corner_descent.png",
+    ),
+}
+
 
 def main(argv: list[str]) -> int:
-    c = CornerTransition()
+    name = argv.pop(0) if argv and argv[0] in STILLS else "floor_to_wall"
+    plan_in_time, step, end, picture = STILLS[name]
+    c = plan_in_time()
     labels = [s.label for s in c.plan.steps]
-    t = float(argv[0]) if argv else c.segments[labels.index("body: pitch 45 deg")].t1
-    out = Path(argv[1]) if len(argv) > 1 else MODEL_DIR / "corner_transition.png"
+    seg = c.segments[labels.index(step)]
+    t = float(argv[0]) if argv else (seg.t1 if end else seg.t0)
+    out = Path(argv[1]) if len(argv) > 1 else MODEL_DIR / picture
     captured = {}
 
     def factory(sc, geom, params):
         captured["plant"] = plant = default_plant_factory(sc, geom, params)
         return plant
 
-    sc = load_scenario("floor_to_wall")
-    stop = [*sc.reference["start"], sc.reference["heading"]]
-    run_loop(with_overrides(sc, run={"duration": t}, initial={"pose": stop}), factory)
+    sc = with_overrides(load_scenario(name), run={"duration": t})
+    if name == "floor_to_wall":
+        stop = [*sc.reference["start"], sc.reference["heading"]]
+        sc = with_overrides(sc, initial={"pose": stop})
+    run_loop(sc, factory)
     plant = captured["plant"]
     model, data = plant.model, plant.data
     cam = mujoco.MjvCamera()
