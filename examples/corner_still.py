@@ -1,14 +1,14 @@
 """Render a still of an inside-corner transition (README: ``models/welch/corner_transition.png``
 and ``models/welch/corner_descent.png``).
 
-    MUJOCO_GL=egl .venv/bin/python examples/corner_still.py [floor_to_wall | wall_to_floor] [T [OUT]]
+    MUJOCO_GL=egl .venv/bin/python examples/corner_still.py [SCENARIO] [T [OUT]]
 
-``floor_to_wall`` (the default) runs that scenario in physics from the stop (its start
-moved there, so without the walk) up to ``T`` [s] (default: halfway through the pitch,
-legs 1, 2 on the glass, 4, 5 on the floor, 3, 6 tucked); ``wall_to_floor`` runs that
-scenario from its start up to ``T`` (default: the body pitched 45 degrees on its way
-down, the same stance). Either draws the corner scene's camera ``video`` (the edge from
-the side).
+SCENARIO is ``floor_to_wall`` (the default) or ``wall_to_floor``. ``floor_to_wall``
+runs that scenario in physics from the stop (its start moved there, so without the walk)
+up to ``T`` [s] (default: halfway through the pitch, legs 1, 2 on the glass, 4, 5 on the
+floor, 3, 6 tucked); ``wall_to_floor`` runs that scenario from its start up to ``T``
+(default: the body pitched 45 degrees on its way down, the same stance). Either draws
+the corner scene's camera ``video`` (the edge from the side).
 """
 
 from __future__ import annotations
