@@ -415,11 +415,14 @@ class CornerClimb:
         )
 
 
-def make(**options) -> CornerClimb:
+def make(controller_config: PaperControllerConfig | None = None, **options) -> CornerClimb:
     """The plug-in factory (``[controller.options]``: ``hold``, ``climb``,
-    ``climb_speed`` and the fields of
-    :class:`controllers.corner_transition.TransitionTiming`)."""
+    ``climb_speed``, ``walk_speed`` and the fields of
+    :class:`controllers.corner_transition.TransitionTiming`). ``controller_config`` is
+    the scenario's (its ``[controller]`` and ``[gait]`` tables, passed by the testbed):
+    the walk, the re-homing's suction schedule and the climb run the paper's controller
+    with it."""
     own = {
         k: options.pop(k) for k in ("hold", "climb", "climb_speed", "walk_speed") if k in options
     }
-    return CornerClimb(timing=TransitionTiming(**options), **own)
+    return CornerClimb(timing=TransitionTiming(**options), config=controller_config, **own)

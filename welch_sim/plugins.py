@@ -4,7 +4,12 @@
 ``<scenario dir>/my_policy.py``, then ``./my_policy.py``), a path to a ``.py`` file
 (relative to the scenario's folder or the working directory, or absolute), or a module
 on ``sys.path``. ``factory`` is called once per run
-with ``[controller.options]`` as keyword arguments and returns the policy:
+with ``[controller.options]`` as keyword arguments and returns the policy. A factory
+that declares a parameter named ``controller_config`` also gets the scenario's
+:class:`controllers.paper.PaperControllerConfig` there (its ``[controller]`` and
+``[gait]`` tables applied), for a policy that runs the paper's controller in some of its
+phases (``controllers/corner_climb.py``); ``[controller.options]`` cannot set it.
+The policy:
 
 * ``level = "stride"``: an object with ``act(observation) -> (S_l, Psi, S_z)``, or a
   plain callable doing that; the testbed's task periods, tripod gait, IK and suction
@@ -28,13 +33,17 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import inspect
 import sys
 from pathlib import Path
 from typing import Any
 
 from controllers.interface import Action, Observation, Task, checked_action
-from controllers.paper import StrideContext, StrideGaitController
+from controllers.paper import PaperControllerConfig, StrideContext, StrideGaitController
 from welch_sim.exceptions import WelchSimError, one_line
+
+#: the factory parameter through which a policy gets the scenario's controller settings
+CONFIG_PARAMETER = "controller_config"
 
 
 class PolicyError(WelchSimError):
@@ -88,11 +97,26 @@ def _import(spec: str, mod_name: str, base_dir: Path):
         ) from None
 
 
-def make_plugin(spec: str, level: str, options: dict, base_dir: Path | None, geom, gait_config):
+def make_plugin(
+    spec: str,
+    level: str,
+    options: dict,
+    base_dir: Path | None,
+    geom,
+    controller_config: PaperControllerConfig,
+):
     """The plug-in as a :class:`controllers.interface.Controller` of the testbed."""
     factory = load_factory(spec, base_dir)
+    kwargs = dict(options)
+    if CONFIG_PARAMETER in options:
+        raise PolicyError(
+            f"policy {spec!r}: [controller.options] {CONFIG_PARAMETER} is the testbed's "
+            "(the scenario's [controller] and [gait] tables), not an option"
+        )
+    if _takes_config(factory):
+        kwargs[CONFIG_PARAMETER] = controller_config
     try:
-        policy = factory(**options)
+        policy = factory(**kwargs)
     except Exception as exc:  # noqa: BLE001
         raise PolicyError(f"policy {spec!r}: the factory raised {one_line(exc)}") from None
     if not (callable(policy) or callable(getattr(policy, "act", None))):
@@ -102,9 +126,19 @@ def make_plugin(spec: str, level: str, options: dict, base_dir: Path | None, geo
         )
     if level == "stride":
         return StrideGaitController(
-            geom, PluginStride(policy, spec), gait_config, name=f"policy {spec!r}"
+            geom, PluginStride(policy, spec), controller_config.gait, name=f"policy {spec!r}"
         )
     return PluginJoint(policy, spec)
+
+
+def _takes_config(factory) -> bool:
+    """Whether ``factory`` declares a parameter :data:`CONFIG_PARAMETER`."""
+    try:
+        params = inspect.signature(factory).parameters
+    except (TypeError, ValueError):  # a builtin or C callable without a signature
+        return False
+    p = params.get(CONFIG_PARAMETER)
+    return p is not None and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
 
 
 def _call(policy, observation):

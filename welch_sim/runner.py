@@ -181,7 +181,7 @@ def make_controller(s: Scenario, geom: RobotGeometry, servo=None, params=None) -
         s = with_landing_hold(s, params)
     if s.plugin is not None:
         p = s.plugin
-        return make_plugin(p.policy, p.level, p.options, s.base_dir, geom, s.controller.gait)
+        return make_plugin(p.policy, p.level, p.options, s.base_dir, geom, s.controller)
     load_model = None
     if s.controller.load_constraints:
         from welch_sim.loads import controller_load_model

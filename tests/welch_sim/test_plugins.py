@@ -325,3 +325,68 @@ def test_what_a_policy_does_to_its_observation_never_reaches_the_record(tmp_path
     a, b = runs
     assert np.array_equal(a.pose, b.pose) and np.array_equal(a.pose_ref, b.pose_ref)
     assert a.pose[0, 1] == -1.0  # the start pose, not the zeros the policy wrote
+
+
+CONFIG_DUMP = """
+import json
+
+
+def make(controller_config, dump):
+    with open(dump, "w") as fh:
+        json.dump(
+            {
+                "stretch_margin": controller_config.mpc.stretch_margin,
+                "lift_height": controller_config.gait.lift_height,
+            },
+            fh,
+        )
+    return lambda o: [0.1, 0.0, 0.0]
+"""
+
+
+def test_a_factory_declaring_controller_config_gets_the_scenarios_tables(tmp_path):
+    """A factory with a ``controller_config`` parameter receives the scenario's
+    [controller] and [gait] values (set here to values no default has)."""
+    (tmp_path / "cfg.py").write_text(CONFIG_DUMP)
+    dump = tmp_path / "seen.json"
+    sc = _scenario(
+        tmp_path,
+        '[run]\nmode = "kinematic"\nduration = 0.5\n'
+        f'[controller]\npolicy = "cfg:make"\nstretch_margin = 0.0071\n'
+        f'[controller.options]\ndump = "{dump}"\n[gait]\nlift_height = 0.0233\n',
+    )
+    assert main(["run", str(sc), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    assert json.loads(dump.read_text()) == {"stretch_margin": 0.0071, "lift_height": 0.0233}
+
+
+def test_controller_config_is_not_an_option(tmp_path, capsys):
+    (tmp_path / "cfg.py").write_text(CONFIG_DUMP)
+    sc = _scenario(
+        tmp_path,
+        '[run]\nmode = "kinematic"\nduration = 0.5\n[controller]\npolicy = "cfg:make"\n'
+        '[controller.options]\ncontroller_config = 1\ndump = "x.json"\n',
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(sc), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "controller_config" in err and "cfg:make" in err, err
+    assert not out.exists()
+
+
+def test_the_corner_climb_runs_the_paper_controller_with_the_scenarios_settings():
+    """floor_to_wall's plug-in walks and climbs with the paper's controller: the scenario's
+    [controller] and [gait] reach it (they used to be dropped)."""
+    from controllers.corner_climb import CornerClimb
+    from welch_sim.runner import make_controller, make_geometry
+    from welch_sim.scenario import load_scenario, with_overrides
+
+    s = with_overrides(
+        load_scenario("floor_to_wall"),
+        controller={"stretch_margin": 0.0042},
+        gait={"lift_height": 0.021},
+    )
+    geom, params = make_geometry(s)
+    climb = make_controller(s, geom, params=params).policy
+    assert isinstance(climb, CornerClimb)
+    assert climb.config.mpc.stretch_margin == 0.0042
+    assert climb.config.gait.lift_height == 0.021
