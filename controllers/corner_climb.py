@@ -291,9 +291,8 @@ class CornerClimb:
 
     def _task_observation(self, obs: Observation) -> Observation:
         task = self.task
-        i = task.period_at(obs.t, self._period)
+        i, g = task.period_and_gamma(obs.t, self._period)
         self._period = i
-        g, _ = task.gamma(obs.t, i)
         return dataclasses.replace(
             obs,
             reference=task.reference.pose(obs.t),

@@ -318,6 +318,11 @@ class Task:
         g, gd = gamma_b(t - start, length)
         return float(g), float(gd)
 
+    def period_and_gamma(self, t: float, hint: int = 0) -> tuple[int, float]:
+        """``(period_at(t, hint), Gamma_B at t)``: what a tick's observation carries."""
+        i = self.period_at(t, hint)
+        return i, self.gamma(t, i)[0]
+
 
 @runtime_checkable
 class Controller(Protocol):

@@ -74,9 +74,8 @@ class PredictiveController:
     def _ahead(self, obs: Observation) -> Observation:
         task = self.task
         t = obs.t + self.n * task.ts
-        i = task.period_at(t, self._period)
+        i, g = task.period_and_gamma(t, self._period)
         self._period = i
-        g, _ = task.gamma(t, i)
         return dataclasses.replace(
             obs,
             t=t,

@@ -547,9 +547,8 @@ class Session:
         if self.k < self.n:
             self.rec["pose_seen"][self.k] = z
         task = self.task
-        i = task.period_at(t, self._period)
+        i, g = task.period_and_gamma(t, self._period)
         self._period = i
-        g, _ = task.gamma(t, i)
         obs = Observation(
             t=t,
             pose=z,
