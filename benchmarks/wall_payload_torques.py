@@ -1,0 +1,207 @@
+"""What saturates the servos of a payload on the wall: joints, gait phase, statics vs
+internal forces.
+
+Runs a scenario (default ``wall_climb`` with ``--payload`` kg at the body origin) for
+``--duration`` s through :func:`welch_sim.runner.run_loop`, keeping every physics
+step's servo torques, cup contact forces and adhesion (the model's sensors, as
+:mod:`welch_sim.loads` reads them; a ``plant_factory`` that wraps the plant's
+``apply`` from outside, nothing changed), then reports:
+
+* the torque-saturated joint-steps (|tau| at the force limit, the monitor's test) by
+  joint kind q1..q4, by leg, in stance (suction commanded on) or swing, and by the
+  ticks since the leg's last stance change (touch-down or lift-off): a landing or
+  lift-off transient (< 5 ticks) against steady stance;
+* at the ticks of steady three-cup stance (the same stance set for 8 ticks either
+  side), per joint kind of the stance legs, the mean |tau| of three torques at the
+  tick's end: ``measured`` (MuJoCo's servo force), ``model`` (the quasi-static model
+  of :mod:`controllers.loads_model` at the measured joints and heading: gravity
+  statics with the minimum-norm cup forces, no internal forces) and ``statics_of_
+  measured_forces`` (:func:`controllers.statics.servo_torques` under the parts'
+  gravity, in the body's measured attitude, and the cup forces MuJoCo measured: the
+  contact force less the adhesion along the support normal, the cup's moment about
+  the pitch axis as the clamped model takes it). ``measured_forces - model`` is what
+  the stance legs' internal forces (the part of the measured cup forces that the
+  equilibrium does not need) add; ``measured - statics_of_measured_forces`` is the
+  rest (dynamics, the cups' moments). The cup forces' deviation from the
+  minimum-norm split is reported too.
+
+    python benchmarks/wall_payload_torques.py [--scenario wall_climb] [--payload 12.5]
+        [--duration 16] [--set key=value ...] [--json F]
+
+``--set`` takes scenario keys as a sweep does (``controller.load_constraints=true``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from controllers.loads_model import stance_loads
+from controllers.params import load_params
+from controllers.statics import all_leg_frames, servo_torques
+from welch_sim import runner
+from welch_sim.loads import GRAVITY, SATURATION_TOL, LoadMonitor, controller_load_model
+from welch_sim.scenario import load_scenario, scenario_from_dict
+
+STEADY_TICKS = 8  # the same stance set this many ticks either side
+PHASE_BINS = ((0, 5), (5, 15), (15, 30), (30, None))  # ticks since the stance change
+
+
+def _scenario(name: str, payload: float, duration: float, sets: list[str]):
+    s = load_scenario(name)
+    src = Path(s.source)
+    raw = tomllib.loads(src.read_text())
+    raw.setdefault("physics", {})["payload_kg"] = float(payload)
+    raw.setdefault("run", {})["duration"] = float(duration)
+    for kv in sets:
+        key, val = kv.split("=", 1)
+        table, field = key.split(".", 1)
+        raw.setdefault(table, {})[field] = tomllib.loads(f"v = {val}")["v"]
+    return scenario_from_dict(raw, source=str(src), base_dir=src.parent)
+
+
+def record(s):
+    """Run ``s``; per tick the physics steps' torques, adhesion, cup forces, the
+    suction command, the base's rotation, plus the run's joints and headings."""
+    store = {k: [] for k in ("tau", "adh", "cup", "suction", "rot")}
+    meta = {}
+
+    def factory(sc, geom, params):
+        plant = runner.default_plant_factory(sc, geom, params)
+        apply = plant.apply
+
+        def recording_apply(t, action):
+            tick = apply(t, action)
+            if "mon" not in meta:
+                meta["mon"] = LoadMonitor(plant, 1)  # its sensor addresses and limits
+            m, S = meta["mon"], tick.sensors
+            store["tau"].append(S[:, m.tau_ix])
+            store["adh"].append(np.abs(S[:, m.adh_ix]))
+            store["cup"].append(S[:, m.cup_ix])
+            store["suction"].append(np.asarray(tick.suction, dtype=float))
+            store["rot"].append(plant.data.xmat[plant.base].reshape(3, 3).copy())
+            return tick
+
+        plant.apply = recording_apply
+        return plant
+
+    res = runner.run_loop(s, plant_factory=factory)
+    m = meta["mon"]
+    out = {k: np.array(v) for k, v in store.items()}
+    out.update(
+        limit=m.limit, axes=m.axes, normal=m.support_rot[:, 2], q=res.q, theta=res.pose[:, 2]
+    )
+    return res, out
+
+
+def analyse(d: dict, payload: float, scene: str) -> dict:
+    tau, lim = d["tau"], d["limit"]
+    nt, ns, _ = tau.shape
+    sat = (np.abs(tau) / lim >= 1.0 - SATURATION_TOL).reshape(nt, ns, 6, 4)
+    stance = d["suction"] > 0.5  # (nt, 6)
+    st4 = np.broadcast_to(stance[:, None, :, None], sat.shape)
+    since = np.zeros((nt, 6), dtype=int)
+    for k in range(1, nt):
+        changed = stance[k] != stance[k - 1]
+        since[k] = np.where(changed, 0, since[k - 1] + 1)
+    phase = {}
+    for lo, hi in PHASE_BINS:
+        m = (since >= lo) & (since < (hi if hi is not None else 1 << 30))
+        m4 = np.broadcast_to(m[:, None, :, None], sat.shape)
+        label = f"[{lo},{hi if hi is not None else 'inf'}) ticks"
+        phase[label] = {"stance": int(sat[m4 & st4].sum()), "swing": int(sat[m4 & ~st4].sum())}
+    out = {
+        "ticks": nt,
+        "saturated_joint_steps": int(sat.sum()),
+        "by_kind": {f"q{k + 1}": int(v) for k, v in enumerate(sat.sum(axis=(0, 1, 2)))},
+        "by_leg": {f"leg{j + 1}": int(v) for j, v in enumerate(sat.sum(axis=(0, 1, 3)))},
+        "stance": int(sat[st4].sum()),
+        "swing": int(sat[~st4].sum()),
+        "by_ticks_since_stance_change": phase,
+    }
+    # steady three-cup stance: measured torques against the model and the statics of
+    # the measured cup forces
+    steady = np.ones(nt, dtype=bool)
+    for dd in range(-STEADY_TICKS, STEADY_TICKS + 1):
+        steady &= np.all(stance == np.roll(stance, dd, axis=0), axis=1)
+    steady[: STEADY_TICKS + 2] = steady[-STEADY_TICKS - 2 :] = False
+    steady &= stance.sum(axis=1) == 3
+    model = controller_load_model(load_params(), scene, payload)
+    g_world = np.array([0.0, 0.0, -GRAVITY])
+    meas, mod, stat, dforce, fmod = [], [], [], [], []
+    for k in np.flatnonzero(steady):
+        st, q, rot = stance[k], d["q"][k], d["rot"][k]
+        loads = stance_loads(model, q, d["theta"][k], st)
+        # force of the surface and the suction on each cup, body frame
+        n_b = rot.T @ d["normal"]
+        f = -d["cup"][k, -1, :, 1:4] @ rot - d["adh"][k, -1][:, None] * n_b[None]
+        f[~st] = 0.0
+        g_b = rot.T @ g_world
+        wrench = np.zeros((6, 6))
+        wrench[:, :3] = f
+        t0 = servo_torques(model.geom, model.legs, q, g_b, wrench)
+        axes4 = all_leg_frames(model.geom, q)[2][:, 3]
+        for j in np.flatnonzero(st):  # the clamped cup's moment about a4: q4 holds 0
+            unit = wrench.copy()
+            unit[j, 3:] += axes4[j]
+            gain = servo_torques(model.geom, model.legs, q, g_b, unit)[j, 3] - t0[j, 3]
+            wrench[j, 3:] = axes4[j] * (-t0[j, 3] / gain)
+        ts = servo_torques(model.geom, model.legs, q, g_b, wrench)
+        meas.append(np.abs(tau[k, -1].reshape(6, 4)[st]))
+        mod.append(np.abs(loads.torque[st]))
+        stat.append(np.abs(ts[st]))
+        dforce.append(np.linalg.norm(f[st] - loads.force[st], axis=-1))
+        fmod.append(np.linalg.norm(loads.force[st], axis=-1))
+    if meas:
+        meas, mod, stat = (np.concatenate(x) for x in (meas, mod, stat))
+        sat_s = meas >= lim[:4] * (1.0 - SATURATION_TOL)
+        out["steady_stance"] = {
+            "ticks": int(steady.sum()),
+            "mean_abs_torque_Nm": {
+                f"q{k + 1}": {
+                    "measured": float(meas[:, k].mean()),
+                    "model": float(mod[:, k].mean()),
+                    "statics_of_measured_forces": float(stat[:, k].mean()),
+                    "saturated_share": float(sat_s[:, k].mean()),
+                }
+                for k in range(4)
+            },
+            "cup_force_minus_min_norm_N_mean": float(np.concatenate(dforce).mean()),
+            "cup_force_min_norm_N_mean": float(np.concatenate(fmod).mean()),
+        }
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="wall_climb")
+    ap.add_argument("--payload", type=float, default=12.5)
+    ap.add_argument("--duration", type=float, default=16.0)
+    ap.add_argument("--set", action="append", default=[])
+    ap.add_argument("--json", type=Path, default=None)
+    a = ap.parse_args(argv)
+    s = _scenario(a.scenario, a.payload, a.duration, a.set)
+    res, d = record(s)
+    out = {
+        "scenario": a.scenario,
+        "payload_kg": a.payload,
+        "duration_s": a.duration,
+        "set": a.set,
+        "fell": bool(res.fell),
+        "events": [(float(t), w) for t, w in res.events],
+        **analyse(d, a.payload, s.run.scene),
+    }
+    json.dump(out, sys.stdout, indent=1)
+    print()
+    if a.json:
+        a.json.write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
