@@ -43,9 +43,13 @@ import numpy as np
 
 from controllers.loads_model import stance_loads
 from controllers.params import load_params
-from controllers.statics import all_leg_frames, servo_torques
 from welch_sim import runner
-from welch_sim.loads import GRAVITY, SATURATION_TOL, LoadMonitor, controller_load_model
+from welch_sim.loads import (
+    SATURATION_TOL,
+    LoadMonitor,
+    controller_load_model,
+    torques_of_measured_cup_forces,
+)
 from welch_sim.scenario import load_scenario, scenario_from_dict
 
 STEADY_TICKS = 8  # the same stance set this many ticks either side
@@ -132,26 +136,15 @@ def analyse(d: dict, payload: float, scene: str) -> dict:
     steady[: STEADY_TICKS + 2] = steady[-STEADY_TICKS - 2 :] = False
     steady &= stance.sum(axis=1) == 3
     model = controller_load_model(load_params(), scene, payload)
-    g_world = np.array([0.0, 0.0, -GRAVITY])
     meas, mod, stat, dforce, fmod = [], [], [], [], []
     for k in np.flatnonzero(steady):
         st, q, rot = stance[k], d["q"][k], d["rot"][k]
         loads = stance_loads(model, q, d["theta"][k], st)
-        # force of the surface and the suction on each cup, body frame
-        n_b = rot.T @ d["normal"]
-        f = -d["cup"][k, -1, :, 1:4] @ rot - d["adh"][k, -1][:, None] * n_b[None]
-        f[~st] = 0.0
-        g_b = rot.T @ g_world
-        wrench = np.zeros((6, 6))
-        wrench[:, :3] = f
-        t0 = servo_torques(model.geom, model.legs, q, g_b, wrench)
-        axes4 = all_leg_frames(model.geom, q)[2][:, 3]
-        for j in np.flatnonzero(st):  # the clamped cup's moment about a4: q4 holds 0
-            unit = wrench.copy()
-            unit[j, 3:] += axes4[j]
-            gain = servo_torques(model.geom, model.legs, q, g_b, unit)[j, 3] - t0[j, 3]
-            wrench[j, 3:] = axes4[j] * (-t0[j, 3] / gain)
-        ts = servo_torques(model.geom, model.legs, q, g_b, wrench)
+        ts = torques_of_measured_cup_forces(
+            model, q, rot, d["cup"][k, -1, :, 1:4], d["adh"][k, -1], d["normal"], st
+        )
+        # the cup forces (surface and suction on the cup, body frame) against the split
+        f = -d["cup"][k, -1, :, 1:4] @ rot - d["adh"][k, -1][:, None] * (rot.T @ d["normal"])
         meas.append(np.abs(tau[k, -1].reshape(6, 4)[st]))
         mod.append(np.abs(loads.torque[st]))
         stat.append(np.abs(ts[st]))

@@ -54,7 +54,7 @@ import math
 
 import numpy as np
 
-from controllers.statics import adjacent_leg_separation
+from controllers.statics import adjacent_leg_separation, all_leg_frames, servo_torques
 
 GRAVITY = 9.81  # [m/s^2]
 HOLD_SETTLE_S = 0.02  # [s] after a touch-down before a cup's margins count
@@ -545,3 +545,44 @@ def controller_load_model(params, scene: str, payload_kg: float = 0.0, payload_o
         radii=tuple(float(r) for r in radii),
         cup_height=float(cup_height),
     )
+
+
+def torques_of_measured_cup_forces(load_model, q, rot, cup_force, adhesion, normal, stance):
+    """The static servo torques ``(6, 4)`` [N m] that hold the legs under their parts'
+    gravity and the cup forces MuJoCo measured: the quasi-static model's statics with
+    the measured forces in place of its split (``benchmarks/wall_payload_torques.py``;
+    README, "Load constraints").
+
+    Args:
+        load_model: :func:`controller_load_model`'s model (geometry, masses).
+        q: (6, 4) [rad] the measured joints.
+        rot: (3, 3) the base's orientation (world from body).
+        cup_force: (6, 3) [N] the ``leg{j}_cup_force`` sensors' force (of each cup on the
+            scene, world frame).
+        adhesion: (6,) [N] the cups' suction force (magnitude).
+        normal: (3,) the support's normal (world, out of the surface).
+        stance: (6,) bool the cups to count (the others carry nothing).
+
+    The force on cup j from the surface and its suction is ``-cup_force - adhesion n``;
+    its moment is the clamped cup's (:mod:`controllers.loads_model`): about the pitch
+    axis, what leaves joint 4 nothing to hold (MuJoCo's flat cups take it, and a cup's
+    net force sensor does not give it).
+    """
+    rot = np.asarray(rot, dtype=float)
+    stance = np.asarray(stance, dtype=bool)
+    n_b = rot.T @ np.asarray(normal, dtype=float)
+    f = -np.asarray(cup_force, dtype=float) @ rot - np.abs(adhesion)[:, None] * n_b[None]
+    wrench = np.zeros((6, 6))
+    wrench[stance, :3] = f[stance]
+    g_b = rot.T @ np.array([0.0, 0.0, -GRAVITY])
+    geom, legs = load_model.geom, load_model.legs
+    t0 = servo_torques(geom, legs, q, g_b, wrench)
+    a4 = all_leg_frames(geom, q)[2][:, 3]
+    # a unit moment about a4 on every stance cup at once: each leg's torques depend on its
+    # own cup's wrench only, so one evaluation gives every leg's q4 gain
+    unit = wrench.copy()
+    unit[stance, 3:] += a4[stance]
+    gain = servo_torques(geom, legs, q, g_b, unit)[:, 3] - t0[:, 3]
+    mu = np.where(stance, -t0[:, 3] / np.where(stance, gain, 1.0), 0.0)
+    wrench[:, 3:] += mu[:, None] * a4
+    return servo_torques(geom, legs, q, g_b, wrench)

@@ -100,6 +100,48 @@ def test_load_model_torques_match_mujoco_in_a_static_stance(scene):
         assert np.abs(point.torque[:, 3] - measured[:, 3]).max() > TORQUE_TOL * limit[3]
 
 
+# The statics of MuJoCo's own measured cup forces in a static stance: everything but the
+# cups' moments is measured, so what is left is the moment about the pitch axis that the
+# clamped cup is assumed to take and MuJoCo's q4 servo holds instead (under 0.13 N m at
+# rest without payload; it passes through joints 2 and 3, whose axes are parallel).
+MEASURED_STATICS_TOL = 0.15  # [N m]
+
+
+@pytest.mark.parametrize("scene, payload", [("floor", 0.0), ("wall", 0.0), ("wall", 10.0)])
+def test_statics_of_the_measured_cup_forces_give_mujocos_servo_torques(scene, payload):
+    """Home stance, six cups, at rest: the torques from the cups' force sensors (less
+    their adhesion) through the legs' statics are MuJoCo's servo forces, to the q4
+    moment the clamped-cup assumption leaves out; the minimum-norm split, which has no
+    internal forces, is further off on the wall (benchmarks/wall_payload_torques.py)."""
+    from welch_sim.loads import _sensor_adr, add_payload, torques_of_measured_cup_forces
+
+    model = wm.load_scene(scene)
+    data = mujoco.MjData(model)
+    base = wm.base_body_id(model)
+    add_payload(model, data, base, payload, (0.0, 0.0, 0.0))
+    wm.reset_to_home(model, data)
+    mujoco.mj_step(model, data, nstep=1000)  # 2 s: at rest
+    mujoco.mj_forward(model, data)
+    rot = data.xmat[base].reshape(3, 3)
+    q = data.qpos[wm.joint_qpos_adr(model)].reshape(6, 4)
+    sensor = data.sensordata
+    cup = np.stack([sensor[_sensor_adr(model, f"leg{j}_cup_force", 4)][1:] for j in range(1, 7)])
+    adh = np.array([sensor[_sensor_adr(model, f"leg{j}_suction_force", 1)][0] for j in range(1, 7)])
+    normal = wm.support_frame(model)[1][:, 2]
+    lm = controller_load_model(PARAMS, scene, payload)
+    six = np.ones(6, dtype=bool)
+    torque = torques_of_measured_cup_forces(lm, q, rot, cup, adh, normal, six)
+    measured = data.actuator_force[wm.position_actuator_ids(model)].reshape(6, 4)
+    assert np.abs(measured[:, :3]).max() > 0.4  # a real load to compare
+    q4 = np.abs(measured[:, 3]).max()
+    assert np.abs(torque[:, 3]).max() < 1e-9  # the clamped cup leaves q4 nothing
+    assert np.abs(torque[:, :3] - measured[:, :3]).max() <= q4 + MEASURED_STATICS_TOL
+    if scene == "wall":
+        heading = float(np.arctan2(rot[1, 0], rot[0, 0]))
+        split = stance_loads(lm, q, heading, six).torque
+        assert np.abs(split - measured).max() > 2.0 * np.abs(torque - measured).max()
+
+
 def _paper_links(load_constraints: bool, duration: float):
     from welch_sim.metrics import summarize
     from welch_sim.runner import run_loop
