@@ -146,8 +146,13 @@ class Loads:
 def _turn(v, theta):
     """Horizontal part of ``v[..., 3]`` turned by ``-theta[...]`` (support -> body)."""
     c, s = np.cos(theta), np.sin(theta)
-    x, y, z = np.broadcast_arrays(v[..., 0], v[..., 1], v[..., 2] + 0.0 * c)
-    return np.stack([c * x + s * y, -s * x + c * y, z], -1)
+    x, y = v[..., 0], v[..., 1]
+    z = v[..., 2] + 0.0 * c
+    out = np.empty(z.shape + (3,), dtype=z.dtype)
+    out[..., 0] = c * x + s * y
+    out[..., 1] = -s * x + c * y
+    out[..., 2] = z
+    return out
 
 
 def _skew(r):
@@ -164,18 +169,10 @@ def foot_jacobian(frames) -> np.ndarray:
     return cross(axes, origins[..., 4:5, :] - origins[..., :4, :]).swapaxes(-1, -2)
 
 
-def stance_loads(model: LoadModel, q, heading, stance, centres=None) -> Loads:
-    """The quasi-static loads at joints ``q[..., 6, 4]`` and heading ``heading[...]``
-    [rad] (the body's in the support frame) with the legs ``stance`` (6,) bool on the
-    surface (module docstring). Real or complex ``q`` and ``heading``; ``centres``:
-    :func:`controllers.statics.part_centres` at ``q``, if the caller has it."""
-    stance = np.asarray(stance, dtype=bool)
-    idx = np.flatnonzero(stance)
-    k = idx.size
-    if k < 3:
-        raise LoadModelError(f"controllers/loads_model.py: {k} stance legs, allowed >= 3")
-    geom = model.geom
-    frames, x = part_centres(geom, model.legs, q) if centres is None else centres
+def _support_terms(model: LoadModel, heading, x):
+    """What the loads of every stance set at one configuration share: gravity in the body
+    frame ``[..., 3]``, the whole robot's weight and gravity moment about the body origin,
+    and the support's x and y axes in the body frame ``[..., 1, 3]``."""
     shape = x.shape[:-3]
     heading = np.broadcast_to(heading, shape)
     g_body = _turn(np.asarray(model.gravity, dtype=float), heading)  # [..., 3]
@@ -184,6 +181,30 @@ def stance_loads(model: LoadModel, q, heading, stance, centres=None) -> Loads:
     weight = model.total_mass * g_body
     first = np.einsum("...jpi,p->...i", x, m_parts)  # sum of m_p x_p over the legs' parts
     moment = cross(first + model.body_mass * com_b, g_body)
+    t1 = _turn(np.array([1.0, 0.0, 0.0]), heading)[..., None, :]
+    t2 = _turn(np.array([0.0, 1.0, 0.0]), heading)[..., None, :]
+    return g_body, weight, moment, t1, t2
+
+
+def stance_loads(model: LoadModel, q, heading, stance, centres=None, support=None) -> Loads:
+    """The quasi-static loads at joints ``q[..., 6, 4]`` and heading ``heading[...]``
+    [rad] (the body's in the support frame) with the legs ``stance`` (6,) bool on the
+    surface (module docstring). Real or complex ``q`` and ``heading``; ``centres``:
+    :func:`controllers.statics.part_centres` at ``q``, if the caller has it, and
+    ``support`` :func:`_support_terms` at ``heading`` and those centres (the same for
+    every stance set of one configuration)."""
+    stance = np.asarray(stance, dtype=bool)
+    idx = np.flatnonzero(stance)
+    k = idx.size
+    if k < 3:
+        raise LoadModelError(f"controllers/loads_model.py: {k} stance legs, allowed >= 3")
+    geom = model.geom
+    frames, x = part_centres(geom, model.legs, q) if centres is None else centres
+    shape = x.shape[:-3]
+    if support is None:
+        support = _support_terms(model, heading, x)
+    g_body, weight, moment, t1, t2 = support
+    m_parts = np.asarray(model.legs.mass, dtype=float)
     origins, _, axes = frames
     r = origins[..., idx, 4, :]  # [..., k, 3] stance cups
     rot_rows = _skew(r)  # [..., k, 3, 3]: the moment r x f of each cup force
@@ -226,8 +247,6 @@ def stance_loads(model: LoadModel, q, heading, stance, centres=None) -> Loads:
         cup_moment[..., idx, :] = mu[..., None] * a4
     wrench = np.concatenate([force, cup_moment], axis=-1)
     torque = servo_torques(geom, model.legs, q, g_body, wrench, centres=(frames, x))
-    t1 = _turn(np.array([1.0, 0.0, 0.0]), heading)[..., None, :]
-    t2 = _turn(np.array([0.0, 1.0, 0.0]), heading)[..., None, :]
     shear = np.stack([(force * t1).sum(-1), (force * t2).sum(-1)], axis=-1)
     return Loads(force, -force[..., 2], shear, torque, stance, cup_moment)
 
@@ -286,17 +305,33 @@ def ik_with_tangent(geom: RobotGeometry, feet, dfeet):
     return q, np.einsum("...ji,...j->...i", vt, gain * ut_rhs)
 
 
+_NEXT_LEG = np.array([1, 2, 3, 4, 5, 0])  # leg j's neighbour j + 1 (mod 6)
+
+
+def _pair_clearance(model: LoadModel, seg):
+    """The parts' segments of the adjacent pairs (j, j + 1) ``[..., 6, 5, 5, 2, 3]`` each
+    side (a, b), the closest points' parameters and every part pair's clearance."""
+    a = seg[..., :, :, None, :, :]
+    b = seg[..., _NEXT_LEG, :, :, :][..., :, None, :, :, :]
+    dist, s, t = segment_closest(a[..., 0, :], a[..., 1, :], b[..., 0, :], b[..., 1, :])
+    r = np.asarray(model.radii, dtype=float)
+    return a, b, dist, s, t, dist - r[:, None] - r[None, :]  # clearance [..., 6, 5, 5]
+
+
+def clearance(model: LoadModel, q):
+    """:func:`controllers.statics.adjacent_leg_separation` at ``q[..., 6, 4]`` (real)."""
+    seg = leg_segments(model.geom, q, model.cup_height)
+    return _pair_clearance(model, seg)[-1].min(axis=(-1, -2))
+
+
 def clearance_with_tangent(model: LoadModel, q, dq):
     """``(c, dc)``: :func:`controllers.statics.adjacent_leg_separation` at ``q[..., 6, 4]``
     and its change for a change ``dq`` of the joints (envelope derivative)."""
     seg_c = leg_segments(model.geom, q + 1j * _H * dq, model.cup_height)
     seg, dseg = seg_c.real, seg_c.imag / _H  # [..., 6, 5, 2, 3]
-    other, dother = np.roll(seg, -1, axis=-4), np.roll(dseg, -1, axis=-4)
-    a, da = seg[..., :, :, None, :, :], dseg[..., :, :, None, :, :]
-    b, db = other[..., :, None, :, :, :], dother[..., :, None, :, :, :]
-    dist, s, t = segment_closest(a[..., 0, :], a[..., 1, :], b[..., 0, :], b[..., 1, :])
-    r = np.asarray(model.radii, dtype=float)
-    clear = dist - r[:, None] - r[None, :]  # [..., 6, 5, 5]
+    a, b, dist, s, t, clear = _pair_clearance(model, seg)
+    da = dseg[..., :, :, None, :, :]
+    db = dseg[..., _NEXT_LEG, :, :, :][..., :, None, :, :, :]
     pa = a[..., 0, :] + s[..., None] * (a[..., 1, :] - a[..., 0, :])
     pb = b[..., 0, :] + t[..., None] * (b[..., 1, :] - b[..., 0, :])
     dpa = da[..., 0, :] + s[..., None] * (da[..., 1, :] - da[..., 0, :])
@@ -351,6 +386,7 @@ class LoadKernel:
         self.model = model
         self.pattern = pattern
         self.cases = load_cases(pattern)
+        self._stance = {st: np.array(st, dtype=bool) for _, st in self.cases}
         self.phases = tuple(sorted({s for s, _ in self.cases}))
         self.gamma, self.heading = float(gamma), float(heading)
         lo, hi = [], []
@@ -419,16 +455,21 @@ class LoadKernel:
                 q = leg_ik(feet_c, m.geom).q
                 qc, dq = q, np.zeros_like(q)
             heading = self.heading + (s - self.gamma) * uc[:, 2]
-            by_phase[s] = (q, dq, heading, part_centres(m.geom, m.legs, qc))
+            centres = part_centres(m.geom, m.legs, qc)
+            support = _support_terms(m, heading, centres[1])
+            by_phase[s] = (q, dq, centres, support)
         parts = []
         for s, stance in self.cases:
-            _, _, heading, centres = by_phase[s]
-            loads = stance_loads(m, None, heading, np.array(stance), centres=centres)
+            _, _, centres, support = by_phase[s]
+            loads = stance_loads(m, None, None, self._stance[stance], centres, support)
             parts.append(self._rows(loads))
         for s in self.phases:
             q, dq, _, _ = by_phase[s]
-            c, dc = clearance_with_tangent(m, q, dq)
-            parts.append(c + 1j * _H * dc if jac else c)
+            if jac:
+                c, dc = clearance_with_tangent(m, q, dq)
+                parts.append(c + 1j * _H * dc)
+            else:
+                parts.append(clearance(m, q))
         g = np.concatenate(parts, axis=-1) - self._shift
         if not jac:
             return g[0] if one else g
