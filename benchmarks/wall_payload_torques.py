@@ -23,7 +23,14 @@ step's servo torques, cup contact forces and adhesion (the model's sensors, as
   the stance legs' internal forces (the part of the measured cup forces that the
   equilibrium does not need) add; ``measured - statics_of_measured_forces`` is the
   rest (dynamics, the cups' moments). The cup forces' deviation from the
-  minimum-norm split is reported too.
+  minimum-norm split is reported too;
+* the stance cups' spread: over each three-cup stance longer than 30 ticks, the largest
+  change of the three cups' mutual distances (from the measured joints: the cups'
+  positions on the surface, whatever the body does) since 2 ticks after the touch-down,
+  and the same for the commanded joints, averaged at 5 to 40 ticks into the stance. The
+  commanded feet keep their triangle (they move with the planned body); where the cups
+  slide apart on the surface the servos hold the difference as a position error, i.e.
+  as internal force.
 
     python benchmarks/wall_payload_torques.py [--scenario wall_climb] [--payload 12.5]
         [--duration 16] [--set key=value ...] [--json F]
@@ -43,6 +50,7 @@ import numpy as np
 
 from controllers.loads_model import stance_loads
 from controllers.params import load_params
+from controllers.statics import all_leg_frames
 from welch_sim import runner
 from welch_sim.loads import (
     SATURATION_TOL,
@@ -98,7 +106,12 @@ def record(s):
     m = meta["mon"]
     out = {k: np.array(v) for k, v in store.items()}
     out.update(
-        limit=m.limit, axes=m.axes, normal=m.support_rot[:, 2], q=res.q, theta=res.pose[:, 2]
+        limit=m.limit,
+        axes=m.axes,
+        normal=m.support_rot[:, 2],
+        q=res.q,
+        q_cmd=res.q_cmd,
+        theta=res.pose[:, 2],
     )
     return res, out
 
@@ -167,7 +180,40 @@ def analyse(d: dict, payload: float, scene: str) -> dict:
             "cup_force_minus_min_norm_N_mean": float(np.concatenate(dforce).mean()),
             "cup_force_min_norm_N_mean": float(np.concatenate(fmod).mean()),
         }
+    out["stance_cup_spread_mm"] = cup_spread(model, stance, d["q"], d["q_cmd"])
     return out
+
+
+def cup_spread(model, stance, q, q_cmd, at=(5, 10, 20, 30, 40)) -> dict:
+    """The stance cups' spread (module docstring) [mm] by ticks into the stance."""
+    faces = [all_leg_frames(model.geom, x)[0][:, :, 4] for x in (q, q_cmd)]  # (n, 6, 3)
+
+    def sides(p):  # (..., 3, 3) -> (..., 3) the triangle's side lengths
+        return np.linalg.norm(p - np.roll(p, 1, axis=-2), axis=-1)
+
+    runs = {t: ([], []) for t in at}
+    nt, k = len(stance), 0
+    while k < nt:
+        st = stance[k]
+        k0 = k
+        while k < nt and (stance[k] == st).all():
+            k += 1
+        if st.sum() != 3 or k0 == 0 or k - k0 <= 30:
+            continue
+        for which, f in enumerate(faces):
+            s = sides(f[k0 + 2 : k][:, st])
+            change = np.abs(s - s[0]).max(axis=-1)
+            for t in at:
+                if t - 2 < len(change):
+                    runs[t][which].append(change[t - 2])
+    return {
+        str(t): {
+            "stances": len(m),
+            "measured": float(np.mean(m) * 1e3) if m else None,
+            "commanded": float(np.mean(c) * 1e3) if c else None,
+        }
+        for t, (m, c) in runs.items()
+    }
 
 
 def main(argv=None) -> int:
