@@ -50,12 +50,12 @@ import numpy as np
 
 from controllers.loads_model import stance_loads
 from controllers.params import load_params
-from controllers.statics import all_leg_frames
 from welch_sim import runner
 from welch_sim.loads import (
     SATURATION_TOL,
     LoadMonitor,
     controller_load_model,
+    stance_spread,
     torques_of_measured_cup_forces,
 )
 from welch_sim.scenario import load_scenario, scenario_from_dict
@@ -180,40 +180,13 @@ def analyse(d: dict, payload: float, scene: str) -> dict:
             "cup_force_minus_min_norm_N_mean": float(np.concatenate(dforce).mean()),
             "cup_force_min_norm_N_mean": float(np.concatenate(fmod).mean()),
         }
-    out["stance_cup_spread_mm"] = cup_spread(model, stance, d["q"], d["q_cmd"])
-    return out
-
-
-def cup_spread(model, stance, q, q_cmd, at=(5, 10, 20, 30, 40)) -> dict:
-    """The stance cups' spread (module docstring) [mm] by ticks into the stance."""
-    faces = [all_leg_frames(model.geom, x)[0][:, :, 4] for x in (q, q_cmd)]  # (n, 6, 3)
-
-    def sides(p):  # (..., 3, 3) -> (..., 3) the triangle's side lengths
-        return np.linalg.norm(p - np.roll(p, 1, axis=-2), axis=-1)
-
-    runs = {t: ([], []) for t in at}
-    nt, k = len(stance), 0
-    while k < nt:
-        st = stance[k]
-        k0 = k
-        while k < nt and (stance[k] == st).all():
-            k += 1
-        if st.sum() != 3 or k0 == 0 or k - k0 <= 30:
-            continue
-        for which, f in enumerate(faces):
-            s = sides(f[k0 + 2 : k][:, st])
-            change = np.abs(s - s[0]).max(axis=-1)
-            for t in at:
-                if t - 2 < len(change):
-                    runs[t][which].append(change[t - 2])
-    return {
-        str(t): {
-            "stances": len(m),
-            "measured": float(np.mean(m) * 1e3) if m else None,
-            "commanded": float(np.mean(c) * 1e3) if c else None,
-        }
-        for t, (m, c) in runs.items()
+    measured = stance_spread(model.geom, stance, d["q"])
+    commanded = stance_spread(model.geom, stance, d["q_cmd"])
+    out["stance_cup_spread_mm"] = {
+        str(t): {"stances": n, "measured": mm, "commanded": commanded[t][1]}
+        for t, (n, mm) in measured.items()
     }
+    return out
 
 
 def main(argv=None) -> int:

@@ -586,3 +586,33 @@ def torques_of_measured_cup_forces(load_model, q, rot, cup_force, adhesion, norm
     mu = np.where(stance, -t0[:, 3] / np.where(stance, gain, 1.0), 0.0)
     wrench[:, 3:] += mu[:, None] * a4
     return servo_torques(geom, legs, q, g_b, wrench)
+
+
+def stance_spread(geom, stance, q, at=(5, 10, 20, 30, 40), min_ticks: int = 30) -> dict:
+    """How the stance cups move apart [mm], by ticks into a stance (README, "Load
+    constraints"): over each stance of three or more cups (the same set at ``stance``
+    (n, 6) bool rows) lasting more than ``min_ticks`` ticks, the largest change of the
+    cups' mutual distances (the cup faces by forward kinematics of ``q`` (n, 6, 4) in
+    the body frame: their distances do not depend on the body) since 2 ticks after its
+    start (past the landing), averaged over the stances at each of ``at`` ticks. Of the
+    measured joints it is how far the cups slid apart on the surface; of the commanded
+    ones, how far the targets depart from a rigid set (0 for the gait's stance feet,
+    which move with the planned body). Returns ``{ticks: (stances, mm or None)}``."""
+    stance = np.asarray(stance, dtype=bool)
+    faces = all_leg_frames(geom, np.asarray(q, dtype=float))[0][:, :, 4]  # (n, 6, 3)
+    found = {t: [] for t in at}
+    n, k = len(stance), 0
+    while k < n:
+        st, k0 = stance[k], k
+        while k < n and (stance[k] == st).all():
+            k += 1
+        if st.sum() < 3 or k0 == 0 or k - k0 <= min_ticks:
+            continue
+        f = faces[k0 + 2 : k][:, st]  # (m, c, 3)
+        iu = np.triu_indices(f.shape[1], 1)
+        dist = np.linalg.norm(f[:, :, None, :] - f[:, None, :, :], axis=-1)[:, iu[0], iu[1]]
+        change = np.abs(dist - dist[0]).max(axis=-1)
+        for t in at:
+            if t - 2 < len(change):
+                found[t].append(change[t - 2])
+    return {t: (len(v), float(np.mean(v) * 1e3) if v else None) for t, v in found.items()}

@@ -171,3 +171,33 @@ def test_leg_separation_rows_keep_the_paper_turn_free_of_leg_contacts():
     assert held["min_leg_clearance_m"] > 0.0
     assert held["mpc_fallbacks"] == 0
     assert held["joint_limit_violations"] == 0
+
+
+def test_a_payload_on_the_wall_slides_the_stance_cups_apart_under_rigid_targets():
+    """The source of the stance legs' internal forces (README, "Load constraints", not
+    shown): the gait's stance targets keep their cups' mutual distances (they move with
+    the planned body) while with 12.5 kg the cups slide apart on the glass, several
+    times further than without payload; sliding apart by d moves at least one cup by
+    d / 2, which the monitor's cup slip (the foot sites' own positions) must show."""
+    from welch_sim.loads import stance_spread
+    from welch_sim.metrics import summarize
+    from welch_sim.runner import run_loop
+    from welch_sim.scenario import load_scenario, with_overrides
+
+    spread = {}
+    for payload in (0.0, 12.5):
+        s = with_overrides(
+            load_scenario("wall_climb"),
+            run={"duration": 4.0, "video": False},
+            physics={"payload_kg": payload},
+        )
+        r = run_loop(s)
+        held = r.suction > 0.5
+        measured = stance_spread(r.geom, held, r.q, at=(10, 30))
+        commanded = stance_spread(r.geom, held, r.q_cmd, at=(10, 30))
+        assert all(n >= 4 for n, _ in measured.values())  # stances to average over
+        assert all(mm < 1e-6 for _, mm in commanded.values())  # rigid targets
+        spread[payload] = measured[30][1]
+        if payload:
+            assert measured[30][1] / 2 <= summarize(r)["cup_slip_mm"]
+    assert spread[12.5] > 3.0 * spread[0.0]
