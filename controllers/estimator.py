@@ -53,10 +53,17 @@ from controllers.frames import compose, wrap_angle
 from controllers.geometry import RobotGeometry
 
 
-def rigid_fit_2d(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, float]:
-    """``(d, theta)`` minimising ``sum |R(theta) src_i + d - dst_i|^2`` (2-D Kabsch)."""
-    cs, cd = src.mean(axis=0), dst.mean(axis=0)
-    a, b = src - cs, dst - cd
+def rigid_fit_2d(src: np.ndarray, dst: np.ndarray, weights=None) -> tuple[np.ndarray, float]:
+    """``(d, theta)`` minimising ``sum w_i |R(theta) src_i + d - dst_i|^2`` (2-D Kabsch;
+    ``weights`` (n,) > 0, or None for equal ones)."""
+    if weights is None:
+        cs, cd = src.mean(axis=0), dst.mean(axis=0)
+        a, b = src - cs, dst - cd
+    else:
+        w = np.asarray(weights, dtype=float)
+        w = w / w.sum()
+        cs, cd = w @ src, w @ dst
+        a, b = (src - cs) * w[:, None], dst - cd
     s = float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
     c = float(np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
     th = math.atan2(s, c)
@@ -84,6 +91,13 @@ def ring_drift_ratio(rho) -> np.ndarray:
     just below 1 (the cup then slides whether it twists or not)."""
     r = np.clip(np.asarray(rho, dtype=float), 0.0, _RHO_TABLE[-1])
     return np.interp(r, _RHO_TABLE, _S_TABLE)
+
+
+def vacuum_level(held, seal_time: float) -> np.ndarray:
+    """The vacuum level in [0, 1) of cups that have touched with their valves open for
+    ``held`` [s]: ``1 - exp(-held / seal_time)`` (``welch_sim/vacuum.py``'s build-up from
+    the seal), what the odometry's vacuum weights take (module docstring)."""
+    return -np.expm1(-np.asarray(held, dtype=float) / float(seal_time))
 
 
 class TwistDrift:
@@ -232,9 +246,16 @@ class LegOdometry:
         gyro_weight: float = 0.5,
         heading_filter: HeadingFilter | None = None,
         drift: TwistDrift | None = None,
+        seal_time: float | None = None,
     ):
         self.geom = geom
         self.drift = drift
+        self.seal_time = None if seal_time is None else float(seal_time)
+        if self.seal_time is not None and not self.seal_time > 0.0:
+            raise ValueError(
+                f"controllers/estimator.py: LegOdometry seal_time must be > 0 s, got {seal_time!r}"
+            )
+        self._held = np.zeros(6)  # [s] how long each cup has been in stance
         self.gyro_weight = float(gyro_weight)
         self.pose = np.asarray(pose, dtype=float).copy()
         self.filter = heading_filter
@@ -251,12 +272,18 @@ class LegOdometry:
         q = np.asarray(joints, dtype=float).reshape(6, 4)
         feet = self.geom.foot_in_body(q)[:, :2]
         stance = np.asarray(stance, dtype=bool)
+        w_fit = None
+        if self.seal_time is not None:
+            held_before = self._held
+            self._held = np.where(stance, self._held + dt, 0.0)
         if self._feet is not None:
             common = stance & self._stance
             if np.count_nonzero(common) >= 2:
-                d, dth = rigid_fit_2d(feet[common], self._feet[common])
+                if self.seal_time is not None:
+                    w_fit = vacuum_level(held_before[common], self.seal_time)
+                d, dth = rigid_fit_2d(feet[common], self._feet[common], w_fit)
                 if self.drift is not None:
-                    d, dth = self._fit_with_drift(feet, q[:, 0], common, dth)
+                    d, dth = self._fit_with_drift(feet, q[:, 0], common, dth, w_fit)
                 self._last = (d, dth)
             d, dth = self._last
             w = self.gyro_weight
@@ -272,7 +299,7 @@ class LegOdometry:
         self._feet, self._stance, self._q1 = feet, stance, q[:, 0].copy()
         return self.pose.copy()
 
-    def _fit_with_drift(self, feet, q1, common, dth):
+    def _fit_with_drift(self, feet, q1, common, dth, weights=None):
         """The rigid fit to the previous feet moved by their twist drift: a cup's twist is
         the body's turn (``dth``, the fit without drift) plus its q1's change; the drift
         (plane frame) is seen from the previous body frame."""
@@ -280,4 +307,4 @@ class LegOdometry:
         moved = self.drift.displacement(twist, int(np.count_nonzero(self._stance)))
         c, s_ = math.cos(self.pose[2]), math.sin(self.pose[2])
         in_body = moved @ np.array([[c, -s_], [s_, c]])  # R(theta_prev)^T applied to rows
-        return rigid_fit_2d(feet[common], self._feet[common] + in_body)
+        return rigid_fit_2d(feet[common], self._feet[common] + in_body, weights)

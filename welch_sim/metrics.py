@@ -191,14 +191,21 @@ def _estimator_report(result) -> dict:
     phys = result.scenario.physics
     # The leg odometry's stance-cup slide model; only realistic sensing has an odometry.
     slip = phys.odometry_slip if phys.sensing == "realistic" else None
+    fit = phys.odometry_fit if phys.sensing == "realistic" else None
     seen = result.pose_seen
     if seen is None or result.n == 0:
-        return {"sensing": phys.sensing, "odometry_slip": slip, "estimator_rms_error_m": None}
+        return {
+            "sensing": phys.sensing,
+            "odometry_slip": slip,
+            "odometry_fit": fit,
+            "estimator_rms_error_m": None,
+        }
     d = np.hypot(*(seen[:, :2] - result.pose[:, :2]).T)
     dth = np.abs((seen[:, 2] - result.pose[:, 2] + np.pi) % (2 * np.pi) - np.pi)
     return {
         "sensing": phys.sensing,
         "odometry_slip": slip,
+        "odometry_fit": fit,
         "estimator_rms_error_m": float(np.sqrt(np.mean(d**2))),
         "estimator_final_error_m": float(d[-1]),
         "estimator_max_error_m": float(d.max()),

@@ -439,6 +439,11 @@ class Session:
             drift = None
             if s.physics.odometry_slip == "twist":
                 drift = twist_drift(self.plant, p.params, up)
+            seal_time = None
+            if s.physics.odometry_fit == "vacuum":
+                from welch_sim.model.params import model_params
+
+                seal_time = model_params(p.params).cup.seal_time
             self.sensing = RealisticSensing(
                 p.geom,
                 task.ts,
@@ -447,6 +452,7 @@ class Session:
                 stand_time=s.physics.settle,
                 start_heading=float(s.initial.pose[2]),
                 drift=drift,
+                seal_time=seal_time,
             )
         if self.dist.pose_noise is not None:
             self.noise = PoseNoise(*self.dist.pose_noise, seed=s.run.seed)

@@ -86,6 +86,11 @@ class PhysicsConfig:
     # (they stay where they landed) or "twist" (they drift under gravity's share of the
     # load as they twist with their legs, controllers/estimator.py TwistDrift)
     odometry_slip: str = "none"
+    # With realistic sensing, how the odometry weights its stance cups in the rigid fit of
+    # the body's motion: "equal", or "vacuum" (by each cup's vacuum level, modelled from
+    # how long it has held with its valve open and the cups' seal_time: a cup still
+    # building its vacuum slides more, controllers/estimator.py vacuum_level)
+    odometry_fit: str = "equal"
     # The links' collision geoms (welch_sim/loads.py). false (the shipped scenarios' default):
     # only the cups and the body shell collide, and only with the scene, the idealised
     # model of the paper's runs (labelled "link_collisions": false in summary.json); true:
@@ -153,6 +158,7 @@ _CHOICES = {
     "physics.cup_model": ("ideal", "vacuum"),
     "physics.sensing": ("exact", "realistic"),
     "physics.odometry_slip": ("none", "twist"),
+    "physics.odometry_fit": ("equal", "vacuum"),
     "gait.type": GAIT_TYPES,
 }
 # key -> (kind, lower, lower_inclusive)  kinds: pos (> 0), nonneg (>= 0), int>=1

@@ -89,6 +89,7 @@ class RealisticSensing:
         stand_time: float = 0.0,
         start_heading: float | None = None,
         drift: TwistDrift | None = None,
+        seal_time: float | None = None,
     ):
         self.model = model if model is not None else SensorModel()
         self.geom = geom
@@ -98,6 +99,7 @@ class RealisticSensing:
         self.stand_time = float(stand_time)
         self.start_heading = start_heading
         self.drift = drift  # the stance cups' twist drift the odometry models, or None
+        self.seal_time = seal_time  # [s] the odometry's vacuum weights, or None (equal)
         self.odometry = None  # starts at the first measurement: the robot knows its start
         self._theta = None
         self.bias_estimate = None  # the zero-rate update's (bias, variance)
@@ -155,6 +157,7 @@ class RealisticSensing:
                 gyro_weight=m.gyro_weight,
                 heading_filter=filt,
                 drift=self.drift,
+                seal_time=self.seal_time,
             )
         gyro = rate + m.gyro_bias + m.gyro_noise * float(self.rng.standard_normal())
         q = np.round(np.asarray(joints, dtype=float) / m.encoder_step) * m.encoder_step

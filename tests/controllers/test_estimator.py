@@ -14,6 +14,7 @@ from controllers.estimator import (
     rigid_fit_2d,
     ring_drift_ratio,
     stance_normal,
+    vacuum_level,
     zero_rate_bias,
 )
 from controllers.frames import compose, express
@@ -32,6 +33,37 @@ def test_rigid_fit_recovers_a_known_transform():
     d_fit, th_fit = rigid_fit_2d(src, dst)
     np.testing.assert_allclose(d_fit, d, atol=1e-12)
     assert abs(th_fit - th) < 1e-12
+
+
+def test_the_weighted_rigid_fit_minimises_the_weighted_squares():
+    rng = np.random.default_rng(4)
+    src = rng.uniform(-0.4, 0.4, (5, 2))
+    dst = src + rng.normal(0.0, 0.01, (5, 2))  # no exact transform: the weights matter
+    w = np.array([0.1, 0.5, 1.0, 2.0, 4.0])
+
+    def cost(x, weights):
+        r = np.array([[np.cos(x[2]), -np.sin(x[2])], [np.sin(x[2]), np.cos(x[2])]])
+        return float(np.sum(weights * np.sum((src @ r.T + x[:2] - dst) ** 2, axis=1)))
+
+    d_fit, th_fit = rigid_fit_2d(src, dst, w)
+    best = optimize.minimize(cost, np.zeros(3), args=(w,), method="BFGS", tol=1e-14)
+    np.testing.assert_allclose(np.r_[d_fit, th_fit], best.x, atol=1e-7)
+    assert cost(np.r_[d_fit, th_fit], w) <= best.fun + 1e-15
+    d_eq, th_eq = rigid_fit_2d(src, dst)
+    assert abs(th_eq - th_fit) > 1e-4  # the weights changed the fit
+    d_one, th_one = rigid_fit_2d(src, dst, np.full(5, 3.0))  # equal weights: the plain fit
+    np.testing.assert_allclose(np.r_[d_one, th_one], np.r_[d_eq, th_eq], atol=1e-14)
+
+
+def test_the_odometry_weights_follow_the_vacuum_build_up():
+    # welch_sim/vacuum.py builds v += (1 - v)(1 - exp(-h / tau)) per step from 0.
+    tau, h = 0.06, 0.002
+    v = 0.0
+    for _ in range(50):
+        v += (1.0 - v) * (1.0 - np.exp(-h / tau))
+    assert float(vacuum_level(50 * h, tau)) == pytest.approx(v, rel=1e-12)
+    with pytest.raises(ValueError, match="seal_time"):
+        LegOdometry(GEOM, np.zeros(3), seal_time=0.0)
 
 
 def _joints(body, footholds):
@@ -217,3 +249,52 @@ def test_odometry_with_the_drift_model_follows_a_body_over_drifting_feet():
     # q1 after the cups moved: a second-order difference, far below the drift itself.
     assert np.linalg.norm(est[:2] - body[:2]) < 0.02 * np.linalg.norm(moved)
     assert np.linalg.norm(est_plain[:2] - body[:2]) > 0.5 * np.linalg.norm(moved)
+
+
+def test_vacuum_weights_keep_the_sealed_cups_when_the_landing_ones_slide():
+    # Double support: tripod A has held for a second, tripod B lands at tick 0 and its
+    # cups slide along x as their vacuum builds (by their unsealed share per tick). The
+    # body walks 1 mm per tick. Equal weights take half of B's slide for the body's
+    # motion; vacuum weights follow the sealed cups of A.
+    start = np.array([0.1, 0.0, 0.2])
+    footholds = compose(start, np.c_[GEOM.nominal_foot_in_body[:, :2], np.zeros(6)])[:, :2]
+    b = np.array([0, 1, 0, 1, 0, 1], dtype=bool)
+    tau, dt = 0.06, 0.01
+    equal = LegOdometry(GEOM, start, gyro_weight=0.0)
+    vac = LegOdometry(GEOM, start, gyro_weight=0.0, seal_time=tau)
+    a_only = ~b
+    body = start.copy()
+    q = _joints(body, footholds)
+    equal.update(q, a_only, 0.0, dt)
+    vac.update(q, a_only, 0.0, dt)
+    for _ in range(100):  # A alone for a second: its cups' weights reach 1
+        body = compose(body, np.array([0.001, 0.0, 0.0]))
+        q = _joints(body, footholds)
+        equal.update(q, a_only, 0.0, dt)
+        vac.update(q, a_only, 0.0, dt)
+    start_err = [np.linalg.norm(o.pose[:2] - body[:2]) for o in (equal, vac)]
+    assert max(start_err) < 1e-9
+    slid = 0.0
+    expect_vac = 0.0
+    w_a = 1.0 - np.exp(-101 * dt / tau)  # A has held 101 ticks before the first double tick
+    for k in range(10):
+        body = compose(body, np.array([0.001, 0.0, 0.0]))
+        step = 5e-4 * np.exp(-k * dt / tau)  # [m] the slide of B's cups this tick
+        footholds[b, 0] += step
+        slid += step if k else 0.0  # at k = 0 B was not in stance at the tick before
+        # B's weight: its vacuum after k ticks of holding (from the tick before), 1 - e^(-k dt/tau)
+        w_b = 1.0 - np.exp(-k * dt / tau)
+        expect_vac += step * w_b / (w_b + w_a)
+        w_a = 1.0 - np.exp(-(102 + k) * dt / tau)
+        q = _joints(body, footholds)
+        e_eq = equal.update(q, np.ones(6, bool), 0.0, dt)
+        e_vac = vac.update(q, np.ones(6, bool), 0.0, dt)
+    err_eq = np.linalg.norm(e_eq[:2] - body[:2])
+    err_vac = np.linalg.norm(e_vac[:2] - body[:2])
+    # Equal weights: the body's motion is off by the mean slide of the six, slid / 2 (the
+    # slide is a pure translation of B's three, so the fit's turn stays 0) over the ticks
+    # B stood at both ends of.
+    assert err_eq == pytest.approx(slid / 2.0, rel=1e-3)
+    # Vacuum weights: off by B's slide times its share of the weights, tick by tick.
+    assert err_vac == pytest.approx(expect_vac, rel=1e-3)
+    assert err_vac < 0.6 * err_eq
