@@ -92,6 +92,17 @@ class PaperControllerConfig:
     # events, linearised each step like the limb constraints; the margins in ``loads``.
     load_constraints: bool = False
     loads: LoadBounds = LoadBounds()
+    # Not in the paper (servo_model = "speed_limited" only): how a stride the servos cannot
+    # move in its period is cut back onto their bound (controllers/servo.py
+    # StrideGovernor): "uniform" (S_l and S_z by one factor) or "turn_first" (the turn
+    # kept, the straight stride shortened)
+    servo_governor: str = "uniform"
+    # Not in the paper: [s] per joint kind (q1..q4) a velocity feed-forward of the joint
+    # targets sent, q + lead * dq/dt (the rate of the gait's targets over the tick). A
+    # position servo with gain kp and damping c (its derivative gain plus the joint's)
+    # trails a target moving at dq/dt by c / kp * dq/dt; a lead of c / kp sends the
+    # target that far ahead. 0: the targets themselves (the paper).
+    servo_lead: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self):
         src = "controllers/paper.py: PaperControllerConfig"
@@ -99,11 +110,23 @@ class PaperControllerConfig:
             raise WelchError(
                 f"{src}.reference_stride = {self.reference_stride!r}, allowed {REFERENCE_STRIDES}"
             )
+        from controllers.servo import GOVERNOR_MODES
+
+        if self.servo_governor not in GOVERNOR_MODES:
+            raise WelchError(
+                f"{src}.servo_governor = {self.servo_governor!r}, allowed {GOVERNOR_MODES}"
+            )
         if self.limb_model not in LIMB_MODELS:
             raise WelchError(f"{src}.limb_model = {self.limb_model!r}, allowed {LIMB_MODELS}")
         n = self.latency_ticks
         if isinstance(n, bool) or not isinstance(n, int) or n < 0:
             raise WelchError(f"{src}.latency_ticks = {n!r}, allowed integers >= 0")
+        lead = self.servo_lead
+        if len(lead) != 4 or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and 0.0 <= v <= 0.1
+            for v in lead
+        ):
+            raise WelchError(f"{src}.servo_lead = {lead!r}, allowed 4 numbers in [0, 0.1] s")
         r = self.reference_stride_m
         if r is not None and not (isinstance(r, int | float) and math.isfinite(r) and r > 0):
             raise WelchError(f"{src}.reference_stride_m = {r!r}, allowed (0, inf) m or None")
@@ -316,6 +339,10 @@ class StrideGaitController:
         servo: the servos' speeds (:class:`controllers.servo.ServoSpeeds`); strides the
             servos cannot move within the period are scaled back
             (:class:`controllers.servo.StrideGovernor`). None: no limit (the paper).
+        governor_mode: how the governor cuts a stride back (``"uniform"`` |
+            ``"turn_first"``, :data:`controllers.servo.GOVERNOR_MODES`).
+        servo_lead: (4,) [s] velocity feed-forward of the joint targets per joint kind
+            (:attr:`PaperControllerConfig.servo_lead`; with ``targets_at = "end"`` only).
     """
 
     def __init__(
@@ -326,8 +353,11 @@ class StrideGaitController:
         name: str = "stride policy",
         surface_feedback: bool = True,
         servo=None,
+        governor_mode: str = "uniform",
+        servo_lead=(0.0, 0.0, 0.0, 0.0),
     ):
         self.geom = geom
+        self.servo_lead = np.asarray(servo_lead, dtype=float).reshape(4)
         self.surface_feedback = bool(surface_feedback)
         self.policy = policy
         self.gait_config = gait_config if gait_config is not None else GaitConfig()
@@ -337,7 +367,7 @@ class StrideGaitController:
         if servo is not None:
             from controllers.servo import StrideGovernor
 
-            self.governor = StrideGovernor(geom, servo, self.gait_config)
+            self.governor = StrideGovernor(geom, servo, self.gait_config, mode=governor_mode)
         self.task: Task | None = None
         self._period = -1
         self._prev = None  # the gait's command for the current tick's start
@@ -423,6 +453,13 @@ class StrideGaitController:
             cmd = gait.step(t + task.ts, u, surface_in_body=surface)
             self._prev, self._prev_t = cmd, t + task.ts
             now = prev
+            if self.servo_lead.any():  # the targets sent ahead by the servos' lag
+                lead = self.servo_lead / task.ts * (cmd.q - prev.q)
+                if q_from is not None:
+                    q_from = q_from + lead
+                q_sent = cmd.q + lead
+        if not self.servo_lead.any() or task.targets_at == "start":
+            q_sent = cmd.q
         diagnostics = dict(diag) if diag else {}
         diagnostics["u"] = u
         reachable = cmd.ik.reachable
@@ -430,7 +467,7 @@ class StrideGaitController:
         diagnostics["phase"] = now.phase
         diagnostics["plan_pose"] = cmd.body_pose
         return Action(
-            q=cmd.q,
+            q=q_sent,
             suction=now.suction,
             q_from=q_from,
             stride=(u, ctx.gamma, ctx.gamma_dot),
@@ -455,4 +492,12 @@ def paper_controller(
     servo-speed governor when ``servo`` is given; ``load_model`` for the load constraints)."""
     config = config if config is not None else PaperControllerConfig()
     policy = PaperStridePolicy(geom, config, mpc=mpc, load_model=load_model)
-    return StrideGaitController(geom, policy, config.gait, name="paper MPC", servo=servo)
+    return StrideGaitController(
+        geom,
+        policy,
+        config.gait,
+        name="paper MPC",
+        servo=servo,
+        governor_mode=config.servo_governor,
+        servo_lead=config.servo_lead,
+    )

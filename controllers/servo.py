@@ -163,6 +163,10 @@ def retime_for_servos(seg, reference, geom: RobotGeometry, servo: ServoSpeeds, g
     return Retiming(ref, retimed, True, required, slowdown)
 
 
+#: How :class:`StrideGovernor` brings a stride onto the servos' diamond.
+GOVERNOR_MODES = ("uniform", "turn_first")
+
+
 class StrideGovernor:
     """Keeps the stride a controller asks for within what the servos can move in a period.
 
@@ -173,9 +177,27 @@ class StrideGovernor:
     both); a stride outside it is scaled back onto it (Psi kept). ``T_min`` of straight
     strides and of turns is evaluated once on a grid (21 points each, 0-0.4 m and
     0-1 rad) and inverted by linear interpolation for each period length.
+
+    ``mode`` says how a stride outside the diamond is brought onto it: ``"uniform"``
+    scales ``S_l`` and ``S_z`` by the same factor; ``"turn_first"`` keeps the turn (up to
+    ``S_z,max``) and shortens ``S_l`` to what the diamond leaves, ``S_l,max (1 - |S_z| /
+    S_z,max)``, so a heading correction is not cut back to make room for the stride. Both
+    end on the diamond: the servo-speed bound is the same.
     """
 
-    def __init__(self, geom: RobotGeometry, servo: ServoSpeeds, gait=None, ts: float = 0.01):
+    def __init__(
+        self,
+        geom: RobotGeometry,
+        servo: ServoSpeeds,
+        gait=None,
+        ts: float = 0.01,
+        mode: str = "uniform",
+    ):
+        if mode not in GOVERNOR_MODES:
+            raise ValueError(
+                f"controllers/servo.py: StrideGovernor mode = {mode!r}, allowed {GOVERNOR_MODES}"
+            )
+        self.mode = mode
         self.geom = geom
         self.servo = dataclasses.replace(servo, headroom=1.0)
         self.gait = gait
@@ -216,6 +238,11 @@ class StrideGovernor:
         if load <= 1.0:
             return u
         self.scaled += 1
+        if self.mode == "turn_first":
+            turn = min(abs(u[2]) / s_z, 1.0)
+            s_l_left = s_l * (1.0 - turn)
+            s_lon = math.copysign(min(abs(u[0]), s_l_left), u[0])
+            return np.array([s_lon, u[1], math.copysign(turn * s_z, u[2])])
         return np.array([u[0] / load, u[1], u[2] / load])
 
 

@@ -150,6 +150,7 @@ _CHOICES = {
     "run.mode": ("kinematic", "physics"),
     "controller.reference_stride": ("common", "replanned"),
     "controller.limb_model": ("period_state", "semi_period"),
+    "controller.servo_governor": ("uniform", "turn_first"),
     "controller.level": CONTROLLER_LEVELS,
     "controller.qp_solver": QP_SOLVERS,
     "gait.surface_legs": ("swing", "all"),

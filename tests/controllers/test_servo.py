@@ -102,3 +102,25 @@ def test_the_governor_scales_a_long_stride_back_to_what_the_period_allows():
     small = np.array([0.02, 0.0, 0.01])
     np.testing.assert_array_equal(gov(small, period), small)
     assert gov.scaled == 1
+
+
+def test_the_turn_first_governor_keeps_the_turn_and_the_servo_bound():
+    period = 1.0
+    uniform = StrideGovernor(GEOM, SERVO)
+    first = StrideGovernor(GEOM, SERVO, mode="turn_first")
+    s_l, s_z = first.bounds(period)
+    u = np.array([0.3, 0.2, -0.3 * s_z])  # too long, with a turn well inside the bound
+    a, b = uniform(u, period), first(u, period)
+    assert first.scaled == uniform.scaled == 1
+    assert b[2] == u[2] and b[1] == u[1]  # the turn and the direction kept
+    assert abs(a[2]) < abs(u[2])  # the uniform cut takes some of the turn
+    # On the diamond's edge: |S_l| / S_l,max + |S_z| / S_z,max = 1.
+    assert abs(b[0]) / s_l + abs(b[2]) / s_z == pytest.approx(1.0, abs=1e-12)
+    # The gait run at that stride stays within the servos' speed (the diamond's affine
+    # bound measured on the gait itself; 5 % for the sampled peak).
+    assert _peak_rates(b, period).max() <= 3.0 * 1.05
+    # A turn beyond the bound alone: the whole turn budget, no straight stride.
+    c = first(np.array([0.1, 0.0, 2.0 * s_z]), period)
+    np.testing.assert_allclose(c, [0.0, 0.0, s_z], atol=1e-15)
+    with pytest.raises(ValueError, match="mode"):
+        StrideGovernor(GEOM, SERVO, mode="sideways")

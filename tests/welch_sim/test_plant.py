@@ -6,6 +6,7 @@ import copy
 import math
 
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 
 from controllers.geometry import RobotGeometry
@@ -249,3 +250,74 @@ def test_physics_plant_divergence_check_on_huge_and_non_finite_coordinates():
         assert plant.diverged()
     q[:] = saved
     assert not plant.diverged()
+
+
+
+def test_the_servo_lead_sends_the_gaits_targets_ahead_by_their_rate():
+    """``servo_lead`` (per joint kind): the targets sent are the gait's at the tick end
+    plus lead / ts times their change over the tick (the gait asked itself, on a copy),
+    the ramp's start likewise on a fresh period; the gait's own plan is untouched."""
+    lead = np.array([0.004, 0.005, 0.006, 0.015])
+    plant = PhysicsPlant(GEOM, TS, "floor")
+    plant.reset(np.zeros(3), settle=0.2)
+    policy = _Fixed()
+    ctrl = StrideGaitController(GEOM, policy, surface_feedback=False, servo_lead=lead)
+    task = _task([0.0, 0.8])
+    ctrl.reset(_observe(plant, 0.0, task, np.zeros(3)), task)
+    u = np.array([0.15, 0.2, 0.05])
+    policy.u = u
+    for k in range(30):
+        t = k * TS
+        obs = _observe(plant, t, task, np.zeros(3) if k == 0 else None)
+        ctx = ctrl.begin_tick(obs)
+        twin = copy.deepcopy(ctrl.gait)
+        now, end = twin.step(t, u).q, twin.step(t + TS, u).q
+        action = ctrl.finish_tick(obs, ctx, u)
+        np.testing.assert_allclose(action.q, end + lead / TS * (end - now), atol=1e-12)
+        if action.q_from is not None:
+            np.testing.assert_allclose(action.q_from, now + lead / TS * (end - now), atol=1e-12)
+        plant.apply(t, action)
+    assert np.abs(end - now).max() > 1e-3  # the legs moved over the last tick
+
+
+def test_a_servo_lead_of_its_lag_removes_a_position_servos_lag():
+    """One joint with the position servo of models/welch/params.toml (MuJoCo's position
+    actuator, kp and kv, the joint's armature and damping; the welch model's step h and
+    integrator) follows a target ramp at r, each step's target the ramp's value at the
+    step's end (as the plant's ramp does). The semi-implicit step, (J + h c) v' = J v +
+    h kp (u - q), q' = q + h v', c = kv + damping, settles at v = r with
+    u - q = c r / kp, i.e. at the lag (c / kp - h) r behind the ramp (c r / kp as h -> 0,
+    the continuous servo's). With the target sent (c / kp - h) ahead the lag is gone.
+    The realistic scenarios' ``servo_lead`` is that lag for q1-q3 and for q4 (cup_kp)."""
+    import mujoco
+
+    from welch_sim.model.params import model_params
+    from welch_sim.scenario import load_scenario
+
+    a = model_params().actuator
+    welch = PhysicsPlant(GEOM, TS, "floor").model.opt
+    assert welch.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    h = float(welch.timestep)
+    lead_of = {}
+    for kind, kp in (("q1-q3", a.kp), ("q4", a.cup_kp)):
+        xml = f"""<mujoco><option timestep="{h}" integrator="implicitfast" gravity="0 0 0"/>
+          <worldbody><body><joint name="j" type="hinge" axis="0 0 1"
+          armature="{a.armature}" damping="{a.damping}"/>
+          <geom type="sphere" size="0.01" mass="1e-6"/></body></worldbody>
+          <actuator><position joint="j" kp="{kp}" kv="{a.kv}"/></actuator></mujoco>"""
+        m = mujoco.MjModel.from_xml_string(xml)
+        c = a.kv + a.damping
+        lag = (c / kp - h) * 1.0  # [rad] at r = 1 rad/s
+        lead_of[kind] = c / kp - h
+        got = []
+        for lead in (0.0, c / kp - h):
+            d = mujoco.MjData(m)
+            for _ in range(2000):  # 4 s: many time constants (c / kp, J / c)
+                d.ctrl[0] = d.time + h + lead
+                mujoco.mj_step(m, d)
+            got.append(d.time - d.qpos[0])
+        assert got[0] == pytest.approx(lag, rel=1e-6)
+        assert abs(got[1]) < 1e-6 * lag
+    for name in ("realistic_floor", "realistic_wall"):
+        lead = load_scenario(name).controller.servo_lead
+        assert lead == pytest.approx([lead_of["q1-q3"]] * 3 + [lead_of["q4"]], rel=1e-6)
