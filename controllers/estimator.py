@@ -41,6 +41,16 @@ legs' normal forces sum to zero); the twist is the change of heading plus q1. Th
 odometry then fits the body's motion to the feet moved by that drift instead of fixed
 ones. What it does not model (the legs' internal forces, the load's uneven share) is
 left as the odometry's error; on the floor gravity gives no load and nothing changes.
+
+Vacuum weights (optional, ``seal_time``). A cup that has just landed holds with the
+vacuum it has built so far, ``1 - exp(-held / seal_time)`` after ``held`` seconds of
+contact with its valve open (:func:`vacuum_level`, the build-up of
+``welch_sim/vacuum.py``), and its friction grows with its normal force: measured in
+physics, the stance cups slide fastest in their first 0.15 s. The rigid fit then weights
+each common stance cup by its vacuum level at the tick's start, so that where sealed
+cups stand with landing ones (the double support of the handover) the sealed ones carry
+the fit. Cups that all landed together keep equal weights: a slide common to all of them
+moves the feet as the body would and no fit of the feet can tell the two apart.
 """
 
 from __future__ import annotations

@@ -71,6 +71,7 @@ def test_the_first_seconds_of_a_realistic_run(name):
     assert m["sensing"] == "realistic" and m["estimator_rms_error_m"] > 0.0
     # Labelled: both realistic scenarios model the stance cups' twist drift.
     assert m["odometry_slip"] == load_scenario(name).physics.odometry_slip == "twist"
+    assert m["odometry_fit"] == load_scenario(name).physics.odometry_fit == "vacuum"
     assert all(c["seals"] >= 1 for c in m["cup_seals"])
 
 
@@ -97,11 +98,13 @@ def test_a_whole_realistic_run(name):
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "the heading is held (gyro bias from the stand, gravity on the wall) and the "
+        "the heading is held (gyro bias from the stand, gravity on the wall), the "
         "odometry models the cups' slide down the wall as they turn with their legs "
-        "(odometry_slip = 'twist'), but the slide's scatter and a drift across the "
-        "support that no model predicts remain: the position drifts without an absolute "
-        "fix (README, 'The realistic scenarios')"
+        "(odometry_slip = 'twist') and weights the cups by their vacuum, and the servo "
+        "lead keeps the landing tripod from being dragged, but the stance cups still "
+        "slide together (which no fit of the feet sees), the twist slide scatters about "
+        "its law and the servos lag at the fastest turn: the position drifts without an "
+        "absolute fix (README, 'The realistic scenarios')"
     ),
 )
 @pytest.mark.parametrize("name", NAMES)
