@@ -154,6 +154,27 @@ _NO_TYPE = 'is missing (e.g. type = "paper")'
             "must be one of osqp, daqp, quadprog, got 'cvxopt'",
         ),
         ({"controller": {"ts": 0.0}}, "controller.ts", "must be > 0, got 0.0"),
+        (
+            {"physics": {"odometry_fit": "robust"}},
+            "physics.odometry_fit",
+            "must be one of equal, vacuum, got 'robust'",
+        ),
+        (
+            {"controller": {"servo_governor": "sideways"}},
+            "controller.servo_governor",
+            "must be one of uniform, turn_first, got 'sideways'",
+        ),
+        (
+            {"controller": {"servo_lead": [0.001, 0.001]}},
+            "controller.servo_lead",
+            "must be a list of 4 numbers, got [0.001, 0.001]",
+        ),
+        (
+            {"controller": {"servo_lead": [0.2, 0.0, 0.0, 0.0]}},
+            "controller",
+            "controllers/paper.py: PaperControllerConfig.servo_lead = (0.2, 0.0, 0.0, 0.0), "
+            "allowed 4 numbers in [0, 0.1] s",
+        ),
         ({"physics": {"settle": -0.5}}, "physics.settle", "must be >= 0, got -0.5"),
         ({"run": {"seed": -1}}, "run.seed", "must be >= 0, got -1"),
         ({"controller": {"n_p": 0}}, "controller.n_p", "must be in [1, 1000] steps, got 0"),

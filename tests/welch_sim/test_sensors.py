@@ -25,11 +25,14 @@ def test_realistic_sensing_hands_the_estimate_to_the_controller_and_reports_its_
     assert 1e-4 < err.max() < 0.05  # dead reckoning over 3 s drifts by millimetres
     m = summarize(real)
     assert m["sensing"] == "realistic" and m["odometry_slip"] == "none"
+    assert m["odometry_fit"] == "equal"
     assert m["estimator_max_error_m"] == err.max()
     assert summarize(exact)["estimator_rms_error_m"] == 0.0
     # Exact sensing has no odometry: the option is not applied, and the label says so.
-    twist = summarize(run_loop(with_overrides(base, physics={"odometry_slip": "twist"})))
+    opts = {"odometry_slip": "twist", "odometry_fit": "vacuum"}
+    twist = summarize(run_loop(with_overrides(base, physics=opts)))
     assert twist["sensing"] == "exact" and twist["odometry_slip"] is None
+    assert twist["odometry_fit"] is None
     assert not m["fell"] and m["joint_limit_violations"] == 0
 
 
@@ -126,12 +129,14 @@ def test_the_twist_drift_model_changes_nothing_on_the_floor():
 def test_the_twist_drift_model_over_the_whole_realistic_wall(monkeypatch):
     # The whole run (150 s; its first 25 s above run in make test): the plain odometry
     # on the same measurements ends tens of centimetres too high on the wall, the
-    # modelled one within a fifth of that along gravity.
+    # modelled one within a quarter of that along gravity. (Within a fifth before the
+    # servo lead: the lead made the cups slide less, 10.7 mm per radian of turn against
+    # 12.1, and the law's 14.5 mm now overshoots by more; README, "The wall".)
     res, plain = _watched(monkeypatch, load_scenario("realistic_wall"))
     assert res.scenario.physics.odometry_slip == "twist"
     along = res.pose_seen[-1, 1] - res.pose[-1, 1], plain[-1, 1] - res.pose[-1, 1]
     assert along[1] > 0.2
-    assert abs(along[0]) < 0.2 * along[1]
+    assert abs(along[0]) < 0.25 * along[1]
     err = np.hypot(*(res.pose_seen[:, :2] - res.pose[:, :2]).T)
     err_plain = np.hypot(*(plain[:, :2] - res.pose[:, :2]).T)
     assert np.sqrt(np.mean(err**2)) < 0.5 * np.sqrt(np.mean(err_plain**2))
