@@ -123,8 +123,7 @@ class PaperControllerConfig:
             raise WelchError(f"{src}.latency_ticks = {n!r}, allowed integers >= 0")
         lead = self.servo_lead
         if len(lead) != 4 or not all(
-            isinstance(v, int | float) and not isinstance(v, bool) and 0.0 <= v <= 0.1
-            for v in lead
+            isinstance(v, int | float) and not isinstance(v, bool) and 0.0 <= v <= 0.1 for v in lead
         ):
             raise WelchError(f"{src}.servo_lead = {lead!r}, allowed 4 numbers in [0, 0.1] s")
         r = self.reference_stride_m

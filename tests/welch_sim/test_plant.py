@@ -252,7 +252,6 @@ def test_physics_plant_divergence_check_on_huge_and_non_finite_coordinates():
     assert not plant.diverged()
 
 
-
 def test_the_servo_lead_sends_the_gaits_targets_ahead_by_their_rate():
     """``servo_lead`` (per joint kind): the targets sent are the gait's at the tick end
     plus lead / ts times their change over the tick (the gait asked itself, on a copy),
