@@ -213,6 +213,8 @@ _RANGES = {
     "controller.min_slip_margin": (0.0, 0.95, ""),
     "controller.max_torque_ratio": (0.05, 1.0, ""),
     "controller.min_leg_clearance": (0.0, 0.1, "m"),
+    # the targets' lead per joint kind (controllers/paper.py PaperControllerConfig)
+    "controller.servo_lead": (0.0, 0.1, "s"),
 }
 _TOP_KEYS = {"name", "description", "reference", "disturbance", "controller", "gait", *_TABLES}
 

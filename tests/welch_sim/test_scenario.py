@@ -171,9 +171,8 @@ _NO_TYPE = 'is missing (e.g. type = "paper")'
         ),
         (
             {"controller": {"servo_lead": [0.2, 0.0, 0.0, 0.0]}},
-            "controller",
-            "controllers/paper.py: PaperControllerConfig.servo_lead = (0.2, 0.0, 0.0, 0.0), "
-            "allowed 4 numbers in [0, 0.1] s",
+            "controller.servo_lead",
+            "must be in [0, 0.1] s, got [0.2, 0.0, 0.0, 0.0]",
         ),
         ({"physics": {"settle": -0.5}}, "physics.settle", "must be >= 0, got -0.5"),
         ({"run": {"seed": -1}}, "run.seed", "must be >= 0, got -1"),
