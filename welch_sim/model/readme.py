@@ -297,7 +297,11 @@ def readme_text(params: ModelParams) -> str:
         f"dominate (`wall_climb` 0-2 s: 1.8 mm up per stance against 2.1 mm predicted "
         f"down). The "
         f'leg odometry can use it (`[physics] odometry_slip = "twist"`, '
-        f"`controllers/estimator.py`).",
+        f"`controllers/estimator.py`). These figures were measured before "
+        f"`realistic_wall` sent its servo targets ahead by the servos' lag (`[controller] "
+        f"servo_lead`); with the lead its cups slide less, 10.7 mm per radian of turn "
+        f"against 12.1 before, so the law's {_f(1e3 * c.radius * s_w, 1)} mm now "
+        f'overshoots by more (README, "Timing a real robot has", the wall).',
         "",
     ]
     return "\n".join(lines)
