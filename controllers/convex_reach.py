@@ -29,24 +29,7 @@ import numpy as np
 
 from controllers.cup_ik import cup_axis_in_body, cup_ik, leg_points_in_body
 from controllers.geometry import RobotGeometry
-from controllers.reach import CornerClearance
-
-
-def quarter_distance(u, w) -> np.ndarray:
-    """Signed distance [m] of points (u, w) from the solid quarter u < 0, w < 0 (positive
-    outside, negative inside)."""
-    u, w = np.broadcast_arrays(np.asarray(u, float), np.asarray(w, float))
-    inside = (u < 0) & (w < 0)
-    outside = np.hypot(np.maximum(u, 0.0), np.maximum(w, 0.0))
-    return np.where(inside, -np.minimum(-u, -w), outside)
-
-
-def _segment_gap(a, b, radius, step=0.002):
-    """Smallest gap [m] of the capsule a-b (points (..., 2)) of ``radius`` to the solid."""
-    n = max(2, int(math.ceil(float(np.max(np.linalg.norm(b - a, axis=-1))) / step)) + 1)
-    lam = np.linspace(0.0, 1.0, n)
-    pts = a[..., None, :] + lam[:, None] * (b - a)[..., None, :]
-    return quarter_distance(pts[..., 0], pts[..., 1]).min(axis=-1) - radius
+from controllers.reach import CornerClearance, segment_gap
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,15 +74,15 @@ def side_hold(
         return centre + p[..., 0:1] * bx + p[..., 2:3] * bz
 
     pts, shank = world(pts_b), world(shank_b)
-    gaps = [_segment_gap(pts[k], pts[k + 1], c.link_radius) for k in range(3)] + [
-        _segment_gap(pts[3], shank, c.shank_radius)
+    gaps = [segment_gap(pts[k], pts[k + 1], c.link_radius) for k in range(3)] + [
+        segment_gap(pts[3], shank, c.shank_radius)
     ]
     # The body shell in the leg's plane: the disc's section, R either side of the centre
     # along body x, the half thickness along its normal.
     for s in (-1.0, 1.0):
         rim = centre + s * geom.body_radius * bx
         gaps.append(
-            _segment_gap(rim - c.body_half_thickness * bz, rim + c.body_half_thickness * bz, 0.0)
+            segment_gap(rim - c.body_half_thickness * bz, rim + c.body_half_thickness * bz, 0.0)
         )
     gaps.append(depth - c.cup_radius)  # the face wholly on the side, below the edge
     gap = float(min(gaps)) - c.margin

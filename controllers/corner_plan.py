@@ -82,6 +82,7 @@ class TransitionPlan:
     start_pose: tuple[float, float, float]  # [m, m, rad]
     start_holds: tuple[Foothold | None, ...]  # one per leg 1..6
     steps: tuple[PlanStep, ...]
+    edge: str = "inside"  # "inside" corner or "outside" edge (controllers.reach)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -234,7 +235,7 @@ def reversed_plan(plan: TransitionPlan) -> TransitionPlan:
             steps.append(PlanStep(label, pose0))
         else:
             steps.append(PlanStep(label, pose0, step.leg, holds0[step.leg - 1]))
-    return TransitionPlan(plan.wall_azimuth, pose, tuple(holds), tuple(steps))
+    return TransitionPlan(plan.wall_azimuth, pose, tuple(holds), tuple(steps), plan.edge)
 
 
 def wall_to_floor_plan(
@@ -437,7 +438,7 @@ def check_plan(
             )
             lam = np.linspace(0.0, 1.0, n)[:, None]
             path = (1.0 - lam) * a + lam * b
-            cp = CornerPose(path[:, 0], path[:, 1], path[:, 2], az)
+            cp = CornerPose(path[:, 0], path[:, 1], path[:, 2], az, plan.edge)
             held = [(j, h) for j, h in enumerate(holds, 1) if h is not None]
             cups = len(held)
             min_cups = min(min_cups, cups)
@@ -470,7 +471,7 @@ def check_plan(
             samples += n
             pose = step.pose
         else:
-            cp = CornerPose(*pose, az)
+            cp = CornerPose(*pose, az, plan.edge)
             src = holds[step.leg - 1]
             others = [h for j, h in enumerate(holds, 1) if h is not None and j != step.leg]
             min_cups = min(min_cups, len(others))

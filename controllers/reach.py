@@ -30,6 +30,19 @@ within ``margin`` of either plane (capsules and the body's cylinder of
 :class:`CornerClearance`, the sizes of the MJCF model). A cup face whose rim comes within
 ``margin`` of the *other* plane is refused: that is how a cup near the edge is kept to
 the plane it is meant for (its suction acts only on the plane its face lies on).
+
+The same frame and poses serve an *outside* (convex) edge, a ledge's top and the face
+below it (``CornerPose.edge = "outside"``): the top is the plane ``z = 0`` for ``x <= 0``
+(the "floor", normal ``+z``), the face the plane ``x = 0`` for ``z <= 0`` (the "wall",
+normal ``+x``), the solid the quarter ``x < 0, z < 0``. ``distance`` is then the body
+centre's ``x`` (negative over the top), and the pitch turns the body normal from ``+z``
+to ``+x`` as at the inside corner: nose down over the edge. The edge lies at ``+x``,
+so ``wall_azimuth`` is the edge's direction in the body frame plus pi. Clearances are
+measured to the quarter (:func:`quarter_distance`); the solid depends on ``x, z`` only,
+so every part is measured in its projection on the ``xz`` plane: link capsules sampled
+every 2 mm, the body shell as the rectangle ``R`` either side of its centre along the
+body's heading and its half thickness along its normal, a held cup's face wholly on its
+own face of the ledge (``margin`` from the edge), a cup in the air by its rim.
 """
 
 from __future__ import annotations
@@ -45,6 +58,7 @@ from controllers.frames import wrap_angle
 from controllers.geometry import N_LEGS, RobotGeometry
 
 SURFACES = ("floor", "wall")
+EDGES = ("inside", "outside")
 #: Outward unit normal of each plane in the corner frame (pointing towards the robot).
 SURFACE_NORMALS = {"floor": np.array([0.0, 0.0, 1.0]), "wall": np.array([1.0, 0.0, 0.0])}
 #: In-plane coordinate of a foothold, away from the edge (floor: x; wall: z).
@@ -77,6 +91,13 @@ class CornerPose:
     height: float | np.ndarray  # [m] body centre above the floor
     pitch: float | np.ndarray  # [rad] 0 on the floor, pi/2 on the wall
     wall_azimuth: float = math.pi / 6  # [rad] direction of the wall in the body frame
+    edge: str = "inside"  # "inside" (a concave corner) or "outside" (a ledge's edge)
+
+    def __post_init__(self):
+        if self.edge not in EDGES:
+            raise ReachError(
+                f"controllers/reach.py: edge must be inside or outside, got {self.edge!r}"
+            )
 
     @property
     def centre(self) -> np.ndarray:
@@ -160,13 +181,63 @@ class Hold:
     clearance: np.ndarray  # [m] smallest gap between any part and a plane (less margin: ok >= 0)
 
 
+def quarter_distance(x, z) -> np.ndarray:
+    """Signed distance [m] of points (x, z) from the solid quarter x < 0, z < 0 of an
+    outside edge (positive outside, negative inside)."""
+    x, z = np.broadcast_arrays(np.asarray(x, float), np.asarray(z, float))
+    inside = (x < 0) & (z < 0)
+    outside = np.hypot(np.maximum(x, 0.0), np.maximum(z, 0.0))
+    return np.where(inside, -np.minimum(-x, -z), outside)
+
+
+def segment_gap(a, b, radius, step=0.002):
+    """Smallest gap [m] of the capsule a-b (points (..., 2) in the xz plane) of
+    ``radius`` to the solid quarter, the segment sampled every ``step`` [m] or finer."""
+    a, b = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float))
+    length = float(np.max(np.linalg.norm(b - a, axis=-1))) if a.size else 0.0
+    n = max(2, int(math.ceil(length / step)) + 1)
+    lam = np.linspace(0.0, 1.0, n)
+    pts = a[..., None, :] + lam[:, None] * (b - a)[..., None, :]
+    return quarter_distance(pts[..., 0], pts[..., 1]).min(axis=-1) - radius
+
+
+def _outside_part_gap(world, shank_w, axis_w, clearance: CornerClearance, held):
+    """:func:`part_clearance` at an outside edge: joint points ``world`` (..., 5, 3)."""
+    xz = world[..., [0, 2]]
+    gaps = [segment_gap(xz[..., k, :], xz[..., k + 1, :], clearance.link_radius) for k in range(3)]
+    gaps.append(segment_gap(xz[..., 3, :], shank_w[..., [0, 2]], clearance.shank_radius))
+    face = world[..., 4, :]
+    r = clearance.cup_radius
+    if held == "floor":  # the face on the top: wholly behind the edge
+        gaps.append(-face[..., 0] - r * np.sqrt(np.maximum(1.0 - axis_w[..., 0] ** 2, 0.0)))
+    elif held == "wall":  # the face on the side: wholly below the edge
+        gaps.append(-face[..., 2] - r * np.sqrt(np.maximum(1.0 - axis_w[..., 2] ** 2, 0.0)))
+    else:  # in the air: the centre and the rim of the face, 24 points
+        e1 = np.cross(axis_w, np.array([0.0, 1.0, 0.0]))
+        small = np.linalg.norm(e1, axis=-1, keepdims=True) < 1e-6
+        e1 = np.where(small, np.cross(axis_w, np.array([1.0, 0.0, 0.0])), e1)
+        e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
+        e2 = np.cross(axis_w, e1)
+        t = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
+        rim = face[..., None, :] + r * (
+            np.cos(t)[:, None] * e1[..., None, :] + np.sin(t)[:, None] * e2[..., None, :]
+        )
+        d = np.minimum(
+            quarter_distance(rim[..., 0], rim[..., 2]).min(axis=-1),
+            quarter_distance(face[..., 0], face[..., 2]),
+        )
+        gaps.append(d)
+    return np.min(np.stack(np.broadcast_arrays(*gaps), -1), axis=-1) - clearance.margin
+
+
 def part_clearance(
     q, leg: int, pose: CornerPose, geom: RobotGeometry, clearance: CornerClearance, held=None
 ) -> np.ndarray:
     """Smallest gap [m] between leg ``leg``'s links and cup and the two planes, less the
     capsules' radii (the cup's face may lie on ``held``, the surface it holds).
 
-    ``q`` (..., 4); pose arrays broadcast with ``q[..., 0]``."""
+    ``q`` (..., 4); pose arrays broadcast with ``q[..., 0]``. At an outside edge the
+    gaps are to the solid quarter (module docstring)."""
     j = _check_leg(leg)
     pts = leg_points_in_body(q, j, geom)  # (..., 5, 3)
     axis = cup_axis_in_body(q, j, geom)  # (..., 3)
@@ -176,6 +247,8 @@ def part_clearance(
     world = centre[..., None, :] + np.einsum("...ij,...kj->...ki", rot, pts)
     shank_w = centre + np.einsum("...ij,...j->...i", rot, shank_end)
     axis_w = np.einsum("...ij,...j->...i", rot, axis)
+    if pose.edge == "outside":
+        return _outside_part_gap(world, shank_w, axis_w, clearance, held)
     gaps = []
     for surface in SURFACES:
         m = SURFACE_NORMALS[surface]
@@ -191,9 +264,21 @@ def part_clearance(
 
 def body_clearance(pose: CornerPose, geom: RobotGeometry, clearance: CornerClearance):
     """Smallest gap [m] between the body shell (a cylinder of radius R) and the two
-    planes, less ``margin``."""
+    planes (at an outside edge: the solid quarter), less ``margin``."""
     rot = pose.axes
     centre = pose.centre
+    if pose.edge == "outside":
+        xz = centre[..., [0, 2]]
+        head = rot[..., [0, 2], :] @ np.array(
+            [math.cos(pose.wall_azimuth), math.sin(pose.wall_azimuth), 0.0]
+        )
+        norm = rot[..., [0, 2], 2]
+        corners = [
+            xz + a * geom.body_radius * head + b * clearance.body_half_thickness * norm
+            for a, b in ((1, 1), (1, -1), (-1, -1), (-1, 1))
+        ]
+        sides = [segment_gap(corners[k - 1], corners[k], 0.0) for k in range(4)]
+        return np.minimum.reduce(np.broadcast_arrays(*sides)) - clearance.margin
     gaps = []
     for surface in SURFACES:
         m = SURFACE_NORMALS[surface]

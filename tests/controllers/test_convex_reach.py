@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from controllers.convex_reach import quarter_distance, side_hold
+from controllers.convex_reach import side_hold
 from controllers.cup_ik import cup_axis_in_body, leg_points_in_body
 from controllers.geometry import RobotGeometry
+from controllers.reach import quarter_distance
 
 GEOM = RobotGeometry.from_params()
 
