@@ -1,0 +1,177 @@
+"""The outside (convex) edge: clearances to the ledge's solid quarter and the plan from
+the top of a ledge onto its face (controllers/convex_plan.py), checked against closed
+forms, dense sampling and forward kinematics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controllers.convex_plan import PITCH_STAGES, OutsideEdgeDesign, _side, _top, outside_edge_plan
+from controllers.corner_plan import check_plan, reversed_plan
+from controllers.cup_ik import cup_axis_in_body, cup_ik, leg_points_in_body
+from controllers.geometry import RobotGeometry
+from controllers.reach import (
+    SURFACE_NORMALS,
+    CornerClearance,
+    CornerPose,
+    ReachError,
+    body_clearance,
+    hip_lateral,
+    leg_hold,
+    part_clearance,
+)
+
+GEOM = RobotGeometry.from_params()
+CLEAR = CornerClearance()
+AZ = math.pi / 6 + math.pi
+
+
+def _quarter_gap(p):
+    """Distance of points (..., 3) to the solid x < 0, z < 0, by cases."""
+    x, z = p[..., 0], p[..., 2]
+    out = np.where(x >= 0, np.where(z >= 0, np.hypot(x, z), x), z)
+    return np.where((x < 0) & (z < 0), np.maximum(x, z), out)
+
+
+def test_outside_edge_name_checked():
+    with pytest.raises(ReachError, match="edge must be inside or outside"):
+        CornerPose(0.0, 0.3, 0.0, AZ, "convex")
+
+
+def test_body_clearance_closed_form():
+    # Flat on the top far from the edge, and over the edge itself: the shell's underside
+    # is the half thickness below the centre; on the face: the same from the face.
+    for x in (-0.8, 0.0, 0.1):
+        pose = CornerPose(x, 0.2, 0.0, AZ, "outside")
+        gap = body_clearance(pose, GEOM, CLEAR)
+        assert gap == pytest.approx(0.2 - CLEAR.body_half_thickness - CLEAR.margin, abs=1e-9)
+    pose = CornerPose(0.31, -0.5, math.pi / 2, AZ, "outside")
+    assert body_clearance(pose, GEOM, CLEAR) == pytest.approx(0.31 - 0.03 - 0.005, abs=1e-9)
+    # Pitched 45 deg with the centre on the bisector: the nearest shell point to the edge
+    # is the middle of the underside, d - t from the edge.
+    d = 0.25
+    pose = CornerPose(d / math.sqrt(2), d / math.sqrt(2), math.pi / 4, AZ, "outside")
+    assert body_clearance(pose, GEOM, CLEAR) == pytest.approx(d - 0.03 - 0.005, abs=1e-3)
+    # At the inside corner the whole planes are nearer: the shell's rim, R along the
+    # heading, and its half thickness reach towards both, each by 1/sqrt(2).
+    inside = CornerPose(d / math.sqrt(2), d / math.sqrt(2), math.pi / 4, AZ)
+    want = (d - GEOM.body_radius - 0.03) / math.sqrt(2) - 0.005
+    assert body_clearance(inside, GEOM, CLEAR) == pytest.approx(want, abs=1e-9)
+
+
+def test_part_clearance_against_dense_sampling():
+    rng = np.random.default_rng(3)
+    lo, hi = GEOM.joint_bounds
+    q = rng.uniform(lo, hi, size=(300, 4))
+    pose = CornerPose(0.05, 0.12, math.radians(40.0), AZ, "outside")
+    for leg in (1, 4):
+        got = part_clearance(q, leg, pose, GEOM, CLEAR)
+        pts = leg_points_in_body(q, leg - 1, GEOM)
+        axis = cup_axis_in_body(q, leg - 1, GEOM)
+        shank = pts[:, 3] + CLEAR.shank_length * axis
+        to_w = lambda p: pose.centre + p @ pose.axes.T  # noqa: E731
+        lam = np.linspace(0.0, 1.0, 2001)[:, None, None]
+        gaps = []
+        for a, b, r in (
+            (pts[:, 0], pts[:, 1], CLEAR.link_radius),
+            (pts[:, 1], pts[:, 2], CLEAR.link_radius),
+            (pts[:, 2], pts[:, 3], CLEAR.link_radius),
+            (pts[:, 3], shank, CLEAR.shank_radius),
+        ):
+            seg = to_w(a[None] + lam * (b - a)[None])
+            gaps.append(_quarter_gap(seg).min(axis=0) - r)
+        # The cup face: a disc of the cup's radius about the face point, normal the axis.
+        aw = axis @ pose.axes.T
+        e1 = np.cross(aw, [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
+        e2 = np.cross(aw, e1)
+        t = np.linspace(0, 2 * math.pi, 721)[:, None, None]
+        rim = to_w(pts[:, 4])[None] + CLEAR.cup_radius * (np.cos(t) * e1 + np.sin(t) * e2)
+        gaps.append(_quarter_gap(rim).min(axis=0))
+        want = np.min(gaps, axis=0) - CLEAR.margin
+        # Sampled every 2 mm (capsules) and 24 rim points: within 1 mm wherever a part is
+        # outside the solid or just touches it (deeper inside only the sign matters).
+        near = want > -0.01
+        np.testing.assert_allclose(got[near], want[near], atol=1e-3)
+        clear = np.abs(want) > 1e-3
+        assert ((got < 0) == (want < 0))[clear].all() and (got < 0).any() and (got > 0).any()
+
+
+def _states(plan):
+    """(pose, holds) at every step's end."""
+    holds, pose = list(plan.start_holds), plan.start_pose
+    out = [(pose, tuple(holds))]
+    for step in plan.steps:
+        if step.leg is None:
+            pose = step.pose
+        else:
+            holds[step.leg - 1] = step.target
+        out.append((pose, tuple(holds)))
+    return out
+
+
+def test_outside_plan_checks_and_forward_kinematics():
+    plan = outside_edge_plan(GEOM)
+    result = check_plan(plan, GEOM)
+    assert result.ok, result.failures
+    assert result.min_cups >= 3 and result.max_range_excess == 0.0
+    assert result.min_clearance >= 0.0
+    states = _states(plan)
+    # The start: the walk's stance on the top; the end: six cups on the face, the body
+    # normal horizontal (pitch pi/2) at the walk's distance from the face, below the edge.
+    p0, h0 = states[0]
+    assert p0 == pytest.approx((-0.41, GEOM.height, 0.0))
+    assert all(h.surface == "floor" for h in h0)
+    pe, he = states[-1]
+    assert pe[0] == pytest.approx(0.31) and pe[2] == pytest.approx(math.pi / 2)
+    assert all(h is not None and h.surface == "wall" for h in he)
+    lo, hi = GEOM.joint_bounds
+    r = CLEAR.cup_radius + CLEAR.margin
+    for (pose, holds), _ in zip(states, range(len(states)), strict=True):
+        cp = CornerPose(*pose, plan.wall_azimuth, "outside")
+        assert sum(h is not None for h in holds) >= 3
+        for j, h in enumerate(holds, 1):
+            if h is None:
+                continue
+            n = SURFACE_NORMALS[h.surface]
+            foot_b = (np.asarray(h.point) - cp.centre) @ cp.axes
+            q = cup_ik(foot_b, cp.axes.T @ n, j - 1, GEOM).q
+            assert ((q >= lo - 1e-9) & (q <= hi + 1e-9)).all()
+            face = cp.centre + cp.axes @ leg_points_in_body(q, j - 1, GEOM)[4]
+            axis = cp.axes @ cup_axis_in_body(q, j - 1, GEOM)
+            np.testing.assert_allclose(face, h.point, atol=1e-9)
+            np.testing.assert_allclose(axis, -n, atol=1e-9)
+            # The face wholly on its own face of the ledge.
+            if h.surface == "floor":
+                assert h.point[2] == 0.0 and h.point[0] <= -r + 1e-12
+            else:
+                assert h.point[0] == 0.0 and h.point[2] <= -r + 1e-12
+
+
+def test_outside_plan_reversed_face_to_top():
+    plan = reversed_plan(outside_edge_plan(GEOM))
+    assert plan.edge == "outside"
+    result = check_plan(plan, GEOM)
+    assert result.ok, result.failures
+
+
+def test_no_single_foothold_pair_serves_the_pitch():
+    # Without the re-steps between stages the pitch leaves a leg's range.
+    stages = tuple(s for s in PITCH_STAGES if not isinstance(s[0], str))
+    result = check_plan(outside_edge_plan(GEOM, OutsideEdgeDesign(stages=stages)), GEOM)
+    assert not result.ok and any("out of range" in f for f in result.failures)
+    # The start's pair (rear 0.55 m behind, front 0.15 m below the edge) is held at the
+    # first stage pose and at no body position on a 20 mm grid at 60 deg.
+    x, z = np.meshgrid(np.arange(-0.5, 0.45, 0.02), np.arange(-0.5, 0.5, 0.02))
+    for deg, xs, zs, want in ((0.0, -0.17, 0.12, True), (60.0, x, z, False)):
+        pose = CornerPose(xs, zs, np.full(np.shape(xs), math.radians(deg)), AZ, "outside")
+        ok = np.ones(np.shape(xs), bool)
+        for j in (1, 2):
+            ok &= leg_hold(j, "wall", _side(j, 0.15, AZ, GEOM).point, pose, GEOM).ok
+        for j in (4, 5):
+            ok &= leg_hold(j, "floor", _top(j, 0.55, AZ, GEOM).point, pose, GEOM).ok
+        assert bool(ok.any()) is want
+    assert hip_lateral(1, AZ, GEOM) == pytest.approx(-hip_lateral(2, AZ, GEOM))
