@@ -143,7 +143,7 @@ class CornerTransition:
                 out.append(_Segment(t, t + dur, pose, step.pose, tuple(holds)))
                 pose = step.pose
             else:
-                cp = CornerPose(*pose, az)
+                cp = CornerPose(*pose, az, self.plan.edge)
                 src = holds[step.leg - 1]
                 swing = plan_swing(step.leg, src, step.target, cp, self.geom, self.clearance)
                 if not swing.ok:
@@ -214,7 +214,7 @@ class CornerTransition:
             pose = tuple((1 - lam) * a + lam * b for a, b in zip(seg.pose0, seg.pose1, strict=True))
         else:
             pose = seg.pose0
-        cp = CornerPose(*pose, az)
+        cp = CornerPose(*pose, az, self.plan.edge)
         q = np.zeros((N_LEGS, 4))
         suction = np.zeros(N_LEGS)
         done = t >= seg.t1

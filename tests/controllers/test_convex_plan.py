@@ -175,3 +175,19 @@ def test_no_single_foothold_pair_serves_the_pitch():
             ok &= leg_hold(j, "floor", _top(j, 0.55, AZ, GEOM).point, pose, GEOM).ok
         assert bool(ok.any()) is want
     assert hip_lateral(1, AZ, GEOM) == pytest.approx(-hip_lateral(2, AZ, GEOM))
+
+
+def test_outside_plan_played_in_time():
+    from controllers.corner_transition import CornerTransition
+
+    tr = CornerTransition(GEOM, plan=outside_edge_plan(GEOM))
+    # The walk's nominal stance at both ends: every joint 0 (the cup face L3 + L4 =
+    # the nominal height below joint 2 at R + L1 + L2 from the centre), all cups held.
+    for t, surface in ((0.0, "floor"), (tr.duration, "wall")):
+        q, suction, _ = tr.targets(t)
+        np.testing.assert_allclose(q, 0.0, atol=1e-9)
+        assert (suction == 1.0).all()
+        assert tr.surface_of_cups(t) == (surface,) * 6 or t == 0.0
+    # At the start the first cup step (leg 3) has begun: the other five hold the top.
+    assert tr.surface_of_cups(0.0) == ("floor", "floor", None, "floor", "floor", "floor")
+    assert GEOM.l3 + GEOM.l4 == pytest.approx(GEOM.height)
