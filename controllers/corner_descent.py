@@ -68,7 +68,10 @@ def measured_plan(geom: RobotGeometry, design: TransitionDesign, pose, stop) -> 
 
 class CornerDescent:
     """The reverse transition, the switch to the floor's frame, standing (module
-    docstring)."""
+    docstring). A subclass plays another plan (:meth:`plan_from`) and switches to
+    another plane (:attr:`final_plane`)."""
+
+    final_plane = FLOOR
 
     def __init__(
         self,
@@ -82,7 +85,7 @@ class CornerDescent:
         self.design = TransitionDesign() if design is None else design
         self.hold = float(hold)
         self.transition = CornerTransition(
-            self.geom, self.design, self.timing, plan=wall_to_floor_plan(self.geom, self.design)
+            self.geom, self.design, self.timing, plan=self.plan_from(None, None)
         )
         self.phase = "transition"
         self.t_switch: float | None = None
@@ -92,10 +95,17 @@ class CornerDescent:
         """[s] after the start: the transition's end plus the hold."""
         return self.transition.duration + self.hold
 
+    def plan_from(self, pose, stop) -> TransitionPlan:
+        """The plan from the measured pose ``pose`` with the plan's start at ``stop``
+        (both None: the plan as designed)."""
+        if pose is None:
+            return wall_to_floor_plan(self.geom, self.design)
+        return measured_plan(self.geom, self.design, pose, stop)
+
     def reset(self, observation, task=None) -> None:
         pose = np.asarray(observation.pose, dtype=float)
         stop = pose if task is None else task.reference.pose(task.reference.t_end)
-        plan = measured_plan(self.geom, self.design, pose, stop)
+        plan = self.plan_from(pose, stop)
         self.transition = CornerTransition(self.geom, self.design, self.timing, plan=plan)
         self.transition.reset(observation)
         self.phase = "transition"
@@ -109,7 +119,9 @@ class CornerDescent:
                 return Action(q=a.q, suction=a.suction, diagnostics={"corner_phase": "transition"})
             self.phase = "stand"
             self.t_switch = t
-        return Action(q=a.q, suction=np.ones(N_LEGS), diagnostics={"support_plane": FLOOR})
+        return Action(
+            q=a.q, suction=np.ones(N_LEGS), diagnostics={"support_plane": self.final_plane}
+        )
 
 
 def make(**options) -> CornerDescent:

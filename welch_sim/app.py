@@ -78,7 +78,9 @@ def add_run_parser(sub) -> None:
         help="physics scene: floor, wall, ceiling, incline:DEG (DEG in [0, 180]; "
         "0 = floor, 90 = wall, 180 = ceiling), corner or corner:DIST (the floor and a "
         "glass wall DIST m ahead, DIST in [0.5, 100], default 1), corner_wall or "
-        "corner_wall:DIST (the same, the robot starting on the wall)",
+        "corner_wall:DIST (the same, the robot starting on the wall), ledge or "
+        "ledge:DIST (an outside edge DIST m ahead, a glass face below it, DIST in "
+        "[0.5, 100], default 0.5)",
     )
     p.add_argument(
         "--gait",

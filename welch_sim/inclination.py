@@ -12,7 +12,9 @@ glass wall ahead of the robot, its face the plane x = DIST [m] of the floor's su
 frame (default :data:`CORNER_DISTANCE`), meeting the floor at an inside 90-degree edge
 (:mod:`welch_sim.model.generated`). ``corner_wall`` and ``corner_wall:DIST`` are the
 same corner with the robot's start (the ``support`` site) on the wall
-(:func:`corner_start`).
+(:func:`corner_start`). ``ledge`` and ``ledge:DIST`` are an outside (convex) 90-degree
+edge DIST [m] ahead (default :data:`LEDGE_DISTANCE`): the robot's start on the ledge's
+top, its glass face below the edge (:func:`ledge_distance`).
 """
 
 from __future__ import annotations
@@ -28,10 +30,16 @@ INCLINE_RANGE = (0.0, 180.0)  # [deg]
 #: test_corner.py checks it against the model).
 CORNER_DISTANCE = 1.0  # [m]
 CORNER_RANGE = (0.5, 100.0)  # [m]
+#: Ledge: distance of its edge ahead of the floor's support origin (the robot's home)
+#: [m]. The lower bound keeps the home stance's cups (their rims 0.47 m from the base
+#: axis) on the top at every heading.
+LEDGE_DISTANCE = 0.5  # [m]
+LEDGE_RANGE = (0.5, 100.0)  # [m]
 #: The forms ``--scene`` and ``[run] scene`` accept, for error messages.
 SCENE_FORMS = (
     "floor, wall, ceiling, incline:DEG with DEG in [0, 180], corner, "
-    "corner:DIST with DIST in [0.5, 100] m, corner_wall, corner_wall:DIST"
+    "corner:DIST with DIST in [0.5, 100] m, corner_wall, corner_wall:DIST, ledge, "
+    "ledge:DIST with DIST in [0.5, 100] m"
 )
 _DECIMAL = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)")
 
@@ -45,6 +53,8 @@ def scene_inclination(name: str) -> float | None:
         ValueError: ``name`` is none of :data:`SCENE_FORMS` (message says which forms).
     """
     if name in SHIPPED_SCENES or corner_distance(name) is not None:
+        return None
+    if ledge_distance(name) is not None:
         return None
     if name == "ceiling":
         return 180.0
@@ -66,6 +76,15 @@ def corner_distance(name: str) -> float | None:
         if dist is not None:
             return dist
     return None
+
+
+def ledge_distance(name: str) -> float | None:
+    """Distance [m] of the ledge's edge ahead of the robot's home (``ledge``:
+    :data:`LEDGE_DISTANCE`, ``ledge:DIST``: DIST in :data:`LEDGE_RANGE`), or None for any
+    other name."""
+    if name == "ledge":
+        return LEDGE_DISTANCE
+    return _suffix_in(name, "ledge:", LEDGE_RANGE)
 
 
 def corner_start(name: str) -> str | None:

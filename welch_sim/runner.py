@@ -44,7 +44,6 @@ from controllers.references import reference_from_config
 from controllers.servo import ServoSpeeds, retime_for_servos
 from welch_sim.disturbances import PoseNoise, install_physical, parse_disturbances
 from welch_sim.exceptions import ScenarioError, one_line
-from welch_sim.inclination import corner_distance
 from welch_sim.monitor import Monitor, speed_check
 from welch_sim.plugins import PolicyError, make_plugin
 from welch_sim.scenario import Scenario
@@ -421,11 +420,13 @@ class Session:
             from welch_sim.loads import LoadMonitor
 
             self.loads = LoadMonitor(self.plant, task.n_ticks)
-        self.surfaces = None  # the plane each cup holds, in scenes with two (the corner)
-        if self.loads is not None and corner_distance(s.run.scene) is not None:
+        self.surfaces = None  # the plane each cup holds, in scenes with two (corner, ledge)
+        if self.loads is not None:
+            from welch_sim.model.scene import support_planes
             from welch_sim.surfaces import CupSurfaces
 
-            self.surfaces = CupSurfaces(self.plant.model, task.n_ticks)
+            if len(support_planes(self.plant.model)) > 1:
+                self.surfaces = CupSurfaces(self.plant.model, task.n_ticks)
         self.dist = parse_disturbances(s.disturbance, s.source)
         self.events: list = []
         self.noise = None

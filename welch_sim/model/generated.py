@@ -16,6 +16,17 @@
   wall: the wall's site is ``support`` and the floor's ``support_floor`` (same frames
   as in ``corner``), and the home keyframe has the base at the wall's plane pose
   (0, :data:`CORNER_WALL_HOME_Y`, 0), every joint 0, its cups on the glass.
+* ``ledge`` / ``ledge:DIST`` (:func:`add_ledge`): an outside (convex) 90° edge at
+  x = DIST, z = 0: the floor's plane geom ``floor`` becomes the ledge's top, a box whose
+  upper face is z = 0 for x <= DIST (:data:`LEDGE_LENGTH` long, :data:`LEDGE_TOP` thick),
+  and a glass box ``wall`` below it is its face, the plane x = DIST for z <= -LEDGE_TOP
+  down to :data:`LEDGE_HEIGHT` (the free space is everything but the quarter x < DIST,
+  z < 0; no ground below). Two geoms, so that the plane a cup holds is told by its
+  contact's geom as on the corner; no cup of the transition comes within LEDGE_TOP of
+  the edge on the face (controllers/convex_plan.py: 0.15 m and deeper). The face's
+  support site ``support_wall`` is on the face :data:`LEDGE_SITE_DEPTH` below the edge,
+  (DIST, 0, -LEDGE_SITE_DEPTH): x along the edge (world +y), y up (world +z), z out of
+  the face (world +x). The camera is the corner's.
 * ``ceiling`` / ``incline:DEG``: the camera ``video`` (:func:`add_upright_camera`) views
   the robot as the floor's video does but rolled so that gravity points down in the
   image: the tilt shows in the picture, not only in the physics.
@@ -61,6 +72,13 @@ EDGE_CAMERA_AIM = 0.4  # [m]
 #: [m] (the transition's wall stance, controllers/corner_plan.py; the cups' rims, 0.47 m
 #: from the base axis, stay clear of the floor at every heading).
 CORNER_WALL_HOME_Y = 0.515
+#: The ledge's face (support axes in the world): x along the edge (+y), y up (+z), z out
+#: of the face (+x).
+LEDGE_FACE_ROT = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+LEDGE_LENGTH = 3.0  # [m] the top's extent behind the edge
+LEDGE_TOP = 0.05  # [m] thickness of the top's box, the face's box below it
+LEDGE_HEIGHT = 2.0  # [m] the face's height below the edge
+LEDGE_SITE_DEPTH = 0.1  # [m] the face's support site below the edge (inside the face)
 
 
 def mat_quat(rot: np.ndarray) -> np.ndarray:
@@ -192,3 +210,35 @@ def add_corner_wall(spec: mujoco.MjSpec, distance: float, start: str = "floor") 
         qpos[:3] = np.array([d, 0.0, 0.0]) + CORNER_WALL_ROT @ [0.0, CORNER_WALL_HOME_Y, height]
         qpos[3:7] = mat_quat(CORNER_WALL_ROT)
         key.qpos = qpos
+
+
+def add_ledge(spec: mujoco.MjSpec, distance: float) -> None:
+    """The ledge with its edge ``distance`` [m] ahead of the robot's home (module
+    docstring)."""
+    d, w = float(distance), CORNER_HALF_WIDTH
+    rgba = np.array([float(v) for v in GLASS_MATERIAL["rgba"].split()])
+    spec.add_material(
+        name="glass",
+        rgba=rgba,
+        specular=GLASS_MATERIAL["specular"],
+        shininess=GLASS_MATERIAL["shininess"],
+    )
+    top = spec.geom("floor")
+    top.type = mujoco.mjtGeom.mjGEOM_BOX
+    top.size = [LEDGE_LENGTH / 2, w, LEDGE_TOP / 2]
+    top.pos = [d - LEDGE_LENGTH / 2, 0.0, -LEDGE_TOP / 2]
+    depth = LEDGE_HEIGHT - LEDGE_TOP
+    spec.worldbody.add_geom(
+        name="wall",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=[d - LEDGE_LENGTH / 2, 0.0, -LEDGE_TOP - depth / 2],
+        size=[LEDGE_LENGTH / 2, w, depth / 2],
+        material="glass",
+    )
+    spec.worldbody.add_site(
+        name="support_wall",
+        pos=[d, 0.0, -LEDGE_SITE_DEPTH],
+        quat=mat_quat(LEDGE_FACE_ROT),
+        size=[0.02, 0.02, 0.02],
+        group=5,
+    )

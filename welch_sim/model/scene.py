@@ -20,6 +20,7 @@ from welch_sim.inclination import (
     corner_distance,
     corner_start,
     gravity_in_support_frame,
+    ledge_distance,
     scene_inclination,
 )
 from welch_sim.model import generated
@@ -40,19 +41,24 @@ def scene_path(name: str) -> Path:
     except ValueError as exc:
         raise ModelBuildError(f"{MODEL_DIR}: scene: {exc}") from None
     generated_scene = deg is not None or corner_distance(name) is not None
+    generated_scene = generated_scene or ledge_distance(name) is not None
     return MODEL_DIR / SCENE_FILES["floor" if generated_scene else name]
 
 
 def _edit(name: str):
     """The MjSpec edit that generates scene ``name`` from its file, or None (shipped)."""
     deg, dist = scene_inclination(name), corner_distance(name)
-    if deg is None and dist is None:
+    ledge = ledge_distance(name)
+    if deg is None and dist is None and ledge is None:
         return None
 
     def edit(spec: mujoco.MjSpec) -> None:
         base_home = np.array(list(spec.keys[0].qpos)[:3], dtype=float)
         if dist is not None:
             generated.add_corner_wall(spec, dist, corner_start(name))
+            generated.add_edge_camera(spec, base_home)
+        elif ledge is not None:
+            generated.add_ledge(spec, ledge)
             generated.add_edge_camera(spec, base_home)
         else:
             generated.add_upright_camera(spec, deg, base_home)
@@ -218,8 +224,10 @@ def support_planes(model: mujoco.MjModel) -> dict[str, SupportPlane]:
 
     Every support site (``support``, ``support_<name>``) lies on a plane geom of the world
     body with the same outward normal; the plane is named after that geom (``floor``,
-    ``wall``; the generated ``ceiling`` and ``incline:DEG`` have the floor's geom). The
-    corner scene has ``floor`` (start) and ``wall``; the others one plane.
+    ``wall``; the generated ``ceiling`` and ``incline:DEG`` have the floor's geom), or on
+    a face of a box geom of the world body with that face's outward normal (the ledge's
+    top and face). The corner and the ledge have ``floor`` (start) and ``wall``; the
+    others one plane.
 
     Raises:
         ModelBuildError: a support site lies on no such plane geom.
@@ -227,25 +235,45 @@ def support_planes(model: mujoco.MjModel) -> dict[str, SupportPlane]:
     planes: dict[str, SupportPlane] = {}
     sites = [i for i in range(model.nsite) if model.site(i).name.startswith("support")]
     sites.sort(key=lambda i: model.site(i).name != "support")
+    kinds = (int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_BOX))
     geoms = [
         g
         for g in range(model.ngeom)
-        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE and model.geom_bodyid[g] == 0
+        if int(model.geom_type[g]) in kinds
+        and model.geom_bodyid[g] == 0
+        and (model.geom_contype[g] or model.geom_conaffinity[g])  # not a visual box
     ]
     for sid in sites:
         site = model.site(sid).name
         pos = np.array(model.site_pos[sid], dtype=float)
         rot = _quat_mat(model.site_quat[sid])
         for g in geoms:
-            grot = _quat_mat(model.geom_quat[g])
-            on_plane = abs((pos - model.geom_pos[g]) @ grot[:, 2]) < 1e-9
-            if on_plane and grot[:, 2] @ rot[:, 2] > 1.0 - 1e-9:
+            if _on_face(model, g, pos, rot[:, 2]):
                 name = model.geom(g).name
                 planes[name] = SupportPlane(name, site, pos, rot)
                 break
         else:
             raise ModelBuildError(f"model: support site '{site}' lies on no plane geom")
     return planes
+
+
+def _on_face(model: mujoco.MjModel, g: int, pos, normal) -> bool:
+    """Whether the point ``pos`` lies on the plane of geom ``g``'s face with the outward
+    ``normal`` (a plane geom: its own plane; a box (the ledge): inside one of its six
+    faces, not on its rim)."""
+    grot = _quat_mat(model.geom_quat[g])
+    rel = (pos - model.geom_pos[g]) @ grot
+    if int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_PLANE):
+        return abs(rel[2]) < 1e-9 and grot[:, 2] @ normal > 1.0 - 1e-9
+    size = model.geom_size[g]
+    for k in range(3):
+        others = [i for i in range(3) if i != k]
+        inside = all(abs(rel[i]) < size[i] - 1e-9 for i in others)  # not on the face's rim
+        for sign in (1.0, -1.0):
+            face = abs(rel[k] - sign * size[k]) < 1e-9
+            if face and inside and sign * grot[:, k] @ normal > 1.0 - 1e-9:
+                return True
+    return False
 
 
 def _quat_mat(quat) -> np.ndarray:

@@ -1,0 +1,94 @@
+"""From the top of a ledge onto its face: the outside edge's plan
+(:func:`controllers.convex_plan.outside_edge_plan`) played by
+:class:`controllers.corner_transition.CornerTransition`, then standing, then the switch
+to the face's frame; the phases and the suction hand-over are those of
+:class:`controllers.corner_descent.CornerDescent` (this class is one with another plan
+and the face as its last plane).
+
+A joint-level plug-in (``[controller] policy = "controllers.convex_transition:make"``,
+``level = "joint"``) for a robot that starts on the ledge's top (scene ``ledge``: the
+plant measures in the top's frame, the edge ahead along +x) in the plan's start stance,
+every joint 0, six cups on the top. The stop (the end of the task's reference) is the
+plan's start; the measured pose's offset from it (towards the edge, the heading) moves
+the plan's start and the edge's azimuth.
+
+The plant measures in the top's frame until the body centre is over the face's plane
+(the end of the first body move that takes it beyond the edge, at 45 deg of pitch, its
+centre 0.08 m above the top), then in the face's (``diagnostics["support_plane"] =
+"wall"``): the body is then never below either frame's plane, so the fall check (height
+below 0 with ``fall_height_fraction = 0``) stays meaningful all along.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from controllers.convex_plan import OutsideEdgeDesign, outside_edge_plan
+from controllers.corner_descent import HOLD, CornerDescent
+from controllers.corner_plan import TransitionPlan, nominal_foothold
+from controllers.corner_transition import TransitionTiming
+from controllers.geometry import N_LEGS, RobotGeometry
+from controllers.interface import Action
+from controllers.reach import CornerPose
+
+FACE = "wall"
+
+
+class LedgeTransition(CornerDescent):
+    """The outside edge's transition, standing, the switch to the face (module
+    docstring)."""
+
+    final_plane = FACE
+
+    def __init__(
+        self,
+        geom: RobotGeometry | None = None,
+        timing: TransitionTiming | None = None,
+        design: OutsideEdgeDesign | None = None,
+        hold: float = HOLD,
+    ):
+        self.edge_design = OutsideEdgeDesign() if design is None else design
+        super().__init__(geom, TransitionTiming() if timing is None else timing, None, hold)
+
+    def plan_from(self, pose, stop) -> TransitionPlan:
+        d = self.edge_design
+        if pose is None:
+            return outside_edge_plan(self.geom, d)
+        dth = float(pose[2]) - float(stop[2])
+        dth = math.atan2(math.sin(dth), math.cos(dth))
+        plan = outside_edge_plan(
+            self.geom, dataclasses.replace(d, edge_azimuth=d.edge_azimuth - dth)
+        )
+        dist, height, pitch = plan.start_pose
+        start = (dist + float(pose[0]) - float(stop[0]), height, pitch)
+        cp = CornerPose(*start, plan.wall_azimuth, plan.edge)
+        holds = tuple(nominal_foothold(j, cp, "floor", self.geom) for j in range(1, N_LEGS + 1))
+        return dataclasses.replace(plan, start_pose=start, start_holds=holds)
+
+    @property
+    def face_time(self) -> float:
+        """[s] after the start: the end of the first body move beyond the face's plane."""
+        for seg in self.transition.segments:
+            if seg.leg is None and seg.pose1[0] > 0.0:
+                return seg.t1
+        return self.switch_time
+
+    def reset(self, observation, task=None) -> None:
+        super().reset(observation, task)
+        self._face_time = self.face_time
+
+    def act(self, observation) -> Action:
+        a = super().act(observation)
+        early = float(observation.t) - self.transition.t0 >= self._face_time - 1e-9
+        if self.phase == "transition" and early:
+            diagnostics = {**(a.diagnostics or {}), "support_plane": FACE}
+            return Action(q=a.q, suction=a.suction, diagnostics=diagnostics)
+        return a
+
+
+def make(**options) -> LedgeTransition:
+    """The plug-in factory (``[controller.options]``: ``hold`` and the fields of
+    :class:`controllers.corner_transition.TransitionTiming`)."""
+    own = {k: options.pop(k) for k in ("hold",) if k in options}
+    return LedgeTransition(timing=TransitionTiming(**options), **own)

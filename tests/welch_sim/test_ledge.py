@@ -1,0 +1,99 @@
+"""The outside edge's scene ``ledge`` and the first phases of ``floor_to_wall_outside``
+in physics (on the top: the side and front cups forward, the body forward)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+import controllers.convex_transition as convex_transition
+from welch_sim.inclination import LEDGE_DISTANCE, ledge_distance, scene_inclination
+from welch_sim.metrics import summarize
+from welch_sim.model.generated import LEDGE_SITE_DEPTH, LEDGE_TOP
+from welch_sim.model.scene import load_scene, support_planes
+from welch_sim.runner import run_loop
+from welch_sim.scenario import load_scenario, with_overrides
+from welch_sim.surfaces import FLOOR, WALL
+
+CODE = {"floor": FLOOR, "wall": WALL}
+
+
+def test_ledge_names():
+    assert ledge_distance("ledge") == LEDGE_DISTANCE
+    assert ledge_distance("ledge:2.5") == 2.5
+    assert ledge_distance("ledge:0.3") is None and ledge_distance("corner") is None
+    assert scene_inclination("ledge:2.5") is None
+    with pytest.raises(ValueError, match=r"ledge:DIST with DIST in \[0.5, 100\] m"):
+        scene_inclination("ledge:0.3")
+
+
+@pytest.mark.parametrize("dist", [LEDGE_DISTANCE, 2.0])
+def test_ledge_planes_and_solid(dist):
+    m = load_scene(f"ledge:{dist}")
+    planes = support_planes(m)
+    assert list(planes) == ["floor", "wall"]
+    top, face = planes["floor"], planes["wall"]
+    np.testing.assert_allclose(top.origin, 0.0, atol=1e-12)
+    np.testing.assert_allclose(top.normal, [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(face.origin, [dist, 0, -LEDGE_SITE_DEPTH], atol=1e-12)
+    np.testing.assert_allclose(face.normal, [1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(face.rotation[:, 1], [0, 0, 1], atol=1e-12)  # y up
+    # The solid from the geoms: the top's upper face at z = 0 ending at x = dist, the
+    # face's box below it with its face at x = dist; probe points either side.
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    ids = {n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("floor", "wall")}
+
+    def inside(p):
+        hit = []
+        for g in ids.values():
+            rel = np.asarray(d.geom_xmat[g]).reshape(3, 3).T @ (p - d.geom_xpos[g])
+            hit.append(bool((np.abs(rel) <= m.geom_size[g] + 1e-12).all()))
+        return any(hit)
+
+    for p, want in (
+        ((dist - 0.1, 0.0, -0.01), True),  # just under the top
+        ((dist - 0.1, 0.0, 0.01), False),  # just over it
+        ((dist - 0.01, 0.0, -0.5), True),  # just behind the face
+        ((dist + 0.01, 0.0, -0.5), False),  # just in front of it
+        ((dist + 0.01, 0.0, -LEDGE_TOP / 2), False),  # beside the edge
+    ):
+        assert inside(np.array(p)) is want, p
+
+
+def test_first_phases_on_the_top():
+    made = {}
+    make = convex_transition.make
+
+    def wrapped(**options):
+        made["c"] = c = make(**options)
+        return c
+
+    c = make()
+    labels = [s.label for s in c.transition.plan.steps]
+    t_end = c.transition.segments[labels.index("body forward")].t1
+    s = with_overrides(load_scenario("floor_to_wall_outside"), run={"duration": round(t_end, 2)})
+    mp = pytest.MonkeyPatch()
+    mp.setattr(convex_transition, "make", wrapped)
+    try:
+        res = run_loop(s)
+    finally:
+        mp.undo()
+    summary = summarize(res)
+    for key in (
+        "joint_limit_violations",
+        "link_surface_contacts",
+        "self_collisions",
+        "cup_detachments",
+        "command_clamps",
+    ):
+        assert summary[key] == 0, key
+    assert not summary["fell"]
+    tr = made["c"].transition
+    held = res.surfaces.held[: res.n]
+    bad = 0
+    for k in range(1, res.n):
+        plan = tr.surface_of_cups(res.t[k] - tr.t0)
+        bad += sum(p is not None and held[k, j] != CODE[p] for j, p in enumerate(plan))
+    assert bad == 0
