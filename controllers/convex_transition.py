@@ -10,7 +10,11 @@ A joint-level plug-in (``[controller] policy = "controllers.convex_transition:ma
 plant measures in the top's frame, the edge ahead along +x) in the plan's start stance,
 every joint 0, six cups on the top. The stop (the end of the task's reference) is the
 plan's start; the measured pose's offset from it (towards the edge, the heading) moves
-the plan's start and the edge's azimuth.
+the plan's start and the edge's azimuth. Each body move and cup step starts from the
+measured pose (``follow``, default True: the player's "Arrivals from the measured pose",
+:mod:`controllers.corner_transition`; played open loop the cups creep, the body ends
+2.4 cm nearer the edge than planned at the pitch's start, outside the pose region where
+the front cups reach the face, and the robot falls at 113 s: README).
 
 The plant measures in the top's frame until the body centre is over the face's plane
 (the end of the first body move that takes it beyond the edge, at 45 deg of pitch, its
@@ -23,6 +27,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+
+import numpy as np
 
 from controllers.convex_plan import OutsideEdgeDesign, outside_edge_plan
 from controllers.corner_descent import HOLD, CornerDescent
@@ -47,8 +53,10 @@ class LedgeTransition(CornerDescent):
         timing: TransitionTiming | None = None,
         design: OutsideEdgeDesign | None = None,
         hold: float = HOLD,
+        follow: bool = True,
     ):
         self.edge_design = OutsideEdgeDesign() if design is None else design
+        self.follow = bool(follow)
         super().__init__(geom, TransitionTiming() if timing is None else timing, None, hold)
 
     def plan_from(self, pose, stop) -> TransitionPlan:
@@ -75,20 +83,51 @@ class LedgeTransition(CornerDescent):
         return self.switch_time
 
     def reset(self, observation, task=None) -> None:
+        pose = [float(v) for v in observation.pose]
+        self._stop = (
+            pose if task is None else [float(v) for v in task.reference.pose(task.reference.t_end)]
+        )
         super().reset(observation, task)
         self._face_time = self.face_time
+        self._frame = "top"  # the frame the observations are in
+        self._face_origin = None  # (y in the face's frame, z in the plan's) at the switch
+        self._z = float(observation.height)
+        if self.follow:
+            self.transition.measure = self.measured_pose
+
+    def measured_pose(self, observation):
+        """The body's (distance, height, pitch) in the plan's frame from the observation
+        (the top's frame, then the face's)."""
+        a = self.transition.plan.wall_azimuth
+        nb = np.asarray(observation.normal, dtype=float)
+        along = nb[0] * math.cos(a) + nb[1] * math.sin(a)
+        if self._frame == "top":
+            # the stop is the design's start, approach_distance behind the edge
+            x = float(observation.pose[0]) - self._stop[0] - self.edge_design.approach_distance
+            self._z = float(observation.height)
+            return (x, self._z, math.atan2(along, nb[2]))
+        if self._face_origin is None:
+            self._face_origin = (float(observation.pose[1]), self._z)
+        y0, z0 = self._face_origin
+        z = z0 + float(observation.pose[1]) - y0
+        return (float(observation.height), z, math.atan2(nb[2], -along))
 
     def act(self, observation) -> Action:
+        if self._frame == "top" and getattr(self, "_asked", False):
+            self._frame = "face"
         a = super().act(observation)
         early = float(observation.t) - self.transition.t0 >= self._face_time - 1e-9
         if self.phase == "transition" and early:
             diagnostics = {**(a.diagnostics or {}), "support_plane": FACE}
+            self._asked = True
             return Action(q=a.q, suction=a.suction, diagnostics=diagnostics)
+        if (a.diagnostics or {}).get("support_plane") == FACE:
+            self._asked = True
         return a
 
 
 def make(**options) -> LedgeTransition:
     """The plug-in factory (``[controller.options]``: ``hold`` and the fields of
     :class:`controllers.corner_transition.TransitionTiming`)."""
-    own = {k: options.pop(k) for k in ("hold",) if k in options}
+    own = {k: options.pop(k) for k in ("hold", "follow") if k in options}
     return LedgeTransition(timing=TransitionTiming(**options), **own)

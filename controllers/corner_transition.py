@@ -26,6 +26,25 @@ load the other cups' suction). After the
 last step the robot stands in the walk's nominal stance on the wall.
 ``summary``: :meth:`CornerTransition.surface_of_cups` names the plane each cup was last
 put on, :attr:`CornerTransition.duration` the transition's time.
+
+Arrivals from the measured pose (``measure``: a function of the observation giving the
+body's measured (distance, height, pitch) in the plan's frame; None, the default, keeps
+the targets open loop). The held cups' position servos fight over the open-loop body
+pose, so the cups creep and the body drifts off the plan; where the plan leaves little
+room (the outside edge) that loses a cup. With ``measure``:
+
+* at a body move's first tick every held cup's foothold becomes where the cup is (its
+  face by forward kinematics of the measured joints from the measured pose, put on its
+  plane) and the move starts from the measured pose: the body goes from where it is to
+  the plan's end pose, the cups stay where they are;
+* at a cup step's first tick the cup's path is planned again (:func:`plan_swing`) from
+  the measured pose, from where the cup is to its planned target, so that it arrives
+  there whatever the drift; the landed foothold is carried into the plan's frame (the
+  target seen from the measured pose, put at the same place relative to the planned
+  pose) so that the held targets agree with the cup until the next body move. A path
+  that finds no clear candidate keeps the planned one.
+
+The timeline is the plan's either way (the same segments and durations).
 """
 
 from __future__ import annotations
@@ -44,7 +63,7 @@ from controllers.corner_plan import (
     floor_to_wall_plan,
     plan_swing,
 )
-from controllers.cup_ik import cup_ik
+from controllers.cup_ik import cup_ik, leg_points_in_body
 from controllers.geometry import N_LEGS, RobotGeometry
 from controllers.interface import Action
 from controllers.reach import SURFACE_NORMALS, CornerClearance, CornerPose
@@ -71,6 +90,20 @@ class TransitionTiming:
     def __post_init__(self):
         if self.arrival not in ("timed", "contact"):
             raise ValueError(f"arrival = {self.arrival!r}: allowed 'timed' or 'contact'")
+
+
+def _path_timing(swing, target):
+    """(joint path (m, 4), path parameter of each sample 0..1 by the fastest joint's
+    travel, the parameter at which the arrival begins, the fastest joint's travel [rad])
+    of a cup's path."""
+    q = swing.q
+    dq = np.maximum(np.abs(np.diff(q, axis=0)).max(axis=1), 1e-4)
+    arc = np.concatenate([[0.0], np.cumsum(dq)])
+    total = float(arc[-1])
+    arc /= total
+    n_arrive = len(swing.parts[-1]) if target is not None else 0
+    share = float(arc[len(q) - n_arrive]) if n_arrive else 1.0
+    return q, arc, share, total
 
 
 def _smooth(u: float) -> float:
@@ -103,6 +136,7 @@ class CornerTransition:
         timing: TransitionTiming | None = None,
         clearance: CornerClearance | None = None,
         plan: TransitionPlan | None = None,
+        measure=None,
     ):
         self.geom = RobotGeometry.from_params() if geom is None else geom
         self.design = TransitionDesign() if design is None else design
@@ -114,6 +148,13 @@ class CornerTransition:
         self.segments = tuple(self._schedule())
         self._ends = [seg.t1 for seg in self.segments]  # for the segment at a time
         self.t0 = 0.0
+        #: None (open loop), or observation -> measured (distance, height, pitch) of the
+        #: body in the plan's frame: each cup step is then planned from it (module
+        #: docstring, "Arrivals from the measured pose").
+        self.measure = measure
+        self._paths: dict[int, tuple] = {}  # segment start -> re-planned path
+        self._landed: dict[int, tuple] = {}  # id(foothold) -> (point, normal) in the plan
+        self._starts: dict[float, tuple] = {}  # body move's start -> measured start pose
 
     def _segment_at(self, t: float) -> _Segment | None:
         """The first segment that ends after ``t`` [s] (None: the plan is over)."""
@@ -151,14 +192,7 @@ class CornerTransition:
                         f"controllers/corner_transition.py: {step.label}: no clear cup path "
                         f"({swing.reason})"
                     )
-                q = swing.q
-                # Time along the path by the fastest joint's travel.
-                dq = np.maximum(np.abs(np.diff(q, axis=0)).max(axis=1), 1e-4)
-                arc = np.concatenate([[0.0], np.cumsum(dq)])
-                total = float(arc[-1])
-                arc /= total
-                n_arrive = len(swing.parts[-1]) if step.target is not None else 0
-                share = float(arc[len(q) - n_arrive]) if n_arrive else 1.0
+                q, arc, share, total = _path_timing(swing, step.target)
                 swing_time = max(tm.swing_time, total / tm.joint_speed)
                 dur = tm.release + swing_time + tm.settle
                 out.append(
@@ -187,10 +221,13 @@ class CornerTransition:
         del task
         self.t0 = float(observation.t if hasattr(observation, "t") else observation["t"][0])
         self._touched = {}  # (segment start, leg) -> (time after arrival, press) at touch
+        self._paths, self._landed, self._starts = {}, {}, {}
 
     def _hold_q(self, leg: int, hold: Foothold, pose: CornerPose, press: float = 0.0):
-        n = SURFACE_NORMALS[hold.surface]
-        point = np.asarray(hold.point) - press * n
+        point, n = self._landed.get(
+            id(hold), (np.asarray(hold.point), SURFACE_NORMALS[hold.surface])
+        )
+        point = point - press * n
         foot_b = pose.axes.T @ (point - pose.centre)
         return cup_ik(foot_b, pose.axes.T @ n, leg - 1, self.geom).q
 
@@ -211,7 +248,8 @@ class CornerTransition:
         u = (t - seg.t0) / max(seg.t1 - seg.t0, 1e-9)
         if seg.leg is None:
             lam = _smooth(u)
-            pose = tuple((1 - lam) * a + lam * b for a, b in zip(seg.pose0, seg.pose1, strict=True))
+            start = self._starts.get(seg.t0, seg.pose0)
+            pose = tuple((1 - lam) * a + lam * b for a, b in zip(start, seg.pose1, strict=True))
         else:
             pose = seg.pose0
         cp = CornerPose(*pose, az, self.plan.edge)
@@ -233,25 +271,27 @@ class CornerTransition:
         if seg.leg is not None and not done:
             tm = self.timing
             dt = t - seg.t0
-            path = seg.swing
+            path, arc, share, mcp = self._paths.get(
+                seg.t0, (seg.swing, seg.arc, seg.arrival_start, None)
+            )
             src = seg.holds[seg.leg - 1]
             if dt < tm.release:
                 frac = 0.0
             else:
                 frac = _smooth((dt - tm.release) / seg.swing_time)
-            i = min(int(np.searchsorted(seg.arc, frac, side="right")) - 1, len(path) - 2)
-            w = (frac - seg.arc[i]) / max(seg.arc[i + 1] - seg.arc[i], 1e-12)
+            i = min(int(np.searchsorted(arc, frac, side="right")) - 1, len(path) - 2)
+            w = (frac - arc[i]) / max(arc[i + 1] - arc[i], 1e-12)
             qj = (1 - w) * path[i] + w * path[i + 1]
             if frac >= 1.0 and seg.target is not None:
                 # Pressed on arrival, the press eased out over the settle time.
                 if arrival_press is None:
                     settled = (dt - tm.release - seg.swing_time) / max(tm.settle, 1e-9)
                     arrival_press = tm.press * (1.0 - _smooth(settled))
-                qj = self._hold_q(seg.leg, seg.target, cp, arrival_press)
+                qj = self._hold_q(seg.leg, seg.target, cp if mcp is None else mcp, arrival_press)
             elif frac == 0.0 and src is not None:
                 qj = self._hold_q(seg.leg, src, cp)
             q[seg.leg - 1] = qj
-            on = seg.target is not None and frac >= seg.arrival_start
+            on = seg.target is not None and frac >= share
             # A held cup lets go gradually over the release time (its load passes to
             # the other cups), an arriving one grips at once.
             letting_go = 1.0 - dt / tm.release if (src is not None and dt < tm.release) else 0.0
@@ -264,8 +304,77 @@ class CornerTransition:
         if self.timing.arrival == "contact":
             cups = observation.cups if hasattr(observation, "cups") else observation["cups"]
             press = self._contact_press(t - self.t0, cups)
+        if self.measure is not None:
+            self._follow(t - self.t0, observation)
         q, suction, _ = self.targets(t - self.t0, press)
         return Action(q=q, suction=suction)
+
+    def _follow(self, t: float, observation) -> None:
+        """Arrivals from the measured pose: at a cup step's first tick, its path from where
+        the cup is to its target, both relative to the measured body pose; at its end, the
+        target's point and normal carried into the plan's frame (module docstring)."""
+        for seg in self.segments:
+            if seg.leg is None and seg.t0 <= t < seg.t1 and seg.t0 not in self._starts:
+                self._starts[seg.t0] = self._anchor(seg, observation)
+            if seg.leg is None or seg.t0 > t or seg.t0 in self._paths:
+                continue
+            if seg.t1 <= t:  # a step that ended before the first measurement
+                self._paths[seg.t0] = (seg.swing, seg.arc, seg.arrival_start, None)
+                continue
+            self._paths[seg.t0] = self._replan(seg, observation)
+        for seg in self.segments:
+            if seg.leg is None or seg.t1 > t or seg.target is None:
+                continue
+            mcp = self._paths.get(seg.t0, (None,) * 4)[3]
+            if mcp is not None and id(seg.target) not in self._landed:
+                planned = CornerPose(*seg.pose0, self.plan.wall_azimuth, self.plan.edge)
+                rel = mcp.axes.T @ (np.asarray(seg.target.point) - mcp.centre)
+                n_rel = mcp.axes.T @ SURFACE_NORMALS[seg.target.surface]
+                self._landed[id(seg.target)] = (
+                    planned.centre + planned.axes @ rel,
+                    planned.axes @ n_rel,
+                )
+
+    def _cup_face(self, leg: int, hold: Foothold, mcp: CornerPose, observation):
+        """Where cup ``leg`` is: its face by forward kinematics of the measured joints from
+        the measured body pose ``mcp``, put on ``hold``'s plane."""
+        joints = np.asarray(observation.joints, dtype=float).reshape(N_LEGS, 4)[leg - 1]
+        face = mcp.centre + mcp.axes @ leg_points_in_body(joints, leg - 1, self.geom)[4]
+        n = SURFACE_NORMALS[hold.surface]
+        return face - (face @ n - np.asarray(hold.point) @ n) * n
+
+    def _anchor(self, seg: _Segment, observation):
+        """A body move's start from the measured pose, every held cup's foothold where the
+        cup is: the move then takes the body from where it is to the plan's end pose."""
+        measured = self.measure(observation)
+        if measured is None:
+            return seg.pose0
+        mcp = CornerPose(*measured, self.plan.wall_azimuth, self.plan.edge)
+        for j, hold in enumerate(seg.holds, 1):
+            if hold is not None:
+                point = self._cup_face(j, hold, mcp, observation)
+                self._landed[id(hold)] = (point, SURFACE_NORMALS[hold.surface])
+        return tuple(float(v) for v in measured)
+
+    def _replan(self, seg: _Segment, observation):
+        measured = self.measure(observation)
+        if measured is None:
+            return (seg.swing, seg.arc, seg.arrival_start, None)
+        mcp = CornerPose(*measured, self.plan.wall_azimuth, self.plan.edge)
+        src = seg.holds[seg.leg - 1]
+        if src is not None:
+            joints = np.asarray(observation.joints, dtype=float).reshape(N_LEGS, 4)[seg.leg - 1]
+            face = mcp.centre + mcp.axes @ leg_points_in_body(joints, seg.leg - 1, self.geom)[4]
+            n = SURFACE_NORMALS[src.surface]
+            src = Foothold(
+                src.surface,
+                tuple(float(v) for v in face - (face @ n - np.asarray(src.point) @ n) * n),
+            )
+        swing = plan_swing(seg.leg, src, seg.target, mcp, self.geom, self.clearance)
+        if not swing.ok:
+            return (seg.swing, seg.arc, seg.arrival_start, None)
+        q, arc, share, _ = _path_timing(swing, seg.target)
+        return (q, arc, share, mcp)
 
     def _contact_press(self, t: float, cups) -> float | None:
         """The "contact" arrival's press [m] at ``t`` [s] after the start (None outside an

@@ -191,3 +191,98 @@ def test_outside_plan_played_in_time():
     # At the start the first cup step (leg 3) has begun: the other five hold the top.
     assert tr.surface_of_cups(0.0) == ("floor", "floor", None, "floor", "floor", "floor")
     assert GEOM.l3 + GEOM.l4 == pytest.approx(GEOM.height)
+
+
+def _face_world(q, leg, pose):
+    return pose.centre + pose.axes @ leg_points_in_body(q, leg - 1, GEOM)[4]
+
+
+def _follow_setup(label, drift, slide):
+    """The player with ``measure``, observed at the first tick of step ``label`` with
+    the body ``drift`` (dx, dz, dpitch) off the plan and every held cup (and the moving
+    one) slid by ``slide`` [m] along its plane, away from the edge on the face, towards
+    it on the top; the joints put them there."""
+    from types import SimpleNamespace
+
+    from controllers.corner_transition import CornerTransition
+
+    plan = outside_edge_plan(GEOM)
+    labels = [s.label for s in plan.steps]
+    k = labels.index(label)
+    measured = {}
+    tr = CornerTransition(GEOM, plan=plan, measure=lambda obs: measured["pose"])
+    seg = tr.segments[k]
+    mpose = tuple(a + b for a, b in zip(seg.pose0, drift, strict=True))
+    measured["pose"] = mpose
+    mcp = CornerPose(*mpose, plan.wall_azimuth, "outside")
+    joints = np.zeros((6, 4))
+    actual = {}
+    for j, h in enumerate(seg.holds, 1):
+        if h is None:
+            continue
+        along = np.array([slide, 0.0, 0.0]) if h.surface == "floor" else np.array([0, 0, -slide])
+        actual[j] = np.asarray(h.point) + along
+        n = SURFACE_NORMALS[h.surface]
+        joints[j - 1] = cup_ik(mcp.axes.T @ (actual[j] - mcp.centre), mcp.axes.T @ n, j - 1, GEOM).q
+    tr.reset(SimpleNamespace(t=0.0))
+    tr.act(SimpleNamespace(t=seg.t0 + 1e-6, joints=joints.ravel(), cups=np.ones(6)))
+    return plan, tr, seg, mcp, actual
+
+
+def test_follow_cup_step_arrives_at_its_target_from_the_measured_pose():
+    drift, slide = (0.02, -0.01, math.radians(3.0)), 0.015
+    plan, tr, seg, mcp, actual = _follow_setup("leg 4: top, 0.35 m from the edge", drift, slide)
+    path = tr._paths[seg.t0][0]
+    # The path starts where the cup is and ends, pressed and settled, on the planned
+    # target, both seen from the measured pose.
+    np.testing.assert_allclose(_face_world(path[0], 4, mcp), actual[4], atol=1e-9)
+    q_end = tr.targets(seg.t1 - 1e-9)[0][3]
+    np.testing.assert_allclose(_face_world(q_end, 4, mcp), seg.target.point, atol=1e-6)
+    # Open loop the same step ends where the planned body would put it: off by the drift.
+    open_loop = outside_edge_plan(GEOM)
+    from controllers.corner_transition import CornerTransition
+
+    q_open = CornerTransition(GEOM, plan=open_loop).targets(seg.t1 - 1e-9)[0][3]
+    assert np.linalg.norm(_face_world(q_open, 4, mcp) - seg.target.point) > 0.01
+
+
+def test_follow_body_move_keeps_the_cups_where_they_are():
+    drift, slide = (0.015, 0.005, math.radians(-2.0)), 0.02
+    plan, tr, seg, mcp, actual = _follow_setup("body: pitch 30 deg", drift, slide)
+    assert seg.leg is None
+    end = CornerPose(*seg.pose1, plan.wall_azimuth, "outside")
+    q = tr.targets(seg.t1 - 1e-9)[0]
+    for j, point in actual.items():
+        np.testing.assert_allclose(_face_world(q[j - 1], j, end), point, atol=1e-6)
+    # The move starts from the measured pose.
+    start = CornerPose(*tr._starts[seg.t0], plan.wall_azimuth, "outside")
+    q0 = tr.targets(seg.t0 + 1e-9)[0]
+    for j, point in actual.items():
+        np.testing.assert_allclose(_face_world(q0[j - 1], j, start), point, atol=1e-6)
+
+
+def test_ledge_measured_pose_in_the_plan_frame():
+    from types import SimpleNamespace
+
+    from controllers.convex_transition import LedgeTransition
+
+    c = LedgeTransition()
+    stop = np.array([0.09, 0.0, -math.pi / 6])
+    c.reset(SimpleNamespace(t=0.0, pose=stop, height=0.31, normal=np.array([0.0, 0.0, 1.0])))
+    az = c.transition.plan.wall_azimuth
+    # A body 0.05 m nearer the edge, 0.2 m up, pitched 20 deg: the top's normal in body
+    # coordinates is the third row of its axes.
+    pitch = math.radians(20.0)
+    nb = CornerPose(0.0, 0.0, pitch, az, "outside").axes.T @ np.array([0.0, 0.0, 1.0])
+    obs = SimpleNamespace(t=1.0, pose=stop + [0.05, 0.0, 0.0], height=0.2, normal=nb)
+    got = c.measured_pose(obs)
+    np.testing.assert_allclose(got, (-0.41 + 0.05, 0.2, pitch), atol=1e-12)
+    # In the face's frame (after the switch): distance = height, z from the offset up
+    # the face since the switch, the pitch from the face's normal.
+    c._frame = "face"
+    pitch = math.radians(80.0)
+    nb = CornerPose(0.0, 0.0, pitch, az, "outside").axes.T @ np.array([1.0, 0.0, 0.0])
+    first = c.measured_pose(SimpleNamespace(pose=np.array([0.0, 0.3, 0.0]), height=0.1, normal=nb))
+    later = c.measured_pose(SimpleNamespace(pose=np.array([0.0, 0.1, 0.0]), height=0.12, normal=nb))
+    np.testing.assert_allclose(first, (0.1, 0.2, pitch), atol=1e-12)
+    np.testing.assert_allclose(later, (0.12, 0.0, pitch), atol=1e-12)

@@ -22,8 +22,8 @@
   and a glass box ``wall`` below it is its face, the plane x = DIST for z <= -LEDGE_TOP
   down to :data:`LEDGE_HEIGHT` (the free space is everything but the quarter x < DIST,
   z < 0; no ground below). Two geoms, so that the plane a cup holds is told by its
-  contact's geom as on the corner; no cup of the transition comes within LEDGE_TOP of
-  the edge on the face (controllers/convex_plan.py: 0.15 m and deeper). The face's
+  contact's geom as on the corner; no cup on the face comes within LEDGE_TOP of the
+  edge (a cup touching the top box's side would count as on both planes). The face's
   support site ``support_wall`` is on the face :data:`LEDGE_SITE_DEPTH` below the edge,
   (DIST, 0, -LEDGE_SITE_DEPTH): x along the edge (world +y), y up (world +z), z out of
   the face (world +x). The camera is the corner's.
@@ -76,7 +76,10 @@ CORNER_WALL_HOME_Y = 0.515
 #: of the face (+x).
 LEDGE_FACE_ROT = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 LEDGE_LENGTH = 3.0  # [m] the top's extent behind the edge
-LEDGE_TOP = 0.05  # [m] thickness of the top's box, the face's box below it
+#: [m] thickness of the top's box, the face's box below it: its side is the face's top
+#: strip, so no cup on the face may reach it (the nearest, the rear cups closer in,
+#: have their rims 0.029 m below the edge; controllers/convex_plan.py)
+LEDGE_TOP = 0.02
 LEDGE_HEIGHT = 2.0  # [m] the face's height below the edge
 LEDGE_SITE_DEPTH = 0.1  # [m] the face's support site below the edge (inside the face)
 
