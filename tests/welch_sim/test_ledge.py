@@ -97,3 +97,38 @@ def test_first_phases_on_the_top():
         plan = tr.surface_of_cups(res.t[k] - tr.t0)
         bad += sum(p is not None and held[k, j] != CODE[p] for j, p in enumerate(plan))
     assert bad == 0
+
+
+@pytest.mark.slow
+def test_whole_transition_onto_the_face():
+    from welch_sim.model.scene import base_body_id
+    from welch_sim.runner import default_plant_factory
+
+    captured = {}
+
+    def factory(sc, geom, params):
+        captured["plant"] = plant = default_plant_factory(sc, geom, params)
+        return plant
+
+    res = run_loop(load_scenario("floor_to_wall_outside"), plant_factory=factory)
+    summary = summarize(res)
+    for key in (
+        "joint_limit_violations",
+        "link_surface_contacts",
+        "self_collisions",
+        "cup_detachments",
+        "cup_both_planes_ticks",
+        "command_clamps",
+    ):
+        assert summary[key] == 0, key
+    assert not summary["fell"]
+    assert summary["final_surface"] == "wall"
+    assert 0.0 < summary["transition_time_s"] < summary["duration_s"]
+    # Standing on the face: the body normal horizontal, out of the face (+x), the body
+    # centre about the walk's height (0.31 m) from it and below the edge.
+    plant = captured["plant"]
+    b = base_body_id(plant.model)
+    normal = np.asarray(plant.data.xmat[b]).reshape(3, 3)[:, 2]
+    assert normal @ np.array([1.0, 0.0, 0.0]) > np.cos(np.radians(3.0))
+    pos = np.asarray(plant.data.xpos[b])
+    assert abs(pos[0] - LEDGE_DISTANCE - 0.31) < 0.02 and pos[2] < -0.3
