@@ -90,7 +90,11 @@ class LedgeTransition(CornerDescent):
         super().reset(observation, task)
         self._face_time = self.face_time
         self._frame = "top"  # the frame the observations are in
-        self._face_origin = None  # (y in the face's frame, z in the plan's) at the switch
+        self._asked = False  # the switch to the face's frame asked for
+        # (y in the face's frame, z in the plan's) at the first measurement in the face's
+        # frame, z the last height measured over the top (at the switch: the switch ends
+        # a body move, the next cup step's first tick measures in the top's frame)
+        self._face_origin = None
         self._z = float(observation.height)
         if self.follow:
             self.transition.measure = self.measured_pose
@@ -113,7 +117,7 @@ class LedgeTransition(CornerDescent):
         return (float(observation.height), z, math.atan2(nb[2], -along))
 
     def act(self, observation) -> Action:
-        if self._frame == "top" and getattr(self, "_asked", False):
+        if self._frame == "top" and self._asked:
             self._frame = "face"
         a = super().act(observation)
         early = float(observation.t) - self.transition.t0 >= self._face_time - 1e-9
