@@ -1,14 +1,17 @@
-"""Render a still of an inside-corner transition (README: ``models/welch/corner_transition.png``
-and ``models/welch/corner_descent.png``).
+"""Render a still of a transition between two planes (README:
+``models/welch/corner_transition.png``, ``corner_descent.png`` and ``ledge_transition.png``).
 
     MUJOCO_GL=egl .venv/bin/python examples/corner_still.py [SCENARIO] [T [OUT]]
 
-SCENARIO is ``floor_to_wall`` (the default) or ``wall_to_floor``. ``floor_to_wall``
-runs that scenario in physics from the stop (its start moved there, so without the walk)
-up to ``T`` [s] (default: halfway through the pitch, legs 1, 2 on the glass, 4, 5 on the
-floor, 3, 6 tucked); ``wall_to_floor`` runs that scenario from its start up to ``T``
-(default: the body pitched 45 degrees on its way down, the same stance). Either draws
-the corner scene's camera ``video`` (the edge from the side).
+SCENARIO is ``floor_to_wall`` (the default), ``wall_to_floor`` or
+``floor_to_wall_outside``. ``floor_to_wall`` runs that scenario in physics from the stop
+(its start moved there, so without the walk) up to ``T`` [s] (default: halfway through
+the pitch, legs 1, 2 on the glass, 4, 5 on the floor, 3, 6 tucked); ``wall_to_floor``
+runs that scenario from its start up to ``T`` (default: the body pitched 45 degrees on
+its way down, the same stance); ``floor_to_wall_outside`` the same as ``floor_to_wall``
+over the ledge's outside edge (default: the first stage at 45 degrees, legs 1, 2 on the
+face, 4, 5 on the top). Each draws its scene's camera ``video`` (the edge from the
+side).
 """
 
 from __future__ import annotations
@@ -25,22 +28,37 @@ from welch_sim.model.scene import video_camera_id
 from welch_sim.runner import default_plant_factory, run_loop
 from welch_sim.scenario import load_scenario, with_overrides
 
+
+def _ledge():
+    from controllers.convex_transition import LedgeTransition
+
+    return LedgeTransition().transition
+
+
 #: scenario -> (its transition's plan in time, the step whose start (0) or end (1) is
-#: the default still's time, the picture's file name)
+#: the default still's time, the picture's file name, start at the stop)
 STILLS = {
-    "floor_to_wall": (lambda: CornerTransition(), "body: pitch 45 deg", 1, "corner_transition.png"),
+    "floor_to_wall": (
+        lambda: CornerTransition(),
+        "body: pitch 45 deg",
+        1,
+        "corner_transition.png",
+        True,
+    ),
     "wall_to_floor": (
         lambda: CornerDescent().transition,
         "undo: body: pitch 45 deg",
         0,
         "corner_descent.png",
+        False,
     ),
+    "floor_to_wall_outside": (_ledge, "body: pitch 45 deg", 1, "ledge_transition.png", True),
 }
 
 
 def main(argv: list[str]) -> int:
     name = argv.pop(0) if argv and argv[0] in STILLS else "floor_to_wall"
-    plan_in_time, step, end, picture = STILLS[name]
+    plan_in_time, step, end, picture, at_stop = STILLS[name]
     c = plan_in_time()
     labels = [s.label for s in c.plan.steps]
     seg = c.segments[labels.index(step)]
@@ -53,7 +71,7 @@ def main(argv: list[str]) -> int:
         return plant
 
     sc = with_overrides(load_scenario(name), run={"duration": t})
-    if name == "floor_to_wall":
+    if at_stop:
         stop = [*sc.reference["start"], sc.reference["heading"]]
         sc = with_overrides(sc, initial={"pose": stop})
     run_loop(sc, factory)
