@@ -81,11 +81,15 @@ class OutsideEdgeDesign:
     mid_pose: tuple = (-0.31, 0.31, 0.0)  # [m, m, rad] on the top, before the transfer
 
 
-def _top(leg, s, az, geom):
+def top_foothold(leg, s, az, geom):
+    """Leg ``leg``'s cup on the ledge's top, ``s`` [m] behind the edge, in line with its
+    hip (wall azimuth ``az``)."""
     return Foothold("floor", (-s, hip_lateral(leg, az, geom), 0.0))
 
 
-def _side(leg, s, az, geom):
+def face_foothold(leg, s, az, geom):
+    """Leg ``leg``'s cup on the ledge's face, ``s`` [m] below the edge, in line with its
+    hip (wall azimuth ``az``)."""
     return Foothold("wall", (0.0, hip_lateral(leg, az, geom), -s))
 
 
@@ -99,7 +103,9 @@ def pitch_steps(design: OutsideEdgeDesign, az: float, geom: RobotGeometry) -> li
         if isinstance(stage[0], str):
             face, s = stage
             for j in (4, 5) if face == "top" else (1, 2):
-                target = _top(j, s, az, geom) if face == "top" else _side(j, s, az, geom)
+                target = (
+                    top_foothold(j, s, az, geom) if face == "top" else face_foothold(j, s, az, geom)
+                )
                 steps.append(PlanStep(f"leg {j}: {face}, {s:g} m from the edge", pose, j, target))
         else:
             deg, x, z = stage
@@ -128,12 +134,17 @@ def outside_edge_plan(
             PlanStep(f"leg {j}: top, forward", pose, j, nominal_foothold(j, mid, "floor", geom))
         )
     for j in front:
-        steps.append(PlanStep(f"leg {j}: top, at the edge", pose, j, _top(j, d.edge_gap, az, geom)))
+        steps.append(
+            PlanStep(f"leg {j}: top, at the edge", pose, j, top_foothold(j, d.edge_gap, az, geom))
+        )
     steps.append(PlanStep("body forward", start_pose_of(mid)))
     for j in rear:
         steps.append(
             PlanStep(
-                f"leg {j}: top transfer foothold", steps[-1].pose, j, _top(j, d.start_top, az, geom)
+                f"leg {j}: top transfer foothold",
+                steps[-1].pose,
+                j,
+                top_foothold(j, d.start_top, az, geom),
             )
         )
     for j in front:
@@ -145,7 +156,7 @@ def outside_edge_plan(
     steps.append(dataclasses.replace(stages[0], label="body down to the pitch's start"))
     for j in front:
         steps.append(
-            PlanStep(f"leg {j}: face", stages[0].pose, j, _side(j, d.start_side, az, geom))
+            PlanStep(f"leg {j}: face", stages[0].pose, j, face_foothold(j, d.start_side, az, geom))
         )
     for j in side:
         steps.append(PlanStep(f"leg {j}: air", stages[0].pose, j, None))

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from controllers.convex_plan import _side, _top, outside_edge_plan
+from controllers.convex_plan import face_foothold, outside_edge_plan, top_foothold
 from controllers.corner_plan import check_plan, joint_excess, reversed_plan
 from controllers.corner_transition import CornerTransition
 from controllers.geometry import RobotGeometry
@@ -41,9 +41,9 @@ def window(geom: RobotGeometry, top: float, side: float) -> list[int]:
         pose = CornerPose(x, z, np.full(x.shape, math.radians(deg)), az, "outside")
         ok = np.ones(x.shape, bool)
         for j in (1, 2):
-            ok &= leg_hold(j, "wall", _side(j, side, az, geom).point, pose, geom).ok
+            ok &= leg_hold(j, "wall", face_foothold(j, side, az, geom).point, pose, geom).ok
         for j in (4, 5):
-            ok &= leg_hold(j, "floor", _top(j, top, az, geom).point, pose, geom).ok
+            ok &= leg_hold(j, "floor", top_foothold(j, top, az, geom).point, pose, geom).ok
         if ok.any():
             out.append(deg)
     return out

@@ -9,7 +9,13 @@ import math
 import numpy as np
 import pytest
 
-from controllers.convex_plan import PITCH_STAGES, OutsideEdgeDesign, _side, _top, outside_edge_plan
+from controllers.convex_plan import (
+    PITCH_STAGES,
+    OutsideEdgeDesign,
+    face_foothold,
+    outside_edge_plan,
+    top_foothold,
+)
 from controllers.corner_plan import check_plan, reversed_plan
 from controllers.cup_ik import cup_axis_in_body, cup_ik, leg_points_in_body
 from controllers.geometry import RobotGeometry
@@ -170,9 +176,9 @@ def test_no_single_foothold_pair_serves_the_pitch():
         pose = CornerPose(xs, zs, np.full(np.shape(xs), math.radians(deg)), AZ, "outside")
         ok = np.ones(np.shape(xs), bool)
         for j in (1, 2):
-            ok &= leg_hold(j, "wall", _side(j, 0.15, AZ, GEOM).point, pose, GEOM).ok
+            ok &= leg_hold(j, "wall", face_foothold(j, 0.15, AZ, GEOM).point, pose, GEOM).ok
         for j in (4, 5):
-            ok &= leg_hold(j, "floor", _top(j, 0.55, AZ, GEOM).point, pose, GEOM).ok
+            ok &= leg_hold(j, "floor", top_foothold(j, 0.55, AZ, GEOM).point, pose, GEOM).ok
         assert bool(ok.any()) is want
     assert hip_lateral(1, AZ, GEOM) == pytest.approx(-hip_lateral(2, AZ, GEOM))
 
