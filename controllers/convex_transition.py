@@ -56,7 +56,9 @@ class LedgeTransition(CornerDescent):
         follow: bool = True,
     ):
         self.edge_design = OutsideEdgeDesign() if design is None else design
-        self.follow = bool(follow)
+        if not isinstance(follow, bool):
+            raise ValueError(f"follow = {follow!r}: allowed true or false")
+        self.follow = follow
         super().__init__(geom, TransitionTiming() if timing is None else timing, None, hold)
 
     def plan_from(self, pose, stop) -> TransitionPlan:
@@ -131,7 +133,8 @@ class LedgeTransition(CornerDescent):
 
 
 def make(**options) -> LedgeTransition:
-    """The plug-in factory (``[controller.options]``: ``hold`` and the fields of
+    """The plug-in factory (``[controller.options]``: ``hold`` [s], ``follow`` (true:
+    each move from the measured pose) and the fields of
     :class:`controllers.corner_transition.TransitionTiming`)."""
     own = {k: options.pop(k) for k in ("hold", "follow") if k in options}
     return LedgeTransition(timing=TransitionTiming(**options), **own)

@@ -83,6 +83,9 @@ class CornerDescent:
         self.geom = RobotGeometry.from_params() if geom is None else geom
         self.timing = TransitionTiming(press=DESCENT_PRESS) if timing is None else timing
         self.design = TransitionDesign() if design is None else design
+        number = isinstance(hold, int | float) and not isinstance(hold, bool)
+        if not (number and math.isfinite(hold) and hold >= 0):
+            raise ValueError(f"hold = {hold!r}: allowed a finite number of seconds >= 0")
         self.hold = float(hold)
         self.transition = CornerTransition(
             self.geom, self.design, self.timing, plan=self.plan_from(None, None)

@@ -183,6 +183,14 @@ def _servo_report(result) -> dict:
     out["reference_slowdown"] = float(rt.slowdown) if rt is not None else None
     out["shortest_period_required_s"] = float(rt.shortest_required_s) if rt is not None else None
     out["strides_scaled_for_servos"] = int(result.stride_scaled) if limited else None
+    # The options that act only where they apply (null elsewhere, as odometry_slip): the
+    # governor exists with speed-limited servos, the targets' lead where the servos ramp
+    # to the gait's targets over a tick (physics; the paper's or a stride-level gait).
+    sc = result.scenario
+    joint_level = sc.plugin is not None and sc.plugin.level == "joint"
+    out["servo_governor"] = sc.controller.servo_governor if limited else None
+    led = sc.run.mode == "physics" and not joint_level
+    out["servo_lead_s"] = list(sc.controller.servo_lead) if led else None
     return out
 
 

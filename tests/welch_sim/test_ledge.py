@@ -28,7 +28,7 @@ def test_ledge_names():
         scene_inclination("ledge:0.3")
 
 
-@pytest.mark.parametrize("dist", [LEDGE_DISTANCE, 2.0])
+@pytest.mark.parametrize("dist", [LEDGE_DISTANCE, 2.0, 50.0])
 def test_ledge_planes_and_solid(dist):
     m = load_scene(f"ledge:{dist}")
     planes = support_planes(m)
@@ -58,6 +58,8 @@ def test_ledge_planes_and_solid(dist):
         ((dist - 0.01, 0.0, -0.5), True),  # just behind the face
         ((dist + 0.01, 0.0, -0.5), False),  # just in front of it
         ((dist + 0.01, 0.0, -LEDGE_TOP / 2), False),  # beside the edge
+        ((-0.6, 0.0, -0.01), True),  # under the home stance's cups (rims 0.47 m out)
+        ((0.0, 0.6, -0.01), True),
     ):
         assert inside(np.array(p)) is want, p
 

@@ -390,3 +390,24 @@ def test_the_corner_climb_runs_the_paper_controller_with_the_scenarios_settings(
     assert isinstance(climb, CornerClimb)
     assert climb.config.mpc.stretch_margin == 0.0042
     assert climb.config.gait.lift_height == 0.021
+
+
+@pytest.mark.parametrize(
+    "policy, options, fragment",
+    [
+        ("controllers.convex_transition:make", 'follow = "false"', "follow = 'false'"),
+        ("controllers.corner_descent:make", "hold = -1.0", "hold = -1.0"),
+        ("controllers.corner_descent:make", "hold = nan", "hold = nan"),
+    ],
+)
+def test_the_transition_plugins_refuse_bad_options(tmp_path, capsys, policy, options, fragment):
+    sc = _scenario(
+        tmp_path,
+        '[run]\nmode = "physics"\nduration = 0.1\n'
+        f'[controller]\npolicy = "{policy}"\nlevel = "joint"\n[controller.options]\n{options}\n',
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(sc), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and fragment in err and policy in err, err
+    assert not out.exists()

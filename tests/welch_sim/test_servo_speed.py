@@ -128,3 +128,20 @@ def test_ideal_servos_are_labelled_as_the_papers_and_report_their_speeds():
     # The paper's own gait moves its joints faster than this servo class can.
     assert summary["max_joint_speed_ratio"] > 1.0
     assert summary["joint_speed_over_limit_steps"] > 0
+
+
+@pytest.mark.parametrize("mode", ["physics", "kinematic"])
+def test_the_summary_labels_the_servo_options_only_where_they_act(mode):
+    """The governor exists with speed-limited servos, the targets' lead only where the
+    servos ramp over a tick (physics): elsewhere the labels are null, not the settings."""
+    lead = [0.001, 0.002, 0.003, 0.004]
+    for servo in ("speed_limited", "ideal"):
+        s = with_overrides(
+            load_scenario("paper"),
+            run={"duration": 0.1, "mode": mode},
+            controller={"servo_lead": lead, "servo_governor": "turn_first"},
+            physics={"servo_model": servo},
+        )
+        m = summarize(run_loop(s))
+        assert m["servo_governor"] == ("turn_first" if servo == "speed_limited" else None)
+        assert m["servo_lead_s"] == (lead if mode == "physics" else None)

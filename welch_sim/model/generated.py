@@ -18,7 +18,7 @@
   (0, :data:`CORNER_WALL_HOME_Y`, 0), every joint 0, its cups on the glass.
 * ``ledge`` / ``ledge:DIST`` (:func:`add_ledge`): an outside (convex) 90° edge at
   x = DIST, z = 0: the floor's plane geom ``floor`` becomes the ledge's top, a box whose
-  upper face is z = 0 for x <= DIST (:data:`LEDGE_LENGTH` long, :data:`LEDGE_TOP` thick),
+  upper face is z = 0 for -:data:`LEDGE_BACK` <= x <= DIST (:data:`LEDGE_TOP` thick),
   and a glass box ``wall`` below it is its face, the plane x = DIST for z <= -LEDGE_TOP
   down to :data:`LEDGE_HEIGHT` (the free space is everything but the quarter x < DIST,
   z < 0; no ground below). Two geoms, so that the plane a cup holds is told by its
@@ -75,7 +75,10 @@ CORNER_WALL_HOME_Y = 0.515
 #: The ledge's face (support axes in the world): x along the edge (+y), y up (+z), z out
 #: of the face (+x).
 LEDGE_FACE_ROT = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-LEDGE_LENGTH = 3.0  # [m] the top's extent behind the edge
+#: [m] the top's extent behind the robot's home (x = 0): the top runs from -LEDGE_BACK
+#: to the edge, LEDGE_BACK + DIST long (3 m for the default DIST 0.5 m), so the home
+#: stance stands on it at any DIST
+LEDGE_BACK = 2.5
 #: [m] thickness of the top's box, the face's box below it: its side is the face's top
 #: strip, so no cup on the face may reach it (the nearest, the rear cups closer in,
 #: have their rims 0.029 m below the edge; controllers/convex_plan.py)
@@ -226,16 +229,17 @@ def add_ledge(spec: mujoco.MjSpec, distance: float) -> None:
         specular=GLASS_MATERIAL["specular"],
         shininess=GLASS_MATERIAL["shininess"],
     )
+    length = LEDGE_BACK + d
     top = spec.geom("floor")
     top.type = mujoco.mjtGeom.mjGEOM_BOX
-    top.size = [LEDGE_LENGTH / 2, w, LEDGE_TOP / 2]
-    top.pos = [d - LEDGE_LENGTH / 2, 0.0, -LEDGE_TOP / 2]
+    top.size = [length / 2, w, LEDGE_TOP / 2]
+    top.pos = [d - length / 2, 0.0, -LEDGE_TOP / 2]
     depth = LEDGE_HEIGHT - LEDGE_TOP
     spec.worldbody.add_geom(
         name="wall",
         type=mujoco.mjtGeom.mjGEOM_BOX,
-        pos=[d - LEDGE_LENGTH / 2, 0.0, -LEDGE_TOP - depth / 2],
-        size=[LEDGE_LENGTH / 2, w, depth / 2],
+        pos=[d - length / 2, 0.0, -LEDGE_TOP - depth / 2],
+        size=[length / 2, w, depth / 2],
         material="glass",
     )
     spec.worldbody.add_site(
