@@ -16,7 +16,7 @@ the body holds all four only in a pitch window that moves with ``a`` and ``b`` (
 0-40 deg for a = 0.55, b = 0.15 m; 25-65 deg for 0.35, 0.35 m; 50-90 deg for 0.15,
 0.55 m; README, "An outside (convex) edge"). The plan therefore pitches in stages and
 between them steps one pair at a time 0.1 m along its face, the rear cups towards the
-edge, the front cups deeper, four or five cups holding at every instant
+edge, the front cups deeper, four cups holding and three while one moves
 (:data:`PITCH_STAGES`, the poses the deepest points of the regions on a 10 mm grid).
 """
 
@@ -66,7 +66,8 @@ PITCH_STAGES: tuple = (
 
 @dataclasses.dataclass(frozen=True)
 class OutsideEdgeDesign:
-    """The outside edge transition's free choices [m, rad]."""
+    """The outside edge transition's free choices (lengths [m], angles [rad]; the pitch
+    stages, :data:`PITCH_STAGES`, in degrees)."""
 
     edge_azimuth: float = math.pi / 6  # [rad] the edge between legs 1 and 2
     approach_distance: float = 0.41  # [m] body centre behind the edge when the walk stops
@@ -203,4 +204,11 @@ def outside_edge_plan(
     return TransitionPlan(az, pose, holds, tuple(steps), "outside")
 
 
-__all__ = ["PITCH_STAGES", "OutsideEdgeDesign", "outside_edge_plan"]
+__all__ = [
+    "PITCH_STAGES",
+    "OutsideEdgeDesign",
+    "face_foothold",
+    "outside_edge_plan",
+    "pitch_steps",
+    "top_foothold",
+]

@@ -363,13 +363,8 @@ class CornerTransition:
         mcp = CornerPose(*measured, self.plan.wall_azimuth, self.plan.edge)
         src = seg.holds[seg.leg - 1]
         if src is not None:
-            joints = np.asarray(observation.joints, dtype=float).reshape(N_LEGS, 4)[seg.leg - 1]
-            face = mcp.centre + mcp.axes @ leg_points_in_body(joints, seg.leg - 1, self.geom)[4]
-            n = SURFACE_NORMALS[src.surface]
-            src = Foothold(
-                src.surface,
-                tuple(float(v) for v in face - (face @ n - np.asarray(src.point) @ n) * n),
-            )
+            face = self._cup_face(seg.leg, src, mcp, observation)
+            src = Foothold(src.surface, tuple(float(v) for v in face))
         swing = plan_swing(seg.leg, src, seg.target, mcp, self.geom, self.clearance)
         if not swing.ok:
             return (seg.swing, seg.arc, seg.arrival_start, None)

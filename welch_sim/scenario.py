@@ -24,6 +24,7 @@ from controllers.mpc import MpcConfig
 from controllers.paper import PaperControllerConfig
 from controllers.params import data_root
 from controllers.qp import QP_SOLVERS
+from controllers.servo import GOVERNOR_MODES
 from welch_sim.exceptions import ScenarioError
 from welch_sim.inclination import scene_inclination
 from welch_sim.outputs import check_dir_name
@@ -150,7 +151,7 @@ _CHOICES = {
     "run.mode": ("kinematic", "physics"),
     "controller.reference_stride": ("common", "replanned"),
     "controller.limb_model": ("period_state", "semi_period"),
-    "controller.servo_governor": ("uniform", "turn_first"),
+    "controller.servo_governor": GOVERNOR_MODES,
     "controller.level": CONTROLLER_LEVELS,
     "controller.qp_solver": QP_SOLVERS,
     "gait.surface_legs": ("swing", "all"),

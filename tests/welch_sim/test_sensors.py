@@ -129,14 +129,20 @@ def test_the_twist_drift_model_changes_nothing_on_the_floor():
 def test_the_twist_drift_model_over_the_whole_realistic_wall(monkeypatch):
     # The whole run (150 s; its first 25 s above run in make test): the plain odometry
     # on the same measurements ends tens of centimetres too high on the wall, the
-    # modelled one within a quarter of that along gravity. (Within a fifth before the
-    # servo lead: the lead made the cups slide less, 10.7 mm per radian of turn against
-    # 12.1, and the law's 14.5 mm now overshoots by more; README, "The wall".)
-    res, plain = _watched(monkeypatch, load_scenario("realistic_wall"))
+    # modelled one within a fifth of that along gravity. The law is checked where it was
+    # derived and measured: servo targets without the lead and the equal-weight fit
+    # (with realistic_wall's lead the cups slide less, 10.7 mm per radian of turn
+    # against 12.1, and the law's 14.5 mm overshoots by more: README, "The wall").
+    s = with_overrides(
+        load_scenario("realistic_wall"),
+        controller={"servo_lead": [0.0, 0.0, 0.0, 0.0]},
+        physics={"odometry_fit": "equal"},
+    )
+    res, plain = _watched(monkeypatch, s)
     assert res.scenario.physics.odometry_slip == "twist"
     along = res.pose_seen[-1, 1] - res.pose[-1, 1], plain[-1, 1] - res.pose[-1, 1]
     assert along[1] > 0.2
-    assert abs(along[0]) < 0.25 * along[1]
+    assert abs(along[0]) < 0.2 * along[1]
     err = np.hypot(*(res.pose_seen[:, :2] - res.pose[:, :2]).T)
     err_plain = np.hypot(*(plain[:, :2] - res.pose[:, :2]).T)
     assert np.sqrt(np.mean(err**2)) < 0.5 * np.sqrt(np.mean(err_plain**2))
