@@ -149,10 +149,8 @@ def add_edge_camera(spec: mujoco.MjSpec, com_home) -> None:
     _add_camera(spec, pos, camera_rotation(forward, (0.0, 0.0, 1.0)))
 
 
-def add_corner_wall(spec: mujoco.MjSpec, distance: float, start: str = "floor") -> None:
-    """The corner's glass wall at x = ``distance`` [m], the robot's start on the plane
-    ``start`` (``"floor"`` or ``"wall"``; module docstring)."""
-    d, t, h, w = float(distance), WALL_THICKNESS, WALL_HEIGHT, CORNER_HALF_WIDTH
+def _add_glass(spec: mujoco.MjSpec) -> np.ndarray:
+    """The scene's material ``glass`` (the shipped wall scene's); returns its rgba."""
     rgba = np.array([float(v) for v in GLASS_MATERIAL["rgba"].split()])
     spec.add_material(
         name="glass",
@@ -160,6 +158,14 @@ def add_corner_wall(spec: mujoco.MjSpec, distance: float, start: str = "floor") 
         specular=GLASS_MATERIAL["specular"],
         shininess=GLASS_MATERIAL["shininess"],
     )
+    return rgba
+
+
+def add_corner_wall(spec: mujoco.MjSpec, distance: float, start: str = "floor") -> None:
+    """The corner's glass wall at x = ``distance`` [m], the robot's start on the plane
+    ``start`` (``"floor"`` or ``"wall"``; module docstring)."""
+    d, t, h, w = float(distance), WALL_THICKNESS, WALL_HEIGHT, CORNER_HALF_WIDTH
+    rgba = _add_glass(spec)
     spec.add_material(
         name="frame",
         rgba=np.array([float(v) for v in FRAME_MATERIAL["rgba"].split()]),
@@ -222,13 +228,7 @@ def add_ledge(spec: mujoco.MjSpec, distance: float) -> None:
     """The ledge with its edge ``distance`` [m] ahead of the robot's home (module
     docstring)."""
     d, w = float(distance), CORNER_HALF_WIDTH
-    rgba = np.array([float(v) for v in GLASS_MATERIAL["rgba"].split()])
-    spec.add_material(
-        name="glass",
-        rgba=rgba,
-        specular=GLASS_MATERIAL["specular"],
-        shininess=GLASS_MATERIAL["shininess"],
-    )
+    _add_glass(spec)
     length = LEDGE_BACK + d
     top = spec.geom("floor")
     top.type = mujoco.mjtGeom.mjGEOM_BOX
