@@ -197,13 +197,15 @@ def _servo_report(result) -> dict:
 def _estimator_report(result) -> dict:
     """The error of the pose the controller was given against the true pose (sensing)."""
     phys = result.scenario.physics
+    # Sensing is a physics option: the kinematic model hands the controller its exact pose.
+    sensing = phys.sensing if result.scenario.run.mode == "physics" else "exact"
     # The leg odometry's stance-cup slide model; only realistic sensing has an odometry.
-    slip = phys.odometry_slip if phys.sensing == "realistic" else None
-    fit = phys.odometry_fit if phys.sensing == "realistic" else None
+    slip = phys.odometry_slip if sensing == "realistic" else None
+    fit = phys.odometry_fit if sensing == "realistic" else None
     seen = result.pose_seen
     if seen is None or result.n == 0:
         return {
-            "sensing": phys.sensing,
+            "sensing": sensing,
             "odometry_slip": slip,
             "odometry_fit": fit,
             "estimator_rms_error_m": None,
@@ -211,7 +213,7 @@ def _estimator_report(result) -> dict:
     d = np.hypot(*(seen[:, :2] - result.pose[:, :2]).T)
     dth = np.abs((seen[:, 2] - result.pose[:, 2] + np.pi) % (2 * np.pi) - np.pi)
     return {
-        "sensing": phys.sensing,
+        "sensing": sensing,
         "odometry_slip": slip,
         "odometry_fit": fit,
         "estimator_rms_error_m": float(np.sqrt(np.mean(d**2))),

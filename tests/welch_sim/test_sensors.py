@@ -146,3 +146,18 @@ def test_the_twist_drift_model_over_the_whole_realistic_wall(monkeypatch):
     err = np.hypot(*(res.pose_seen[:, :2] - res.pose[:, :2]).T)
     err_plain = np.hypot(*(plain[:, :2] - res.pose[:, :2]).T)
     assert np.sqrt(np.mean(err**2)) < 0.5 * np.sqrt(np.mean(err_plain**2))
+
+
+def test_realistic_sensing_in_the_kinematic_model_is_labelled_exact():
+    """The kinematic model hands the controller its exact pose whatever the scenario's
+    [physics] sensing says: the summary says so, and the controller saw the true pose."""
+    s = with_overrides(
+        load_scenario("paper_kinematic"),
+        run={"duration": 0.3},
+        physics={"sensing": "realistic", "odometry_fit": "vacuum"},
+    )
+    res = run_loop(s)
+    m = summarize(res)
+    assert m["sensing"] == "exact" and m["odometry_fit"] is None
+    assert m["odometry_slip"] is None
+    assert m["estimator_rms_error_m"] in (None, 0.0)
