@@ -71,9 +71,15 @@ def _scenario(name: str, payload: float, duration: float, sets: list[str]):
     raw.setdefault("physics", {})["payload_kg"] = float(payload)
     raw.setdefault("run", {})["duration"] = float(duration)
     for kv in sets:
-        key, val = kv.split("=", 1)
-        table, field = key.split(".", 1)
-        raw.setdefault(table, {})[field] = tomllib.loads(f"v = {val}")["v"]
+        key, eq, val = kv.partition("=")
+        table, dot, field = key.strip().partition(".")
+        try:
+            if not (eq and dot and field):
+                raise ValueError("expected TABLE.KEY=VALUE")
+            value = tomllib.loads(f"v = {val}")["v"]
+        except (ValueError, tomllib.TOMLDecodeError) as exc:
+            raise SystemExit(f"wall_payload_torques.py: --set {kv!r}: {exc}") from None
+        raw.setdefault(table, {})[field] = value
     return scenario_from_dict(raw, source=str(src), base_dir=src.parent)
 
 

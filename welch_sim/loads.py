@@ -67,7 +67,9 @@ CHUNK_TICKS = 100  # ticks buffered before they are computed (vectorised) in one
 CLEARANCE_TICKS = 20
 
 
-def _sensor_adr(model, name: str, dim: int) -> np.ndarray:
+def sensor_adr(model, name: str, dim: int) -> np.ndarray:
+    """The indices in ``data.sensordata`` of sensor ``name`` of ``dim`` values (a model
+    without it is a build error)."""
     import mujoco
 
     sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
@@ -217,14 +219,14 @@ class LoadMonitor:
         m = plant.model
         self.plant = plant
         names = [f"leg{j}_q{k}" for j in range(1, 7) for k in range(1, 5)]
-        self.tau_ix = np.concatenate([_sensor_adr(m, f"{n}_torque", 1) for n in names])
+        self.tau_ix = np.concatenate([sensor_adr(m, f"{n}_torque", 1) for n in names])
         self.adh_ix = np.concatenate(
-            [_sensor_adr(m, f"leg{j}_suction_force", 1) for j in range(1, 7)]
+            [sensor_adr(m, f"leg{j}_suction_force", 1) for j in range(1, 7)]
         )
-        self.cup_ix = np.stack([_sensor_adr(m, f"leg{j}_cup_force", 4) for j in range(1, 7)])
-        self.foot_ix = np.stack([_sensor_adr(m, f"leg{j}_foot_pos", 3) for j in range(1, 7)])
-        self.scene_ix = int(_sensor_adr(m, "scene_contacts", 1)[0])
-        self.self_ix = int(_sensor_adr(m, "self_contacts", 1)[0])
+        self.cup_ix = np.stack([sensor_adr(m, f"leg{j}_cup_force", 4) for j in range(1, 7)])
+        self.foot_ix = np.stack([sensor_adr(m, f"leg{j}_foot_pos", 3) for j in range(1, 7)])
+        self.scene_ix = int(sensor_adr(m, "scene_contacts", 1)[0])
+        self.self_ix = int(sensor_adr(m, "self_contacts", 1)[0])
         act = np.asarray(wm.position_actuator_ids(m)).ravel()
         self.limit = np.abs(np.asarray(m.actuator_forcerange[act, 1], dtype=float))
         cups = wm.cup_body_ids(m)

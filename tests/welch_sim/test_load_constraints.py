@@ -113,7 +113,7 @@ def test_statics_of_the_measured_cup_forces_give_mujocos_servo_torques(scene, pa
     their adhesion) through the legs' statics are MuJoCo's servo forces, to the q4
     moment the clamped-cup assumption leaves out; the minimum-norm split, which has no
     internal forces, is further off on the wall (benchmarks/wall_payload_torques.py)."""
-    from welch_sim.loads import _sensor_adr, add_payload, torques_of_measured_cup_forces
+    from welch_sim.loads import add_payload, sensor_adr, torques_of_measured_cup_forces
 
     model = wm.load_scene(scene)
     data = mujoco.MjData(model)
@@ -125,8 +125,8 @@ def test_statics_of_the_measured_cup_forces_give_mujocos_servo_torques(scene, pa
     rot = data.xmat[base].reshape(3, 3)
     q = data.qpos[wm.joint_qpos_adr(model)].reshape(6, 4)
     sensor = data.sensordata
-    cup = np.stack([sensor[_sensor_adr(model, f"leg{j}_cup_force", 4)][1:] for j in range(1, 7)])
-    adh = np.array([sensor[_sensor_adr(model, f"leg{j}_suction_force", 1)][0] for j in range(1, 7)])
+    cup = np.stack([sensor[sensor_adr(model, f"leg{j}_cup_force", 4)][1:] for j in range(1, 7)])
+    adh = np.array([sensor[sensor_adr(model, f"leg{j}_suction_force", 1)][0] for j in range(1, 7)])
     normal = wm.support_frame(model)[1][:, 2]
     lm = controller_load_model(PARAMS, scene, payload)
     six = np.ones(6, dtype=bool)
