@@ -110,8 +110,12 @@ def pitch_steps(design: OutsideEdgeDesign, az: float, geom: RobotGeometry) -> li
                 steps.append(PlanStep(f"leg {j}: {face}, {s:g} m from the edge", pose, j, target))
         else:
             deg, x, z = stage
+            same = pose is not None and math.isclose(pose[2], math.radians(deg))
             pose = (float(x), float(z), math.radians(deg))
-            steps.append(PlanStep(f"body: pitch {deg:g} deg", pose))
+            # a stage at the pitch of the one before moves the body only: say so, so that
+            # every step's label names one step
+            label = f"body: pitch {deg:g} deg" + (", moved on" if same else "")
+            steps.append(PlanStep(label, pose))
     return steps
 
 
