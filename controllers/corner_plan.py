@@ -210,6 +210,20 @@ def floor_to_wall_plan(
     return TransitionPlan(az, start_pose_of(start), holds, tuple(steps))
 
 
+def plan_states(plan: TransitionPlan) -> list[tuple]:
+    """``(pose, holds)`` at the plan's start and after every step (``holds``: a tuple of
+    the six legs' footholds, None for a cup in the air)."""
+    holds, pose = list(plan.start_holds), plan.start_pose
+    out = [(pose, tuple(holds))]
+    for step in plan.steps:
+        if step.leg is None:
+            pose = step.pose
+        else:
+            holds[step.leg - 1] = step.target
+        out.append((pose, tuple(holds)))
+    return out
+
+
 def reversed_plan(plan: TransitionPlan) -> TransitionPlan:
     """``plan`` backwards in time: it starts in ``plan``'s last pose and footholds and
     passes through the same states in the opposite order. A body move goes back to the
@@ -219,15 +233,8 @@ def reversed_plan(plan: TransitionPlan) -> TransitionPlan:
     cup arrives and grips on its new plane before the next one lets go of the old. Each
     cup's path is planned again for its own direction (:func:`plan_swing`), lift-off
     along the old plane's normal, arrival along the new one's."""
-    holds = list(plan.start_holds)
-    pose = plan.start_pose
-    before = []  # (pose, holds) before each step
-    for step in plan.steps:
-        before.append((pose, tuple(holds)))
-        if step.leg is None:
-            pose = step.pose
-        else:
-            holds[step.leg - 1] = step.target
+    states = plan_states(plan)
+    before, (pose, holds) = states[:-1], states[-1]  # (pose, holds) before each step
     steps = []
     for step, (pose0, holds0) in zip(reversed(plan.steps), reversed(before), strict=True):
         label = f"undo: {step.label}"
@@ -514,6 +521,7 @@ __all__ = [
     "check_plan",
     "floor_to_wall_plan",
     "nominal_foothold",
+    "plan_states",
     "reversed_plan",
     "wall_to_floor_plan",
 ]

@@ -16,7 +16,7 @@ from controllers.convex_plan import (
     outside_edge_plan,
     top_foothold,
 )
-from controllers.corner_plan import check_plan, reversed_plan
+from controllers.corner_plan import check_plan, plan_states, reversed_plan
 from controllers.cup_ik import cup_axis_in_body, cup_ik, leg_points_in_body
 from controllers.geometry import RobotGeometry
 from controllers.reach import (
@@ -106,26 +106,13 @@ def test_part_clearance_against_dense_sampling():
         assert ((got < 0) == (want < 0))[clear].all() and (got < 0).any() and (got > 0).any()
 
 
-def _states(plan):
-    """(pose, holds) at every step's end."""
-    holds, pose = list(plan.start_holds), plan.start_pose
-    out = [(pose, tuple(holds))]
-    for step in plan.steps:
-        if step.leg is None:
-            pose = step.pose
-        else:
-            holds[step.leg - 1] = step.target
-        out.append((pose, tuple(holds)))
-    return out
-
-
 def test_outside_plan_checks_and_forward_kinematics():
     plan = outside_edge_plan(GEOM)
     result = check_plan(plan, GEOM)
     assert result.ok, result.failures
     assert result.min_cups >= 3 and result.max_range_excess == 0.0
     assert result.min_clearance >= 0.0
-    states = _states(plan)
+    states = plan_states(plan)
     # The start: the walk's stance on the top; the end: six cups on the face, the body
     # normal horizontal (pitch pi/2) at the walk's distance from the face, below the edge.
     p0, h0 = states[0]

@@ -13,6 +13,7 @@ from controllers.corner_plan import (
     TransitionDesign,
     check_plan,
     floor_to_wall_plan,
+    plan_states,
     reversed_plan,
     wall_to_floor_plan,
 )
@@ -22,29 +23,16 @@ GEOM = RobotGeometry.from_params()
 STOP = (0.0, 0.515, math.pi / 3)  # wall_to_floor's stop (the wall's frame)
 
 
-def _states(plan):
-    """(pose, holds) at the start and after every step."""
-    pose, holds = plan.start_pose, list(plan.start_holds)
-    out = [(pose, tuple(holds))]
-    for step in plan.steps:
-        if step.leg is None:
-            pose = step.pose
-        else:
-            holds[step.leg - 1] = step.target
-        out.append((pose, tuple(holds)))
-    return out
-
-
 def test_reversed_plan_passes_through_the_forward_states_backwards():
     fwd = floor_to_wall_plan(GEOM)
     rev = reversed_plan(fwd)
-    assert _states(rev) == _states(fwd)[::-1]
+    assert plan_states(rev) == plan_states(fwd)[::-1]
     assert len(rev.steps) == len(fwd.steps)
     # Each reversed cup step moves the same leg as its forward step, back to its source.
     for r, f in zip(rev.steps, reversed(fwd.steps), strict=True):
         assert r.leg == f.leg and r.label == f"undo: {f.label}"
     # Twice reversed: the forward states again.
-    assert _states(reversed_plan(rev)) == _states(fwd)
+    assert plan_states(reversed_plan(rev)) == plan_states(fwd)
     assert wall_to_floor_plan(GEOM).steps == rev.steps
 
 

@@ -9,7 +9,20 @@ import osqp
 import pytest
 
 from welch_sim.exceptions import ScenarioError
+from welch_sim.metrics import summarize
 from welch_sim.scenario import load_scenario
+from welch_sim.surfaces import FLOOR, WALL
+
+#: The summary counters a run through a transition between planes keeps at 0 (the
+#: success criteria of README, "Floor to wall at an inside corner").
+TRANSITION_CLEAN = (
+    "joint_limit_violations",
+    "link_surface_contacts",
+    "self_collisions",
+    "cup_detachments",
+    "cup_both_planes_ticks",
+    "command_clamps",
+)
 
 
 class FaultySolver:
@@ -71,3 +84,66 @@ def scene_refusal(tmp_path):
         return str(p), msg
 
     return refusal
+
+
+def _transition_run(s, module):
+    """Run scenario ``s`` with its plug-in (built by ``module.make``, wrapped while the
+    run lasts) and its plant captured: ``(result, summary, plant, controller)``."""
+    from welch_sim.runner import default_plant_factory, run_loop
+
+    made, captured = {}, {}
+    make = module.make
+
+    def wrapped(**options):
+        made["controller"] = c = make(**options)
+        return c
+
+    def factory(sc, geom, params):
+        captured["plant"] = plant = default_plant_factory(sc, geom, params)
+        return plant
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(module, "make", wrapped)
+    try:
+        res = run_loop(s, plant_factory=factory)
+    finally:
+        mp.undo()
+    return res, summarize(res), captured["plant"], made["controller"]
+
+
+def _check_clean(summary) -> None:
+    """Every counter of :data:`TRANSITION_CLEAN` at 0, and no fall."""
+    for key in TRANSITION_CLEAN:
+        assert summary[key] == 0, key
+    assert not summary["fell"]
+
+
+def _off_plan(res, transition, first: int = 0) -> int:
+    """Cup-ticks (from tick ``first``) at which a cup the plan says holds a plane does not
+    hold it (the moving cup, from its release to its settle, is not counted)."""
+    code = {"floor": FLOOR, "wall": WALL}
+    held = res.surfaces.held[: res.n]
+    bad = 0
+    for k in range(first, res.n):
+        plan = transition.surface_of_cups(res.t[k] - transition.t0)
+        bad += sum(p is not None and held[k, j] != code[p] for j, p in enumerate(plan))
+    return bad
+
+
+def _base_pose(plant):
+    """The base body's world position (3,) and rotation (3, 3) in ``plant`` now."""
+    from welch_sim.model.scene import base_body_id
+
+    b = base_body_id(plant.model)
+    return np.array(plant.data.xpos[b]), np.array(plant.data.xmat[b]).reshape(3, 3)
+
+
+@pytest.fixture(scope="session")
+def transition():
+    """The transition scenarios' physics-run helpers: ``run(s, module)``,
+    ``check_clean(summary)``, ``off_plan(result, transition, first=0)``, ``base(plant)``
+    (see :func:`_transition_run`, :func:`_check_clean`, :func:`_off_plan`,
+    :func:`_base_pose`)."""
+    return types.SimpleNamespace(
+        run=_transition_run, check_clean=_check_clean, off_plan=_off_plan, base=_base_pose
+    )

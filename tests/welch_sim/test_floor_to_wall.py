@@ -15,9 +15,7 @@ import controllers.corner_climb as corner_climb
 from controllers.corner_climb import HOLD, RehomeTiming
 from controllers.corner_transition import CornerTransition
 from controllers.reach import CornerPose
-from welch_sim.metrics import summarize
-from welch_sim.model.scene import base_body_id, load_scene
-from welch_sim.runner import run_loop
+from welch_sim.model.scene import load_scene
 from welch_sim.scenario import load_scenario, with_overrides
 from welch_sim.surfaces import FLOOR, NONE, WALL, CupSurfaces
 
@@ -30,43 +28,14 @@ REHOME_TIME = 2 * (REHOME.swing + REHOME.settle)
 WALK = 0.4  # [m] the default suite's walk to the stop
 
 
-def _capture(monkeypatch):
-    """The scenario's CornerClimb instance (its factory wrapped)."""
-    made = {}
-    make = corner_climb.make
-
-    def wrapped(**options):
-        made["controller"] = c = make(**options)
-        return c
-
-    monkeypatch.setattr(corner_climb, "make", wrapped)
-    return made
-
-
-def _plant_factory(captured):
-    def factory(sc, geom, params):
-        from welch_sim.runner import default_plant_factory
-
-        captured["plant"] = plant = default_plant_factory(sc, geom, params)
-        return plant
-
-    return factory
-
-
 def _step_end(label: str) -> float:
     """[s] end of the plan's step ``label`` in the controller's schedule."""
     labels = [s.label for s in CONTROLLER.plan.steps]
     return CONTROLLER.segments[labels.index(label)].t1
 
 
-def _base_pose(result_plant):
-    data, model = result_plant.data, result_plant.model
-    b = base_body_id(model)
-    return np.array(data.xpos[b]), np.array(data.xmat[b]).reshape(3, 3)
-
-
 @pytest.fixture(scope="module")
-def first_phases():
+def first_phases(transition):
     """From the stop (no walk: the scenario's start moved there), up to leg 1 on the
     wall: rear cups to their transfer footholds, the others closer in, the body up to the
     pitch's start, the first cup onto the glass."""
@@ -76,43 +45,27 @@ def first_phases():
         run={"duration": round(t_end - 0.05, 2)},
         initial={"pose": list(STOP)},
     )
-    captured = {}
-    res = run_loop(s, plant_factory=_plant_factory(captured))
-    return res, summarize(res), captured["plant"]
+    res, summary, plant, _ = transition.run(s, corner_climb)
+    return res, summary, plant
 
 
 @pytest.fixture(scope="module")
-def walk_phases():
+def walk_phases(transition):
     """A shorter walk than the scenario's (0.4 m to the stop instead of 1 m; the whole
     scenario is the slow test's), the re-homing, the transition's first 0.5 s."""
-    mp = pytest.MonkeyPatch()
-    made = _capture(mp)
     t_end = WALK / 0.05 + REHOME_TIME + 0.5  # at the default walk speed
     s = with_overrides(
         load_scenario(SCENARIO),
         run={"duration": round(t_end, 2)},
         initial={"pose": [STOP[0] - WALK, STOP[1], STOP[2]]},
     )
-    captured = {}
-    try:
-        res = run_loop(s, plant_factory=_plant_factory(captured))
-    finally:
-        mp.undo()
-    return res, summarize(res), captured["plant"], made["controller"]
+    return transition.run(s, corner_climb)
 
 
-def test_walk_reaches_the_stop_and_the_transition_starts_from_home(walk_phases):
+def test_walk_reaches_the_stop_and_the_transition_starts_from_home(walk_phases, transition):
     res, summary, plant, c = walk_phases
     assert not res.fell and not res.diverged
-    for key in (
-        "joint_limit_violations",
-        "link_surface_contacts",
-        "self_collisions",
-        "cup_detachments",
-        "cup_both_planes_ticks",
-        "command_clamps",
-    ):
-        assert summary[key] == 0, key
+    transition.check_clean(summary)
     assert summary["walk_end_s"] == pytest.approx(WALK / 0.05, abs=0.011)
     # The walk tracked its line better than the paper's run on the floor (RMS 7.4 mm,
     # README's inclination table) and ended within 5 mm of the stop.
@@ -134,29 +87,25 @@ def test_walk_reaches_the_stop_and_the_transition_starts_from_home(walk_phases):
     assert held[-1].tolist() == [FLOOR, FLOOR, FLOOR, NONE, FLOOR, FLOOR]
     assert (held != WALL).all()
     assert c.phase == "transition"
-    pos, _ = _base_pose(plant)
+    pos, _ = transition.base(plant)
     assert WALL_X - pos[0] == pytest.approx(c.transition.design.approach_distance, abs=0.005)
 
 
-def test_first_phases_hold_every_check(first_phases):
+def test_first_phases_hold_every_check(first_phases, transition):
     res, summary, _ = first_phases
     assert not res.fell and not res.diverged
-    assert summary["joint_limit_violations"] == 0
-    assert summary["link_surface_contacts"] == 0
-    assert summary["self_collisions"] == 0
-    assert summary["cup_detachments"] == 0
-    assert summary["cup_both_planes_ticks"] == 0
+    transition.check_clean(summary)
     # Leg 1 ends on the wall, the other five on the floor.
     held = res.surfaces.held[: res.n]
     assert held[-1].tolist() == [WALL, FLOOR, FLOOR, FLOOR, FLOOR, FLOOR]
     assert summary["final_surface"] is None  # not all on one plane yet
 
 
-def test_first_phases_body_follows_the_plan(first_phases):
+def test_first_phases_body_follows_the_plan(first_phases, transition):
     """The body rose from H = 0.31 m to the pitch start and stands where the plan puts
     it (corner: the wall 1 m ahead of the start, the wall 30 deg off leg 1)."""
     res, _, plant = first_phases
-    pos, rot = _base_pose(plant)
+    pos, rot = transition.base(plant)
     d = CONTROLLER.design
     start = d.pitch_path[0]
     wall_x = 1.0  # corner:1
@@ -166,28 +115,14 @@ def test_first_phases_body_follows_the_plan(first_phases):
 
 
 @pytest.mark.slow
-def test_whole_transition_ends_with_six_cups_on_the_wall_and_climbs():
+def test_whole_transition_ends_with_six_cups_on_the_wall_and_climbs(transition):
     """The whole scenario: the transition, the switch to the wall's frame, the paper
     controller's 1 m climb (README, "the transition")."""
-    s = load_scenario(SCENARIO)
-    captured = {}
-    mp = pytest.MonkeyPatch()
-    made = _capture(mp)
-    try:
-        res = run_loop(s, plant_factory=_plant_factory(captured))
-    finally:
-        mp.undo()
-    c = made["controller"]
-    summary = summarize(res)
+    res, summary, plant, c = transition.run(load_scenario(SCENARIO), corner_climb)
     assert not res.fell
     assert summary["final_surface"] == "wall"
     assert summary["transition_time_s"] is not None and summary["transition_time_s"] > 0
-    assert summary["joint_limit_violations"] == 0
-    assert summary["link_surface_contacts"] == 0
-    assert summary["cup_detachments"] == 0
-    assert summary["cup_both_planes_ticks"] == 0
-    assert summary["self_collisions"] == 0
-    assert summary["command_clamps"] == 0
+    transition.check_clean(summary)
     # The switch: after the transition and its hold, measured in the wall's frame.
     assert [w for _, w in res.events] == ["support frame: wall"]
     t_switch = res.events[0][0]
@@ -207,11 +142,10 @@ def test_whole_transition_ends_with_six_cups_on_the_wall_and_climbs():
     assert summary["climb_rms_position_error_after_settle_m"] < 0.0106
     assert summary["climb_final_position_error_m"] < 0.0106
     assert res.pose[-1, 1] - res.pose[k, 1] >= 0.95
-    _, rot = _base_pose(captured["plant"])
+    pos, rot = transition.base(plant)
     # Body normal horizontal, out of the glass (the wall's normal is -x).
     assert rot[:, 2] @ [-1.0, 0.0, 0.0] > math.cos(0.03)
     # At the walk's distance from the wall.
-    pos, _ = _base_pose(captured["plant"])
     assert 1.0 - pos[0] == pytest.approx(CONTROLLER.design.wall_distance, abs=0.01)
     # 1 m above the plan's wall stance (body centre 0.515 m over the floor), in the world.
     assert pos[2] - CONTROLLER.plan.steps[-1].pose[1] >= 0.95

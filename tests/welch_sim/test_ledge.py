@@ -9,14 +9,9 @@ import pytest
 
 import controllers.convex_transition as convex_transition
 from welch_sim.inclination import LEDGE_DISTANCE, ledge_distance, scene_inclination
-from welch_sim.metrics import summarize
 from welch_sim.model.generated import LEDGE_SITE_DEPTH, LEDGE_TOP
 from welch_sim.model.scene import load_scene, support_planes
-from welch_sim.runner import run_loop
 from welch_sim.scenario import load_scenario, with_overrides
-from welch_sim.surfaces import FLOOR, WALL
-
-CODE = {"floor": FLOOR, "wall": WALL}
 
 
 def test_ledge_names():
@@ -64,73 +59,26 @@ def test_ledge_planes_and_solid(dist):
         assert inside(np.array(p)) is want, p
 
 
-def test_first_phases_on_the_top():
-    made = {}
-    make = convex_transition.make
-
-    def wrapped(**options):
-        made["c"] = c = make(**options)
-        return c
-
-    c = make()
+def test_first_phases_on_the_top(transition):
+    c = convex_transition.make()
     labels = [s.label for s in c.transition.plan.steps]
     t_end = c.transition.segments[labels.index("body forward")].t1
     s = with_overrides(load_scenario("floor_to_wall_outside"), run={"duration": round(t_end, 2)})
-    mp = pytest.MonkeyPatch()
-    mp.setattr(convex_transition, "make", wrapped)
-    try:
-        res = run_loop(s)
-    finally:
-        mp.undo()
-    summary = summarize(res)
-    for key in (
-        "joint_limit_violations",
-        "link_surface_contacts",
-        "self_collisions",
-        "cup_detachments",
-        "command_clamps",
-    ):
-        assert summary[key] == 0, key
-    assert not summary["fell"]
-    tr = made["c"].transition
-    held = res.surfaces.held[: res.n]
-    bad = 0
-    for k in range(1, res.n):
-        plan = tr.surface_of_cups(res.t[k] - tr.t0)
-        bad += sum(p is not None and held[k, j] != CODE[p] for j, p in enumerate(plan))
-    assert bad == 0
+    res, summary, _, made = transition.run(s, convex_transition)
+    transition.check_clean(summary)
+    assert transition.off_plan(res, made.transition, first=1) == 0
 
 
 @pytest.mark.slow
-def test_whole_transition_onto_the_face():
-    from welch_sim.model.scene import base_body_id
-    from welch_sim.runner import default_plant_factory
-
-    captured = {}
-
-    def factory(sc, geom, params):
-        captured["plant"] = plant = default_plant_factory(sc, geom, params)
-        return plant
-
-    res = run_loop(load_scenario("floor_to_wall_outside"), plant_factory=factory)
-    summary = summarize(res)
-    for key in (
-        "joint_limit_violations",
-        "link_surface_contacts",
-        "self_collisions",
-        "cup_detachments",
-        "cup_both_planes_ticks",
-        "command_clamps",
-    ):
-        assert summary[key] == 0, key
-    assert not summary["fell"]
+def test_whole_transition_onto_the_face(transition):
+    res, summary, plant, _ = transition.run(
+        load_scenario("floor_to_wall_outside"), convex_transition
+    )
+    transition.check_clean(summary)
     assert summary["final_surface"] == "wall"
     assert 0.0 < summary["transition_time_s"] < summary["duration_s"]
     # Standing on the face: the body normal horizontal, out of the face (+x), the body
     # centre about the walk's height (0.31 m) from it and below the edge.
-    plant = captured["plant"]
-    b = base_body_id(plant.model)
-    normal = np.asarray(plant.data.xmat[b]).reshape(3, 3)[:, 2]
-    assert normal @ np.array([1.0, 0.0, 0.0]) > np.cos(np.radians(3.0))
-    pos = np.asarray(plant.data.xpos[b])
+    pos, rot = transition.base(plant)
+    assert rot[:, 2] @ np.array([1.0, 0.0, 0.0]) > np.cos(np.radians(3.0))
     assert abs(pos[0] - LEDGE_DISTANCE - 0.31) < 0.02 and pos[2] < -0.3
