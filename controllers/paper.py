@@ -357,6 +357,8 @@ class StrideGaitController:
     ):
         self.geom = geom
         self.servo_lead = np.asarray(servo_lead, dtype=float).reshape(4)
+        # the lead per joint kind (4,) [s], None without one (decided once, not per tick)
+        self._lead = self.servo_lead if self.servo_lead.any() else None
         self.surface_feedback = bool(surface_feedback)
         self.policy = policy
         self.gait_config = gait_config if gait_config is not None else GaitConfig()
@@ -440,6 +442,7 @@ class StrideGaitController:
             cmd = gait.step(t, u, surface_in_body=surface)
             q_from = None
             now = cmd
+            q_sent = cmd.q
         else:
             prev = self._prev
             fresh = prev is None or abs(self._prev_t - t) > 1e-9 or ctx.new_period
@@ -452,13 +455,12 @@ class StrideGaitController:
             cmd = gait.step(t + task.ts, u, surface_in_body=surface)
             self._prev, self._prev_t = cmd, t + task.ts
             now = prev
-            if self.servo_lead.any():  # the targets sent ahead by the servos' lag
-                lead = self.servo_lead / task.ts * (cmd.q - prev.q)
+            q_sent = cmd.q
+            if self._lead is not None:  # the targets sent ahead by the servos' lag
+                lead = self._lead / task.ts * (cmd.q - prev.q)
                 if q_from is not None:
                     q_from = q_from + lead
                 q_sent = cmd.q + lead
-        if not self.servo_lead.any() or task.targets_at == "start":
-            q_sent = cmd.q
         diagnostics = dict(diag) if diag else {}
         diagnostics["u"] = u
         reachable = cmd.ik.reachable
