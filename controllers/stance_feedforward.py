@@ -7,7 +7,9 @@ servo with proportional gain kp produces ``kp (q_t - q) - kv qd``; leading its t
 ``tau / kp`` makes it produce ``tau + kp (q_t - q) - kv qd``: at the commanded posture
 it carries ``tau``. :class:`StanceFeedforward` wraps a joint-level controller and leads
 each stance leg's targets by the model's servo torques at the measured joints and
-heading over the servos' stance gain, so that the stance legs hold the load the model
+heading over the servos' stance gain (and a restarted ramp's start, ``Action.q_from``,
+by the same offset, so that the servos restart from the led targets they were last
+sent), so that the stance legs hold the load the model
 (and the load constraints built on it) prescribes, and are stiff (or compliant, with
 ``[physics] stance_stiffness``) only to the rest. The Dynamixel-P servos take no torque
 feedforward in position mode (their feedforward gains are the trajectory's velocity and
@@ -68,8 +70,9 @@ class StanceFeedforward:
         return self.lead(observation, self.inner.act(observation))
 
     def lead(self, observation, action):
-        """``action`` with the stance legs' targets leading by ``tau / kp_stance`` (as it
-        is with fewer than three stance legs or where the model fails)."""
+        """``action`` with the stance legs' targets (and ``q_from``, when given) leading
+        by ``tau / kp_stance`` (as it is with fewer than three stance legs or where the
+        model fails)."""
         stance = (np.asarray(action.suction) > 0.5) & (np.asarray(observation.cups) > 0.5)
         if stance.sum() < 3:
             return action
@@ -82,9 +85,14 @@ class StanceFeedforward:
         if not np.all(np.isfinite(tau)):
             return self._skip(observation, "the load model's torques are not finite", action)
         q = np.array(action.q, dtype=float).reshape(6, 4)
-        q[stance] += tau[stance] / self.kp
+        lead = tau[stance] / self.kp
+        q[stance] += lead
+        q_from = action.q_from
+        if q_from is not None:  # a restarted ramp starts from the led targets too
+            q_from = np.array(q_from, dtype=float).reshape(6, 4)
+            q_from[stance] += lead
         self.ticks += 1
-        return dataclasses.replace(action, q=q)
+        return dataclasses.replace(action, q=q, q_from=q_from)
 
     def _skip(self, observation, why: str, action):
         self.skipped += 1
