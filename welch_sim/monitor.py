@@ -52,6 +52,7 @@ class TickChecks:
     max_excess: float  # [rad] largest excess over a limit in this tick (0 if none)
     max_stretch: float  # [m] largest horizontal foot-to-hip distance in this tick
     detached: int  # cups that lost contact while held on (counted once per event)
+    detached_legs: tuple[int, ...] = ()  # their legs, 1..6
 
 
 class Monitor:
@@ -101,6 +102,7 @@ class Monitor:
         viol = 0 if top <= LIMIT_TOLERANCE else int(np.count_nonzero(over > LIMIT_TOLERANCE))
         max_stretch = float(horizontal_stretch(q, self.geom).reshape(-1).max())
         detached = 0
+        legs = ()
         if contacts is not None:
             on = suction > 0.5
             lost = on & self._attached & ~contacts
@@ -108,11 +110,14 @@ class Monitor:
             # still touches, or touches now; a lost one does not touch)
             self._attached = on & contacts
             detached = int(np.count_nonzero(lost))
+            if detached:
+                legs = tuple(int(j) + 1 for j in np.flatnonzero(lost))
         return TickChecks(
             violations=viol,
             max_excess=max(top, 0.0),
             max_stretch=max_stretch,
             detached=detached,
+            detached_legs=legs,
         )
 
 

@@ -337,6 +337,7 @@ def check_margins(s: Scenario, geom: RobotGeometry) -> None:
 #: [bytes] the most a run's records (RECORD_FIELDS and the sampled reference) may take;
 #: a longer run is refused before it starts (about 4.6 h of simulated time at ts = 10 ms).
 MAX_RECORD_BYTES = 1 << 30
+DETACHMENT_EVENTS = 100  # cup detachments a run's summary.json events list one by one
 
 
 def record_bytes_per_tick() -> int:
@@ -504,6 +505,7 @@ class Session:
                 self.surfaces = CupSurfaces(self.plant.model, task.n_ticks)
         self.dist = parse_disturbances(s.disturbance, s.source)
         self.events: list = []
+        self._detachments_logged = 0  # cup detachments written to events
         self.noise = None
         self.sensing = None
         if s.physics.sensing == "realistic" and self.plant.mode == "physics":
@@ -755,6 +757,8 @@ class Session:
         tot["max_excess"] = max(tot["max_excess"], checks.max_excess)
         tot["clamps"] += tick.clamps
         tot["detachments"] += checks.detached
+        if checks.detached:
+            self._log_detachments(t, checks.detached_legs)
         self.k = k + 1
         self.timing["plant"] += w1 - w0
         self.timing["record"] += time.perf_counter() - w1
@@ -771,6 +775,19 @@ class Session:
                 self.events.append((t, "robot fell (body height or tilt out of bounds)"))
                 return False
         return self.k < self.n
+
+    def _log_detachments(self, t: float, legs) -> None:
+        """``events``: each cup lost during stance in the tick at ``t`` (its row in
+        timeseries.csv), the first :data:`DETACHMENT_EVENTS` of a run; then one line
+        saying that the rest are counted, not listed."""
+        logged = self._detachments_logged
+        for leg in legs:
+            if logged < DETACHMENT_EVENTS:
+                self.events.append((t, f"leg {leg}: cup detached during stance"))
+            elif logged == DETACHMENT_EVENTS:
+                self.events.append((t, "further cup detachments counted, not listed"))
+            logged += 1
+        self._detachments_logged = logged
 
     def _no_load_speeds(self, shape) -> np.ndarray:
         """The no-load speeds broadcast to the joint rates' ``shape`` (made once per shape:

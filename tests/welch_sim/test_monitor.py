@@ -121,19 +121,21 @@ def test_a_detachment_is_counted_once_per_event_and_only_while_held_on():
     q = np.zeros((1, 6, 4))
     all_legs = range(6)
     seq = [
-        # (suction, contacts, detachments expected)
-        (ON, _contacts(*all_legs), 0),  # every cup on and touching
-        (ON, _contacts(1, 2, 3, 4, 5), 1),  # cup 1 lost contact while on
-        (ON, _contacts(1, 2, 3, 4, 5), 0),  # the same event: not counted again
-        (ON, _contacts(*all_legs), 0),  # touching again
-        (ON, _contacts(0, 1, 2, 3, 4), 1),  # cup 6 lost
-        (OFF, _contacts(), 0),  # commanded off: lifting a cup is no detachment
-        (ON, _contacts(), 0),  # on but never touched since: not attached yet
-        (ON, _contacts(2), 0),  # cup 3 touches
-        (ON, _contacts(), 1),  # and is lost
+        # (suction, contacts, legs (1..6) whose cups are lost)
+        (ON, _contacts(*all_legs), ()),  # every cup on and touching
+        (ON, _contacts(1, 2, 3, 4, 5), (1,)),  # cup 1 lost contact while on
+        (ON, _contacts(1, 2, 3, 4, 5), ()),  # the same event: not counted again
+        (ON, _contacts(*all_legs), ()),  # touching again
+        (ON, _contacts(0, 1, 2, 3, 4), (6,)),  # cup 6 lost
+        (OFF, _contacts(), ()),  # commanded off: lifting a cup is no detachment
+        (ON, _contacts(), ()),  # on but never touched since: not attached yet
+        (ON, _contacts(2), ()),  # cup 3 touches
+        (ON, _contacts(), (3,)),  # and is lost
     ]
-    for k, (suction, contacts, want) in enumerate(seq):
-        assert mon.check(q, suction, contacts).detached == want, k
+    for k, (suction, contacts, legs) in enumerate(seq):
+        checks = mon.check(q, suction, contacts)
+        assert checks.detached == len(legs), k
+        assert checks.detached_legs == legs, k
 
 
 def test_detachment_needs_the_command_above_one_half_and_resets_with_the_monitor():
@@ -158,7 +160,8 @@ def test_several_cups_lost_in_one_tick_count_each():
     mon = Monitor(GEOM)
     q = np.zeros((1, 6, 4))
     mon.check(q, ON, _contacts(*range(6)))
-    assert mon.check(q, ON, _contacts(1, 3, 5)).detached == 3
+    checks = mon.check(q, ON, _contacts(1, 3, 5))
+    assert checks.detached == 3 and checks.detached_legs == (1, 3, 5)
     # A cup switched off in the tick it loses contact is not a detachment.
     mon = Monitor(GEOM)
     mon.check(q, ON, _contacts(*range(6)))

@@ -259,18 +259,36 @@ def test_stance_feedforward_needs_a_physics_run():
         )
 
 
-def test_the_load_constraints_keep_the_cups_where_the_free_run_loses_them():
+def test_the_load_constraints_keep_the_cups_where_the_free_run_loses_them(monkeypatch):
     """The short version of the slow claim test below: the first 6 s of
     scenarios/wall_payload_compliant.toml. Without the load constraints the run loses its
     first cup at 3.6 s and falls at 5.3 s (docs/loads.md, "Load constraints"); with them
     (the shipped file) no cup detaches, no joint leaves its range and the robot stands
     at 6 s. The constrained MPC costs ~40 ms a step: the test takes 25-40 s on the
-    loaded 2-core machine."""
+    loaded 2-core machine.
+
+    The free run's detachments also check their events (with the list cut at two): one
+    per cup lost, at a tick that counted one, naming a leg whose cup was commanded on,
+    then one line for the rest; the CLI's reason names the first."""
+    import welch_sim.runner as runner
+    from welch_sim.app import unsafe_reasons
     from welch_sim.metrics import summarize
 
-    free = summarize(_compliant_run(6.0, load_constraints=False))
+    monkeypatch.setattr(runner, "DETACHMENT_EVENTS", 2)
+    r_free = _compliant_run(6.0, load_constraints=False)
+    free = summarize(r_free)
     assert free["stance_feedforward"] is True and free["payload_kg"] == 12.5
     assert free["fell"] or free["cup_detachments"] > 0
+    lost = [e for e in free["events"] if e["what"].endswith("cup detached during stance")]
+    assert free["cup_detachments"] > 2 and len(lost) == 2
+    for e in lost:
+        (k,) = np.flatnonzero(np.isclose(r_free.t, e["t"]))
+        leg = int(e["what"].split(":")[0].removeprefix("leg "))
+        assert r_free.detached[k] > 0 and r_free.suction[k, leg - 1] > 0.5
+    assert lost[0]["t"] <= lost[1]["t"]
+    assert sum("further cup detachments" in e["what"] for e in free["events"]) == 1
+    first = lost[0]["what"].split(":")[0]
+    assert any(f"(first: {first} at {lost[0]['t']:.2f} s)" in w for w in unsafe_reasons(free))
     held = summarize(_compliant_run(6.0))
     assert held["load_constraints"] is True and held["duration_s"] == pytest.approx(6.0)
     assert held["cup_detachments"] == 0 and held["joint_limit_violations"] == 0
