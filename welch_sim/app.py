@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
@@ -9,7 +10,7 @@ import threading
 import time
 from pathlib import Path
 
-from welch_sim.exceptions import WelchSimError
+from welch_sim.exceptions import ScenarioError, WelchSimError
 from welch_sim.scenario import (
     Scenario,
     load_scenario,
@@ -53,8 +54,19 @@ def add_run_parser(sub) -> None:
         "(a symlink to a directory is followed); checked before the run",
     )
     p.add_argument("--mode", choices=["kinematic", "physics"], help="plant: Eq. 3 or MuJoCo")
-    p.add_argument("--duration", type=decimal, help="simulated time [s] (default: the reference's)")
-    p.add_argument("--reference-csv", type=Path, help="reference trajectory file t,x,y[,theta]")
+    p.add_argument(
+        "--duration",
+        type=decimal,
+        help="simulated time [s] (default: the file's run.duration, else the reference's "
+        "length; with --reference-csv at most the CSV's length)",
+    )
+    p.add_argument(
+        "--reference-csv",
+        type=Path,
+        help="reference trajectory file t,x,y[,theta], replacing the file's [reference]; "
+        "without --duration the run lasts the file's run.duration or the CSV's length, "
+        "whichever is shorter",
+    )
     p.add_argument(
         "--initial-pose",
         type=decimal,
@@ -150,7 +162,11 @@ def add_view_parser(sub) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("scenario", help="scenario TOML file or shipped scenario name")
-    p.add_argument("--duration", type=decimal, help="simulated time [s] (default: the reference's)")
+    p.add_argument(
+        "--duration",
+        type=decimal,
+        help="simulated time [s] (default: the file's run.duration, else the reference's length)",
+    )
     p.add_argument(
         "--speed",
         type=decimal,
@@ -162,10 +178,40 @@ def add_view_parser(sub) -> None:
     p.set_defaults(func=cmd_view)
 
 
+#: the scenario key each flag sets (an error about its value names the flag)
+FLAG_KEYS = {
+    "mode": "run.mode",
+    "scene": "run.scene",
+    "duration": "run.duration",
+    "seed": "run.seed",
+    "video": "run.video",
+    "no_limb_constraints": "controller.limb_constraints",
+    "reference_stride": "controller.reference_stride",
+    "policy": "controller.policy",
+    "level": "controller.level",
+    "initial_pose": "initial.pose",
+    "gait": "gait.type",
+    "reference_csv": "reference",
+}
+
+
+def _flag_name(dest: str, value) -> str:
+    if dest == "video":
+        return "--video" if value else "--no-video"
+    return "--" + dest.replace("_", "-")
+
+
 def apply_flags(s: Scenario, args) -> Scenario:
     """Scenario with the command-line overrides applied (validated like the file).
 
-    Every flag is optional on ``args`` (``view`` has a subset of ``run``'s).
+    Every flag is optional on ``args`` (``view`` has a subset of ``run``'s). An error
+    about a value a flag set names the flag (``--scene: ...``), not the file; the
+    scenario records which keys the flags set (:attr:`Scenario.flags`), so that the
+    checks of :func:`welch_sim.runner.prepare` do too.
+
+    ``--reference-csv`` replaces the file's ``[reference]``; without ``--duration`` the
+    run keeps the file's ``run.duration`` where the CSV lasts that long, and lasts the
+    CSV's length where it does not (``welch_sim.runner.prepare``).
     """
     flag = args.__dict__.get
     run, ctrl, initial = {}, {}, {}
@@ -206,9 +252,20 @@ def apply_flags(s: Scenario, args) -> Scenario:
         changes["gait"] = {"type": flag("gait"), "duty": None, "offsets": None}
     if flag("reference_csv") is not None:
         changes["reference"] = {"type": "csv", "path": str(Path(flag("reference_csv")).resolve())}
-    return (
-        with_overrides(s, source=f"{s.source} with command-line flags", **changes) if changes else s
-    )
+    if not changes:
+        return s
+    flags = {
+        key: _flag_name(dest, flag(dest))
+        for dest, key in FLAG_KEYS.items()
+        if flag(dest) is not None and (flag(dest) is not False or dest == "video")
+    }
+    try:
+        out = with_overrides(s, source=f"{s.source} with command-line flags", **changes)
+    except ScenarioError as exc:
+        if exc.key not in flags:
+            raise
+        raise ScenarioError(f"{flags[exc.key]}: {exc.rule}", exc.key, exc.rule) from None
+    return dataclasses.replace(out, flags={**s.flags, **flags})
 
 
 class Progress:
@@ -276,8 +333,7 @@ def run_scenario(
                 if "rec" in video:
                     video["rec"].capture(t)
 
-            duration = s.run.duration
-            progress = Progress(duration or 50.0, enabled=not quiet and sys.stderr.isatty())
+            progress = Progress(prepared.task.duration, enabled=not quiet and sys.stderr.isatty())
             try:
                 result = run_loop(
                     s,

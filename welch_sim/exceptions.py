@@ -12,7 +12,17 @@ def one_line(exc: BaseException) -> str:
 
 
 class ScenarioError(WelchSimError):
-    """A scenario file, flag or output directory is unusable."""
+    """A scenario file, flag or output directory is unusable.
+
+    ``key`` (``run.duration``) and ``rule`` (``must be > 0, got -1``) are the parts of a
+    ``"<file>: <key>: <rule>"`` message, for a caller that names the value's real source
+    (a command-line flag) instead; None where the message is not of that form.
+    """
+
+    def __init__(self, message: str, key: str | None = None, rule: str | None = None):
+        super().__init__(message)
+        self.key = key
+        self.rule = rule
 
 
 class ModelBuildError(WelchSimError):

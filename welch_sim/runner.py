@@ -354,7 +354,7 @@ def check_record_size(s: Scenario, duration: float) -> None:
     if n * per_tick > MAX_RECORD_BYTES:
         longest = MAX_RECORD_BYTES // per_tick * ts
         raise ScenarioError(
-            f"{s.source}: run.duration: {duration:g} s is {n} ticks of {ts:g} s, whose "
+            f"{s.blame('run.duration')}: {duration:g} s is {n} ticks of {ts:g} s, whose "
             f"records would take {n * per_tick / 2**30:.1f} GiB; allowed <= {longest:.0f} s "
             f"({MAX_RECORD_BYTES / 2**30:.0f} GiB): shorten the run (--duration)"
         )
@@ -369,15 +369,18 @@ def prepare(s: Scenario) -> Prepared:
     """
     ts = s.controller.ts
     geom, params = make_geometry(s)
-    reference = reference_from_config(
-        s.reference, base_dir=s.base_dir, source=f"{s.source}: reference"
-    )
-    duration = s.run.duration if s.run.duration is not None else reference.t_end - reference.t_start
+    reference = reference_from_config(s.reference, base_dir=s.base_dir, source=s.blame("reference"))
     t0 = reference.t_start
+    length = reference.t_end - t0
+    duration = s.run.duration if s.run.duration is not None else length
+    if duration > length + 1e-9 and "reference" in s.flags and "run.duration" not in s.flags:
+        # The file's duration was set for the file's reference: with a reference from a
+        # flag (--reference-csv) and no --duration, the run lasts at most the new one.
+        duration = length
     if t0 + duration > reference.t_end + 1e-9:
         raise ScenarioError(
-            f"{s.source}: run.duration: must be <= the reference's length "
-            f"{reference.t_end - t0:.3f} s, got {duration}"
+            f"{s.blame('run.duration')}: must be <= the reference's length "
+            f"{length:.3f} s, got {duration}"
         )
     check_record_size(s, duration)
     region, stride_len = reference_stride_length(s, geom)
@@ -418,14 +421,14 @@ def prepare(s: Scenario) -> Prepared:
                     f"{max_turn / gait_min:.1f} rad/s: {max_turn:.3f} rad per stride)"
                 )
         raise ScenarioError(
-            f"{s.source}: reference: a stride period of {shortest:.3f} s is too short for "
+            f"{s.blame('reference')}: a stride period of {shortest:.3f} s is too short for "
             f"the {pattern.name} gait{turn}; allowed >= {gait_min:.3f} s (gait.suction_engage / "
             f"(1 - duty) + ts): "
             "slow the reference down or lower gait.suction_engage"
         )
     if duration < ts - 1e-12:
         raise ScenarioError(
-            f"{s.source}: run.duration: must be >= controller.ts = {ts} s, got {duration}"
+            f"{s.blame('run.duration')}: must be >= controller.ts = {ts} s, got {duration}"
         )
     targets_at = "start" if s.run.mode == "kinematic" else "end"
     task = Task(

@@ -132,6 +132,15 @@ class Scenario:
     source: str  # file the scenario came from
     base_dir: Path  # for relative paths inside the file
     plugin: PluginSpec | None = None  # a user's controller instead of the paper's
+    # The keys whose values came from command-line flags: key path (``run.duration``,
+    # ``reference``) -> the flag (``--duration``); an error about such a value names the
+    # flag, not the file (:meth:`blame`).
+    flags: dict = dataclasses.field(default_factory=dict)
+
+    def blame(self, key: str) -> str:
+        """What an error about ``key`` starts with: the flag that set it, else the file
+        and the key (``"--duration"``, ``"scenarios/paper.toml: run.duration"``)."""
+        return self.flags.get(key) or f"{self.source}: {key}"
 
 
 _TABLES = {
@@ -229,7 +238,7 @@ _TOP_KEYS = {"name", "description", "reference", "disturbance", "controller", "g
 
 
 def _err(src: str, key: str, msg: str) -> ScenarioError:
-    return ScenarioError(f"{src}: {key}: {msg}")
+    return ScenarioError(f"{src}: {key}: {msg}", key=key, rule=msg)
 
 
 def _did_you_mean(word: str, options) -> str:

@@ -44,7 +44,7 @@ def test_bad_corner_flag_exits_2_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", "paper", "--scene", "corner:0.1", "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "run.scene" in err[0] and "[0.5, 100] m" in err[0]
+    assert len(err) == 1 and err[0].startswith("welch-sim: --scene: ") and "[0.5, 100] m" in err[0]
     assert not out.exists()
 
 

@@ -68,7 +68,7 @@ def test_bad_scene_flag_exits_2_and_writes_nothing(tmp_path, capsys, name):
     out = tmp_path / "out"
     assert main(["run", "paper", "--scene", name, "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "run.scene" in err[0] and "[0, 180]" in err[0]
+    assert len(err) == 1 and err[0].startswith("welch-sim: --scene: ") and "[0, 180]" in err[0]
     assert not out.exists()
 
 

@@ -220,7 +220,7 @@ def test_bad_reference_and_parameter_files_exit_2_and_write_nothing(tmp_path, ca
         ],
         capsys,
     )
-    assert "run.duration" in err
+    assert err.startswith("welch-sim: --duration: must be <= the reference's length 2.000 s")
     # A robot parameter file with a negative length.
     params = (REPO / "models/welch/params.toml").read_text().replace("l2 = 0.15", "l2 = -0.15")
     pfile = tmp_path / "params.toml"
