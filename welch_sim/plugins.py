@@ -86,15 +86,34 @@ def _import(spec: str, mod_name: str, base_dir: Path):
                     f"policy {spec!r}: importing {file} failed: {one_line(exc)}"
                 ) from None
             return module
+    searched = _searched(base_dir, folders)
     if path.suffix == ".py":
-        raise PolicyError(f"policy {spec!r}: file {candidates[0]} not found")
+        where = "" if path.is_absolute() else f"; looked in {searched}"
+        raise PolicyError(f"policy {spec!r}: file {path} not found{where}")
     try:
         return importlib.import_module(mod_name)
-    except Exception as exc:  # noqa: BLE001
-        where = f"{base_dir / (mod_name + '.py')} or sys.path"
+    except ModuleNotFoundError as exc:
+        missing = exc.name or ""
+        if mod_name == missing or mod_name.startswith(missing + "."):  # the module itself
+            files = f"no {mod_name}.py in {searched}, and " if candidates else ""
+            raise PolicyError(
+                f"policy {spec!r}: cannot import {mod_name!r}: {files}no module "
+                f"{mod_name!r} on sys.path"
+            ) from None
         raise PolicyError(
-            f"policy {spec!r}: cannot import {mod_name!r} from {where}: {one_line(exc)}"
+            f"policy {spec!r}: importing {mod_name!r} failed: {one_line(exc)}"
         ) from None
+    except Exception as exc:  # noqa: BLE001 - any error in a user's module is bad input
+        raise PolicyError(
+            f"policy {spec!r}: importing {mod_name!r} failed: {one_line(exc)}"
+        ) from None
+
+
+def _searched(base_dir: Path, folders: list[Path]) -> str:
+    """The folders a policy file was looked for in, for the message."""
+    if len(folders) == 1:
+        return f"{folders[0]} (the scenario's folder and the working directory)"
+    return f"{base_dir} (the scenario's folder) and {folders[1]} (the working directory)"
 
 
 def make_plugin(

@@ -171,6 +171,29 @@ def test_a_bad_plugin_is_bad_input_in_one_line(tmp_path, capsys, spec, source, f
 
 
 @pytest.mark.parametrize(
+    "spec, places",
+    [
+        ("sub/nope.py:make", ["scenario's folder", "working directory"]),
+        ("nosuchmod:make", ["nosuchmod.py", "scenario's folder", "working directory", "sys.path"]),
+    ],
+)
+def test_a_policy_not_found_names_every_place_searched(tmp_path, capsys, monkeypatch, spec, places):
+    scen_dir, work = tmp_path / "scen", tmp_path / "work"
+    scen_dir.mkdir()
+    work.mkdir()
+    monkeypatch.chdir(work)
+    sc = _scenario(
+        scen_dir, f'[run]\nmode = "kinematic"\nduration = 1.0\n[controller]\npolicy = "{spec}"\n'
+    )
+    code = main(["run", str(sc), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err, err
+    assert str(scen_dir) in err and str(work) in err, err
+    for place in places:
+        assert place in err, err
+
+
+@pytest.mark.parametrize(
     "source, fragment",
     [
         (
