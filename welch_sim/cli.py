@@ -2,7 +2,9 @@
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the file, key and the
 allowed values); 3 a run finished but the robot fell, detached from the wall or
-violated a joint limit (outputs are written); 130 interrupted (partial outputs).
+violated a joint limit (outputs are written); 130 interrupted (partial outputs); 141
+stdout's reader closed it early (``welch-sim list | head -2``: no traceback, as a
+program killed by SIGPIPE).
 
 This module imports only the standard library at its top: the rest (numpy, MuJoCo,
 the controllers) is imported inside :func:`main`, where a Ctrl-C during those imports
@@ -12,11 +14,15 @@ ends with one line and exit code 130 rather than a traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 
 from welch_sim import __version__
 from welch_sim.interrupts import DEFER, RAISE, Guard
+
+#: exit code when stdout's reader closed it early (a shell's 128 + SIGPIPE)
+EXIT_BROKEN_PIPE = 141
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -46,7 +52,18 @@ def main(argv: list[str] | None = None) -> int:
     Without ``argv`` this is the program itself, which then leaves with SIGINT ignored:
     a Ctrl-C while the interpreter shuts down cannot turn the exit code into a traceback.
     """
-    code = _main(argv)
+    try:
+        try:
+            code = _main(argv)
+        finally:
+            sys.stdout.flush()  # a reader gone (``| head``) shows here, not at the exit
+    except BrokenPipeError:
+        # The reader of stdout closed it early: what it wanted it has, so no traceback.
+        # stdout goes to devnull, where the interpreter's last flush cannot fail again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        code = EXIT_BROKEN_PIPE
     if argv is None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     return code
