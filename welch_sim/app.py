@@ -392,7 +392,7 @@ def start_video(plant, reference, video: dict, path: Path, s: Scenario) -> None:
     on stderr, put the reason in ``video["error"]`` and run on without video."""
     import numpy as np
 
-    from welch_sim.video import VideoRecorder
+    from welch_sim.video import RendererError, VideoRecorder, gl_advice, gl_failure
 
     ts = np.linspace(reference.t_start, reference.t_end, 600)
     path_xy = reference.sample(ts)[0][:, :2]
@@ -410,12 +410,10 @@ def start_video(plant, reference, video: dict, path: Path, s: Scenario) -> None:
         video["rec"].capture(0.0)
     except Exception as exc:  # noqa: BLE001 - no GL: run on, say so, no video
         video.pop("rec", None)
-        video["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        video["error"] = str(exc) if isinstance(exc, RendererError) else gl_failure(exc)
         print(
-            f"welch-sim: no video: offscreen rendering failed with "
-            f"MUJOCO_GL={os.environ.get('MUJOCO_GL')} ({video['error']}); "
-            "install Mesa's EGL, or set MUJOCO_GL=osmesa for OSMesa, "
-            "or pass --no-video",
+            f"welch-sim: no video: the offscreen renderer did not start ({video['error']}); "
+            f"{gl_advice()}, or pass --no-video",
             file=sys.stderr,
         )
 

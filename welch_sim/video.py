@@ -29,6 +29,7 @@ load, so a failed start says to set ``MUJOCO_GL=osmesa`` instead.
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -68,16 +69,37 @@ def gl_backend() -> str:
     return os.environ.get("MUJOCO_GL", "")
 
 
+class RendererError(RuntimeError):
+    """No offscreen renderer could be started (the GL library missing or failing)."""
+
+
+def gl_failure(exc: BaseException) -> str:
+    """The reason a renderer did not start, on one line, with the backend in force:
+    the underlying error's type and message (PyOpenGL's advice to programmers,
+    "Check bool(...) before calling.", dropped)."""
+    msg = " ".join(str(exc).split())
+    msg = re.sub(r"\s*Check bool\([^)]*\) before calling\.?", "", msg)
+    return f"{type(exc).__name__}: {msg} [MUJOCO_GL={gl_backend() or '(unset)'}]"
+
+
+def gl_advice() -> str:
+    """What to try after a failed renderer start, for the backend in force (never the
+    setting already in force)."""
+    backend = gl_backend()
+    if backend == "osmesa":
+        return "install OSMesa (libOSMesa), or set MUJOCO_GL=egl for Mesa's EGL"
+    if backend == "egl":
+        return "install Mesa's EGL (libEGL), or set MUJOCO_GL=osmesa for OSMesa"
+    return "set MUJOCO_GL=egl (Mesa's EGL) or MUJOCO_GL=osmesa (OSMesa)"
+
+
 def _make_renderer(model, width, height):
     import mujoco
 
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as exc:
-        raise RuntimeError(
-            f"{type(exc).__name__}: {exc}".splitlines()[0]
-            + f" [MUJOCO_GL={gl_backend() or '(unset)'}; MUJOCO_GL=osmesa selects OSMesa]"
-        ) from exc
+        raise RendererError(gl_failure(exc)) from exc
 
 
 def camera_view(plant) -> tuple[float, float, float] | int:
@@ -236,11 +258,18 @@ def _worker_start(model, width, height, view, base, path_world, shadows) -> None
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORKER["data"] = mujoco.MjData(model)
-    _WORKER["scene"] = SceneRenderer(model, width, height, view, base, path_world, shadows)
+    try:
+        _WORKER["scene"] = SceneRenderer(model, width, height, view, base, path_world, shadows)
+    except RendererError as exc:
+        # An initializer that raises breaks the pool: the run's process would see only
+        # BrokenProcessPool, and each worker would print its traceback. The reason is
+        # kept for _worker_ready to return instead.
+        _WORKER["error"] = str(exc)
 
 
-def _worker_ready() -> bool:
-    return "scene" in _WORKER
+def _worker_ready() -> str | None:
+    """None when this worker can draw frames, else why it cannot (:func:`gl_failure`)."""
+    return _WORKER.get("error")
 
 
 def _worker_render(states, first: bool) -> list[np.ndarray]:
@@ -356,15 +385,20 @@ class VideoRecorder:
             initargs=args,
         )
         try:  # a worker that cannot render says so now, as the in-process renderer does
-            for f in [self._pool.submit(_worker_ready) for _ in range(self.workers)]:
-                f.result()
+            ready = [self._pool.submit(_worker_ready) for _ in range(self.workers)]
+            why = [f.result() for f in ready]
         except BaseException as exc:
             self._pool.shutdown(cancel_futures=True)
             self._pool = None
-            raise RuntimeError(
+            raise RendererError(
                 f"{type(exc).__name__}: {exc}".splitlines()[0]
                 + f" [in a render process; MUJOCO_GL={gl_backend() or '(unset)'}]"
             ) from exc
+        failed = [w for w in why if w is not None]
+        if failed:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+            raise RendererError(failed[0])
 
     def capture(self, t: float) -> None:
         """Take a frame if ``t`` reached the next frame time."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -31,3 +32,53 @@ def test_a_reader_that_closes_stdout_early_gets_no_traceback(args):
     _, err = proc.communicate(timeout=120)
     assert err == "", err
     assert proc.returncode == 128 + signal.SIGPIPE  # what a shell reports for SIGPIPE
+
+
+_OSMESA_PROBE = """
+import mujoco
+try:
+    mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 48, 64).close()
+    print("ok")
+except Exception as exc:
+    print(type(exc).__name__ + ": " + str(exc).split(" Check bool(")[0])
+"""
+
+
+def _osmesa_failure() -> str:
+    """Why MuJoCo's own renderer does not start with MUJOCO_GL=osmesa ("ok" if it does),
+    asked of MuJoCo directly in a fresh process."""
+    env = {**os.environ, "MUJOCO_GL": "osmesa"}
+    out = subprocess.run(
+        [sys.executable, "-c", _OSMESA_PROBE], env=env, capture_output=True, text=True
+    )
+    return out.stdout.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_a_renderer_that_cannot_start_is_one_line_with_its_reason(tmp_path, workers):
+    reason = _osmesa_failure()
+    if reason == "ok":
+        pytest.skip("OSMesa is installed here: MUJOCO_GL=osmesa renders")
+    scen = tmp_path / "s.toml"
+    scen.write_text(
+        '[run]\nmode = "physics"\nduration = 0.1\nvideo = true\n[physics]\nsettle = 0.0\n'
+        f"[video]\nworkers = {workers}\n"
+    )
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "welch_sim.cli", "run", str(scen), "--out", str(out)]
+        + ["--no-plots", "--quiet"],
+        cwd=REPO,
+        env={**os.environ, "MUJOCO_GL": "osmesa"},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr  # the run goes on without video (README)
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("welch-sim: no video:"), proc.stderr
+    assert reason in lines[0]
+    assert "set MUJOCO_GL=osmesa" not in lines[0]  # the setting in force is no advice
+    summary = json.loads((out / "summary.json").read_text())
+    assert reason in summary["video_error"], summary["video_error"]
+    assert not (out / "video.mp4").exists()
