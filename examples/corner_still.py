@@ -1,7 +1,8 @@
-"""Render a still of a transition between two planes (docs/surfaces.md:
+"""Render a still of a transition between two planes (docs/surfaces.md shows three:
 ``models/welch/corner_transition.png``, ``corner_descent.png`` and ``ledge_transition.png``).
 
-    MUJOCO_GL=egl .venv/bin/python examples/corner_still.py [SCENARIO] [T [OUT]]
+    MUJOCO_GL=egl .venv/bin/python examples/corner_still.py [SCENARIO] [T] [--out PNG]
+    MUJOCO_GL=egl .venv/bin/python examples/corner_still.py [SCENARIO] --tracked
 
 SCENARIO is ``floor_to_wall`` (the default), ``wall_to_floor`` or
 ``floor_to_wall_outside``. ``floor_to_wall`` runs that scenario in physics from the stop
@@ -12,10 +13,15 @@ its way down, the same stance); ``floor_to_wall_outside`` the same as ``floor_to
 over the ledge's outside edge (default: the first stage at 45 degrees, legs 1, 2 on the
 face, 4, 5 on the top). Each draws its scene's camera ``video`` (the edge from the
 side).
+
+The picture goes to ``--out`` (default ``runs/stills/<picture>``, beside the runs'
+outputs), never over a tracked file unless asked: ``--tracked`` regenerates the figure
+docs/surfaces.md shows, in ``models/welch/``.
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -56,14 +62,51 @@ STILLS = {
 }
 
 
+#: where a still goes by default (beside the runs' outputs, untracked)
+DEFAULT_DIR = Path("runs") / "stills"
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    argv = list(argv)
+    if argv and argv[0] not in STILLS and not argv[0].startswith("-"):
+        argv.insert(0, "floor_to_wall")  # a time without a scenario: the default one
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("scenario", nargs="?", choices=list(STILLS), default="floor_to_wall")
+    p.add_argument(
+        "t",
+        nargs="?",
+        type=float,
+        help="time of the still [s] (default: a moment of the transition, see the docstring)",
+    )
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--out", type=Path, help=f"PNG file (default {DEFAULT_DIR}/<picture>)")
+    where.add_argument(
+        "--tracked",
+        action="store_true",
+        help="write the figure docs/surfaces.md shows (models/welch/<picture>, tracked)",
+    )
+    return p.parse_args(argv)
+
+
+def output_path(args: argparse.Namespace) -> Path:
+    """The PNG a still is written to: ``--out``, the tracked figure with ``--tracked``,
+    else :data:`DEFAULT_DIR`."""
+    picture = STILLS[args.scenario][3]
+    if args.tracked:
+        return MODEL_DIR / picture
+    return args.out if args.out is not None else DEFAULT_DIR / picture
+
+
 def main(argv: list[str]) -> int:
-    name = argv.pop(0) if argv and argv[0] in STILLS else "floor_to_wall"
-    plan_in_time, step, end, picture, at_stop = STILLS[name]
+    args = parse_args(argv)
+    name = args.scenario
+    plan_in_time, step, end, _, at_stop = STILLS[name]
     c = plan_in_time()
     labels = [s.label for s in c.plan.steps]
     seg = c.segments[labels.index(step)]
-    t = float(argv[0]) if argv else (seg.t1 if end else seg.t0)
-    out = Path(argv[1]) if len(argv) > 1 else MODEL_DIR / picture
+    t = args.t if args.t is not None else (seg.t1 if end else seg.t0)
+    out = output_path(args)
+    out.parent.mkdir(parents=True, exist_ok=True)
     captured = {}
 
     def factory(sc, geom, params):
