@@ -23,6 +23,12 @@ EXIT_BAD_INPUT = 2
 EXIT_UNSAFE = 3  # the run finished but the robot fell, detached or violated a limit
 EXIT_INTERRUPTED = 130
 
+#: why a kinematic run asked for a video has none (stderr and ``video_error``)
+KINEMATIC_NO_VIDEO = (
+    "no video in kinematic mode (video.mp4 is drawn from the physics model; "
+    "--mode physics for one, --no-video to not ask)"
+)
+
 
 def decimal(text: str) -> float:
     """A command-line number: a plain decimal (``float`` alone would read ``1_0`` as 10)."""
@@ -119,7 +125,7 @@ def add_run_parser(sub) -> None:
         dest="video",
         action="store_true",
         default=None,
-        help="write video.mp4 (physics mode)",
+        help="write video.mp4 (physics mode; a kinematic run says on stderr that it has none)",
     )
     g.add_argument("--no-video", dest="video", action="store_false", help="no video")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -322,6 +328,11 @@ def run_scenario(
         tmp = od.tmp
         try:
             video = {}
+
+            if s.run.video and s.run.mode != "physics":
+                # The kinematic model has no bodies to draw: the run goes on, and says so.
+                video["error"] = KINEMATIC_NO_VIDEO
+                print(f"welch-sim: {s.name}: {KINEMATIC_NO_VIDEO}", file=sys.stderr)
 
             def on_start(plant, reference, seg):
                 if s.run.video and s.run.mode == "physics":

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from welch_sim.cli import main
+
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -82,3 +84,29 @@ def test_a_renderer_that_cannot_start_is_one_line_with_its_reason(tmp_path, work
     summary = json.loads((out / "summary.json").read_text())
     assert reason in summary["video_error"], summary["video_error"]
     assert not (out / "video.mp4").exists()
+
+
+@pytest.mark.parametrize(
+    "scenario, flags",
+    [
+        ("paper_kinematic", ["--video"]),
+        ("paper", ["--mode", "kinematic"]),  # paper.toml sets [run] video = true
+    ],
+)
+def test_a_kinematic_run_asked_for_a_video_says_it_has_none(tmp_path, capsys, scenario, flags):
+    out = tmp_path / "out"
+    argv = ["run", scenario, *flags, "--duration", "0.5", "--out", str(out), "--no-plots"]
+    assert main([*argv, "--quiet"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no video in kinematic mode" in err[0], err
+    summary = json.loads((out / "summary.json").read_text())
+    assert "kinematic" in summary["video_error"]
+    assert not (out / "video.mp4").exists()
+
+
+def test_a_kinematic_run_without_a_video_says_nothing(tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["run", "paper_kinematic", "--duration", "0.5", "--out", str(out), "--no-plots"]
+    assert main([*argv, "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+    assert "video_error" not in json.loads((out / "summary.json").read_text())

@@ -39,6 +39,15 @@ def test_check_env_passes_in_kinematic_mode():
         check_env(env.unwrapped)
 
 
+def test_rendering_a_kinematic_environment_is_refused_at_construction():
+    from welch_sim.exceptions import ScenarioError
+
+    with pytest.raises(ScenarioError, match="render_mode='rgb_array' needs mode='physics'"):
+        gym.make("WelCH-Walk-v0", mode="kinematic", render_mode="rgb_array")
+    with pytest.raises(ScenarioError, match="needs mode='physics'"):
+        gym.make("WelCH-Walk-v0", scenario="paper_kinematic", render_mode="rgb_array")
+
+
 def _drive(env, steps):
     policy = paper_stride_policy(env)
     obs, _ = env.reset()

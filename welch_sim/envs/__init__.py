@@ -7,7 +7,8 @@ Importing this module registers:
 
 Keyword arguments of ``gymnasium.make``: ``scenario=`` (a shipped name, a TOML path or a
 :class:`welch_sim.scenario.Scenario`), ``mode="kinematic" | "physics"`` (default the
-scenario's), ``action_level="stride" | "joint"``, ``render_mode="rgb_array"``. See
+scenario's), ``action_level="stride" | "joint"``, ``render_mode="rgb_array"`` (physics
+mode only; refused in kinematic mode). See
 :class:`welch_sim.envs.welch_env.WelchEnv` for the spaces, the reward and the ends of an
 episode.
 """

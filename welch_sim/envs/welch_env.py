@@ -38,7 +38,9 @@ seeds from the environment's random stream. ``info``: ``t``, the joint-limit
 ``position_error_m``, and ``fell`` / ``diverged``.
 
 Rendering: ``render_mode="rgb_array"`` returns the frame of the offscreen renderer the
-videos use (:class:`welch_sim.video.FrameRenderer`), physics mode only.
+videos use (:class:`welch_sim.video.FrameRenderer`), physics mode only: with
+``mode="kinematic"`` (or a kinematic scenario) it is refused at construction
+(ScenarioError), since the kinematic model has no bodies to draw.
 """
 
 from __future__ import annotations
@@ -130,10 +132,18 @@ class WelchEnv(gymnasium.Env):
                 "own: set it false (a policy can lead them itself, "
                 "controllers/stance_feedforward.py)"
             )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+        if render_mode is not None and render_mode not in WelchEnv.metadata["render_modes"]:
             raise ScenarioError(
                 f"WelchEnv: render_mode must be None or rgb_array, got {render_mode!r}"
             )
+        if s.run.mode != "physics":
+            if render_mode is not None:
+                raise ScenarioError(
+                    f"WelchEnv: render_mode={render_mode!r} needs mode='physics' (the frames "
+                    "are drawn from the physics model; the kinematic model has no bodies to "
+                    "draw)"
+                )
+            self.metadata = {**WelchEnv.metadata, "render_modes": []}  # it renders nothing
         if render_mode is not None:
             from welch_sim.video import use_offscreen_gl
 
@@ -263,8 +273,6 @@ class WelchEnv(gymnasium.Env):
         if self.render_mode != "rgb_array" or self.session is None:
             return None
         plant = self.session.plant
-        if plant.mode != "physics":
-            return None
         if self._frames is None:
             from welch_sim.video import FrameRenderer
 
