@@ -179,3 +179,27 @@ def test_the_env_applies_the_stance_feedforward_as_the_cli_does():
     assert m["stance_feedforward_ticks"] == summarize(ref)["stance_feedforward_ticks"] > 0
     with pytest.raises(ScenarioError, match="stance_feedforward.*action_level='joint'"):
         gym.make("WelCH-Climb-v0", scenario=scenario(True), action_level="joint")
+
+
+def test_the_readmes_gymnasium_snippet_runs():
+    """The README's ```python block, executed as it stands."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    blocks = re.findall(r"^```python\n(.*?)^```", readme, re.S | re.M)
+    snippet = next(b for b in blocks if "gym.make" in b)
+    namespace: dict = {}
+    exec(compile(snippet, "README.md", "exec"), namespace)  # noqa: S102 - the README's code
+    env = namespace["env"].unwrapped
+    assert env.scenario.run.mode == "physics" and env.action_level == "stride"
+    assert namespace["frame"].shape == (480, 640, 3)
+    assert namespace["frame"].dtype == np.uint8
+    assert set(namespace["obs"]) == set(env.observation_space.spaces)
+    assert namespace["info"]["t"] > 0.0  # it stepped
+
+
+def test_the_environments_mode_defaults_to_the_scenarios():
+    assert gym.make("WelCH-Walk-v0").unwrapped.scenario.run.mode == "physics"
+    kin = gym.make("WelCH-Walk-v0", scenario="paper_kinematic").unwrapped
+    assert kin.scenario.run.mode == "kinematic"
