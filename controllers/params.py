@@ -24,6 +24,7 @@ from pathlib import Path
 from types import MappingProxyType
 
 from controllers.exceptions import ParameterError
+from controllers.messages import unknown_key
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DATA_ENV = "WELCH_SIM_DATA"  # environment variable naming the data root
@@ -96,6 +97,7 @@ class WelchParams:
 
 
 _SECTIONS = {"geometry": GeometryParams, "joints": JointParams}
+PARAM_SECTIONS = tuple(_SECTIONS)  # the tables the controllers read
 # Keys that may be zero (everything else numeric must be strictly positive).
 _NON_NEGATIVE = frozenset({"geometry.leg1_azimuth"})
 # Keys that are free in sign.
@@ -103,7 +105,7 @@ _ANY_SIGN = frozenset({"geometry.leg1_azimuth"})
 
 
 def _fail(src: str, key: str, rule: str) -> ParameterError:
-    return ParameterError(f"{src}: key '{key}' {rule}")
+    return ParameterError(f"{src}: {key}: {rule}")
 
 
 def _check_number(
@@ -167,7 +169,7 @@ def section_from_table(
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(table) - set(fields))
     if unknown:
-        raise _fail(source, f"{name}.{unknown[0]}", f"is not a known key of [{name}]")
+        raise _fail(source, f"{name}.{unknown[0]}", unknown_key(unknown[0], fields))
     values = {}
     for fname, field in fields.items():
         key = f"{name}.{fname}"
@@ -220,7 +222,7 @@ def params_from_dict(data: dict, source: str = "<dict>") -> WelchParams:
         if name in _SECTIONS:
             continue
         if not isinstance(data[name], Mapping):
-            raise _fail(source, name, "is not a known section")
+            raise _fail(source, name, f"must be a table ([{name}]), got {data[name]!r}")
         others[name] = MappingProxyType(copy.deepcopy(dict(data[name])))
     return WelchParams(**sections, source=source, model_tables=MappingProxyType(others))
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from controllers.exceptions import TrajectoryError
 from controllers.frames import wrap_angle
+from controllers.messages import not_one_of, unknown_key
 
 
 def _hold(t, t_start, t_end):
@@ -135,21 +136,21 @@ class PaperReference(Reference):
 def _vec2(value, name: str, source: str) -> np.ndarray:
     a = np.asarray(value, dtype=float)
     if a.shape != (2,) or not np.all(np.isfinite(a)):
-        raise TrajectoryError(f"{source}: key '{name}' must be [x, y] in m, got {value!r}")
+        raise TrajectoryError(f"{source}.{name}: must be [x, y] in m, got {value!r}")
     return a
 
 
 def _positive(value, name: str, source: str, unit: str) -> float:
     v = float(value)
     if not math.isfinite(v) or v <= 0.0:
-        raise TrajectoryError(f"{source}: key '{name}' must be > 0 {unit}, got {value!r}")
+        raise TrajectoryError(f"{source}.{name}: must be > 0 {unit}, got {value!r}")
     return v
 
 
 def _finite(value, name: str, source: str, unit: str) -> float:
     v = float(value)
     if not math.isfinite(v):
-        raise TrajectoryError(f"{source}: key '{name}' must be finite {unit}, got {value!r}")
+        raise TrajectoryError(f"{source}.{name}: must be finite {unit}, got {value!r}")
     return v
 
 
@@ -169,7 +170,7 @@ class LineReference(Reference):
         velocity,
         heading: float | None = None,
         duration: float = 10.0,
-        source: str = "line reference",
+        source: str = "reference",
     ) -> None:
         self.start = _vec2(start, "start", source)
         self.velocity = _vec2(velocity, "velocity", source)
@@ -178,7 +179,7 @@ class LineReference(Reference):
         if self.directed:
             if np.hypot(*self.velocity) == 0.0:
                 raise TrajectoryError(
-                    f"{source}: key 'velocity' must be non-zero when no 'heading' is given"
+                    f"{source}.velocity: must be non-zero when no 'heading' is given"
                 )
             self.heading = float(np.arctan2(self.velocity[1], self.velocity[0]))
         else:
@@ -215,7 +216,7 @@ class CircleReference(Reference):
         phase: float = 0.0,
         heading: float = 0.0,
         clockwise: bool = False,
-        source: str = "circle reference",
+        source: str = "reference",
     ) -> None:
         self.center = _vec2(center, "center", source)
         self.radius = _positive(radius, "radius", source, "m")
@@ -262,7 +263,7 @@ class FigureEightReference(Reference):
         duration: float = 40.0,
         directed: bool = True,
         heading: float = 0.0,
-        source: str = "figure_eight reference",
+        source: str = "reference",
     ) -> None:
         self.center = _vec2(center, "center", source)
         self.a = _positive(half_width, "half_width", source, "m")
@@ -336,7 +337,7 @@ class PolylineReference(_Sampled):
         speed: float,
         directed: bool = True,
         heading: float = 0.0,
-        source: str = "polyline reference",
+        source: str = "reference",
     ) -> None:
         try:
             w = np.asarray(waypoints, dtype=float)
@@ -344,13 +345,13 @@ class PolylineReference(_Sampled):
             w = np.zeros((0,))
         if w.ndim != 2 or w.shape[1] != 2 or w.shape[0] < 2 or not np.all(np.isfinite(w)):
             raise TrajectoryError(
-                f"{source}: key 'waypoints' must be a list of >= 2 finite [x, y] pairs in m"
+                f"{source}.waypoints: must be a list of >= 2 finite [x, y] pairs in m"
             )
         seg = np.linalg.norm(np.diff(w, axis=0), axis=1)
         if np.any(seg <= 0.0):
             k = int(np.argmax(seg <= 0.0))
             raise TrajectoryError(
-                f"{source}: key 'waypoints' has equal consecutive points at indices {k} and {k + 1}"
+                f"{source}.waypoints: has equal consecutive points at indices {k} and {k + 1}"
             )
         self.speed = _positive(speed, "speed", source, "m/s")
         self.directed = bool(directed)
@@ -519,7 +520,7 @@ _KEYS = {
 
 
 def reference_from_config(
-    cfg: dict, base_dir: Path | None = None, source: str = "[reference]"
+    cfg: dict, base_dir: Path | None = None, source: str = "reference"
 ) -> Reference:
     """Build a reference from a TOML table such as ``{type = "circle", radius = 1.0, ...}``.
 
@@ -553,21 +554,20 @@ def reference_from_config(
         return _time_scaled(cfg, base_dir, source)
     kind = cfg.get("type")
     if kind not in _KEYS:
-        raise TrajectoryError(f"{source}: key 'type' = {kind!r} is not one of {', '.join(_KEYS)}")
+        raise TrajectoryError(f"{source}.type: {not_one_of(kind, _KEYS)}")
     required, optional = _KEYS[kind]
-    allowed = ("type", *required, *optional)
+    allowed = ("type", *required, *optional, "time_scale")
     for key in cfg:
         if key not in allowed:
             raise TrajectoryError(
-                f"{source}: key '{key}' is not allowed for type '{kind}' "
-                f"(allowed: {', '.join(allowed)})"
+                f"{source}.{key}: {unknown_key(key, allowed, context=f' for type {kind!r}')}"
             )
     for key in required:
         if key not in cfg:
-            raise TrajectoryError(f"{source}: key '{key}' is required for type '{kind}'")
+            raise TrajectoryError(f"{source}.{key}: is required for type '{kind}'")
     for key in ("directed", "clockwise"):
         if key in cfg and not isinstance(cfg[key], bool):
-            raise TrajectoryError(f"{source}: key '{key}' must be true or false, got {cfg[key]!r}")
+            raise TrajectoryError(f"{source}.{key}: must be true or false, got {cfg[key]!r}")
     args = {k: v for k, v in cfg.items() if k != "type"}
     for key, val in args.items():
         if key in (
@@ -582,7 +582,7 @@ def reference_from_config(
         ):
             continue
         if isinstance(val, bool) or not isinstance(val, (int, float)):
-            raise TrajectoryError(f"{source}: key '{key}' must be a number, got {val!r}")
+            raise TrajectoryError(f"{source}.{key}: must be a number, got {val!r}")
     for key in ("start", "velocity", "center", "size"):
         if key in args:
             val = args[key]
@@ -591,7 +591,7 @@ def reference_from_config(
                 or len(val) != 2
                 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in val)
             ):
-                raise TrajectoryError(f"{source}: key '{key}' must be [x, y] in m, got {val!r}")
+                raise TrajectoryError(f"{source}.{key}: must be [x, y] in m, got {val!r}")
     if kind == "paper":
         return PaperReference()
     if kind == "line":
@@ -604,8 +604,8 @@ def reference_from_config(
             has_half and len({"half_width", "half_height"} & set(args)) != 2
         ):
             raise TrajectoryError(
-                f"{source}: key 'size' or both 'half_width' and 'half_height' are required "
-                "for type 'figure_eight' (not both forms)"
+                f"{source}.size: is required for type 'figure_eight', or both half_width and "
+                "half_height instead (not both forms)"
             )
         if "size" in args:
             w, h = args.pop("size")
@@ -621,13 +621,13 @@ def reference_from_config(
         )
         if not ok:
             raise TrajectoryError(
-                f"{source}: key 'waypoints' must be a list of [x, y] pairs in m, got {wp!r}"
+                f"{source}.waypoints: must be a list of [x, y] pairs in m, got {wp!r}"
             )
         return PolylineReference(source=source, **args)
     # csv
     p = args["path"]
     if not isinstance(p, str) or not p:
-        raise TrajectoryError(f"{source}: key 'path' must be a file path string, got {p!r}")
+        raise TrajectoryError(f"{source}.path: must be a file path string, got {p!r}")
     path = Path(p)
     if not path.is_absolute() and base_dir is not None:
         path = Path(base_dir) / path
@@ -646,7 +646,7 @@ def _time_scaled(cfg: dict, base_dir, source: str) -> Reference:
         or not (math.isfinite(k) and 0.0 < k <= TIME_SCALE_MAX)
     ):
         raise TrajectoryError(
-            f"{source}: key 'time_scale' must be a number > 0 and <= {TIME_SCALE_MAX:g}, got {k!r}"
+            f"{source}.time_scale: must be a number > 0 and <= {TIME_SCALE_MAX:g}, got {k!r}"
         )
     base = reference_from_config(
         {key: v for key, v in cfg.items() if key != "time_scale"}, base_dir, source

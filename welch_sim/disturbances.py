@@ -33,6 +33,7 @@ import math
 
 import numpy as np
 
+from controllers.messages import not_one_of, unknown_key
 from welch_sim.exceptions import ScenarioError
 
 _KEYS = {
@@ -108,7 +109,7 @@ def parse_disturbances(table: dict, src: str) -> Disturbances:
     """Validate the ``[disturbance]`` table of a scenario."""
     for k in table:
         if k not in _KEYS:
-            raise ScenarioError(f"{src}: disturbance.{k}: unknown key; allowed: {', '.join(_KEYS)}")
+            raise ScenarioError(f"{src}: disturbance.{k}: {unknown_key(k, _KEYS)}")
     kw = {}
     for name, allowed in _KEYS.items():
         if name not in table:
@@ -122,8 +123,7 @@ def parse_disturbances(table: dict, src: str) -> Disturbances:
         for k in sub:
             if k not in allowed:
                 raise ScenarioError(
-                    f"{src}: disturbance.{name}.{k}: unknown key; allowed: "
-                    + ", ".join(sorted(allowed))
+                    f"{src}: disturbance.{name}.{k}: {unknown_key(k, sorted(allowed))}"
                 )
         key = f"disturbance.{name}"
         if name == "pose_noise":
@@ -147,7 +147,7 @@ def parse_disturbances(table: dict, src: str) -> Disturbances:
             reaction = sub.get("reaction")
             if reaction is not None and reaction not in ("ripple", "wave"):
                 raise ScenarioError(
-                    f"{src}: {key}.reaction: must be one of ripple, wave, got {reaction!r}"
+                    f"{src}: {key}.reaction: {not_one_of(reaction, ('ripple', 'wave'))}"
                 )
             kw["cup_failure_reaction"] = reaction
         elif name == "slip_patch":

@@ -22,6 +22,8 @@ from __future__ import annotations
 import math
 import re
 
+from controllers.messages import did_you_mean
+
 SHIPPED_SCENES = ("floor", "wall")
 INCLINE_RANGE = (0.0, 180.0)  # [deg]
 #: Corner: distance of the wall's face ahead of the floor's support origin (the robot's
@@ -61,7 +63,9 @@ def scene_inclination(name: str) -> float | None:
     deg = _suffix_in(name, "incline:", INCLINE_RANGE)
     if deg is not None:
         return deg
-    raise ValueError(f"must be one of {SCENE_FORMS}, got {name!r}")
+    base = name.partition(":")[0] if isinstance(name, str) else name
+    forms = ("floor", "wall", "ceiling", "incline", "corner", "corner_wall", "ledge")
+    raise ValueError(f"must be one of {SCENE_FORMS}, got {name!r}{did_you_mean(base, forms)}")
 
 
 def corner_distance(name: str) -> float | None:

@@ -59,7 +59,7 @@ def _reference_table(arg: str | None):
     path = resolve_scenario_path(arg)
     table = read_toml(path).get("reference")
     if table is None:
-        raise WelchError(f"{path}: key 'reference' is missing (a [reference] table is required)")
+        raise WelchError(f"{path}: reference: is missing (a [reference] table is required)")
     return table, path, str(path)
 
 
@@ -72,7 +72,7 @@ def compute_info(scenario: str | None = None, gait: str | None = None) -> dict:
     from welch_sim.scenario import load_scenario, with_overrides
 
     table, path, label = _reference_table(scenario)
-    source = f"{path} [reference]" if path is not None else "[reference]"
+    source = f"{path}: reference" if path is not None else "reference"
     reference = reference_from_config(
         table, base_dir=path.parent if path is not None else None, source=source
     )

@@ -10,7 +10,6 @@ key and the allowed values.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import tomllib
 from pathlib import Path
@@ -20,6 +19,7 @@ from controllers.exceptions import WelchError
 from controllers.gait import GaitConfig
 from controllers.gait_pattern import GAIT_TYPES
 from controllers.loads_model import LoadBounds
+from controllers.messages import did_you_mean, not_one_of, unknown_key
 from controllers.mpc import MpcConfig
 from controllers.paper import PaperControllerConfig
 from controllers.params import data_root
@@ -241,11 +241,6 @@ def _err(src: str, key: str, msg: str) -> ScenarioError:
     return ScenarioError(f"{src}: {key}: {msg}", key=key, rule=msg)
 
 
-def _did_you_mean(word: str, options) -> str:
-    close = difflib.get_close_matches(word, list(options), n=1)
-    return f" (did you mean '{close[0]}'?)" if close else ""
-
-
 def _type_name(tp: Any) -> str:
     return getattr(tp, "__name__", str(tp))
 
@@ -306,8 +301,7 @@ def _check_value(src: str, key: str, value: Any) -> None:
         except ValueError as exc:
             raise _err(src, key, str(exc)) from None
     if key in _CHOICES and value not in _CHOICES[key]:
-        allowed = ", ".join(_CHOICES[key])
-        raise _err(src, key, f"must be one of {allowed}, got {value!r}")
+        raise _err(src, key, not_one_of(value, _CHOICES[key]))
     if key in _POSITIVE and not value > 0:
         raise _err(src, key, f"must be > 0, got {value!r}")
     if key in _NONNEG and not value >= 0:
@@ -336,9 +330,7 @@ def _table_values(src: str, name: str, table: Any, fields: dict, allowed=None) -
     for k, v in table.items():
         key = f"{name}.{k}"
         if k not in fields:
-            raise _err(
-                src, key, f"unknown key{_did_you_mean(k, allowed)}; allowed: {', '.join(allowed)}"
-            )
+            raise _err(src, key, unknown_key(k, allowed))
         if v is None:
             if _optional(fields[k]):
                 values[k] = None
@@ -382,7 +374,7 @@ def _gait_switches(src: str, switch: Any) -> tuple[tuple[float, str], ...]:
         if isinstance(at, bool) or not isinstance(at, int | float) or not math.isfinite(at):
             raise _err(src, f"{key}.at", f"must be a finite number of seconds, got {at!r}")
         if kind not in ("tripod", "ripple", "wave"):
-            raise _err(src, f"{key}.type", f"must be one of tripod, ripple, wave, got {kind!r}")
+            raise _err(src, f"{key}.type", not_one_of(kind, ("tripod", "ripple", "wave")))
         out.append((float(at), kind))
     return tuple(out)
 
@@ -446,9 +438,7 @@ def _plugin_spec(src: str, kw: dict, base: PluginSpec | None) -> PluginSpec | No
     if not isinstance(policy, str) or ":" not in policy or policy.startswith(":"):
         raise _err(src, "controller.policy", f'must be "module:factory", got {policy!r}')
     if level not in CONTROLLER_LEVELS:
-        raise _err(
-            src, "controller.level", f"must be one of {', '.join(CONTROLLER_LEVELS)}, got {level!r}"
-        )
+        raise _err(src, "controller.level", not_one_of(level, CONTROLLER_LEVELS))
     if not isinstance(options, dict):
         raise _err(src, "controller.options", f"must be a table, got {options!r}")
     return PluginSpec(policy=policy, level=level, options=dict(options))
@@ -500,12 +490,7 @@ def scenario_from_dict(
     """Validate a nested dict (as parsed from TOML) into a :class:`Scenario`."""
     for k in data:
         if k not in _TOP_KEYS:
-            raise _err(
-                source,
-                k,
-                f"unknown key{_did_you_mean(k, _TOP_KEYS)}; allowed: "
-                + ", ".join(sorted(_TOP_KEYS)),
-            )
+            raise _err(source, k, unknown_key(k, sorted(_TOP_KEYS)))
     tables = {
         name: _build_table(source, name, data.get(name, {}), cls) for name, cls in _TABLES.items()
     }
@@ -557,7 +542,7 @@ def resolve_scenario_path(name_or_path: str) -> Path:
     if name_or_path in shipped:
         return shipped[name_or_path]
     raise ScenarioError(
-        f"{name_or_path}: unknown scenario{_did_you_mean(name_or_path, shipped)}; "
+        f"{name_or_path}: unknown scenario{did_you_mean(name_or_path, shipped)}; "
         f"shipped: {', '.join(shipped)}"
     )
 

@@ -99,6 +99,7 @@ from typing import Any
 
 import numpy as np
 
+from controllers.messages import did_you_mean, unknown_key
 from welch_sim import scenario as scn
 from welch_sim.exceptions import ParameterError, ScenarioError, one_line
 from welch_sim.interrupts import DEFER, NOTE, RAISE, Guard
@@ -163,11 +164,15 @@ def _field(src: str, key: str):
         return None
     fields = scn.table_fields(table) if name else None
     if fields is None:
-        allowed = ", ".join([*scn._TABLES, "controller", "gait", *_FREE_TABLES])
-        raise _err(src, key, f"unknown key; allowed: TABLE.FIELD with TABLE one of {allowed}")
+        tables = [*scn._TABLES, "controller", "gait", *_FREE_TABLES]
+        raise _err(
+            src,
+            key,
+            f"unknown key{did_you_mean(table, tables)}; allowed: TABLE.FIELD with TABLE one "
+            f"of {', '.join(tables)}",
+        )
     if name not in fields:
-        close = scn._did_you_mean(name, fields)
-        raise _err(src, key, f"unknown key{close}; allowed: " + ", ".join(fields))
+        raise _err(src, key, unknown_key(name, fields))
     return fields[name]
 
 
@@ -215,9 +220,8 @@ class _Distribution:
             )
         extra = set(spec) - {"low", "high", "log", "choices"}
         if extra:
-            raise _err(
-                src, where, f"unknown key {sorted(extra)[0]!r}; allowed: low, high, log, choices"
-            )
+            k = sorted(extra)[0]
+            raise _err(src, f"{where}.{k}", unknown_key(k, ("low", "high", "log", "choices")))
         self.choices = None
         if "choices" in spec:
             if set(spec) != {"choices"}:
@@ -305,8 +309,7 @@ def sweep_from_dict(data: dict, source: str = "<dict>", base_dir: Path | None = 
     src = source
     for k in data:
         if k not in _SWEEP_KEYS:
-            close = scn._did_you_mean(k, _SWEEP_KEYS)
-            raise _err(src, k, f"unknown key{close}; allowed: " + ", ".join(_SWEEP_KEYS))
+            raise _err(src, k, unknown_key(k, _SWEEP_KEYS))
     if "base" not in data:
         raise _err(src, "base", 'is missing (e.g. base = "paper_kinematic")')
     base = _load_base(src, data["base"], base_dir or Path.cwd())
@@ -873,7 +876,7 @@ def _finish(sweep: Sweep, out: Path, rows: dict, done_ids: set, metric, interrup
         if metric not in allowed:
             raise ScenarioError(
                 f"{where}: unknown metric {metric!r}"
-                f"{scn._did_you_mean(metric, allowed)}; allowed: " + ", ".join(allowed)
+                f"{did_you_mean(metric, allowed)}; allowed: " + ", ".join(allowed)
             )
         plot_path = plot_metric(sweep, ordered, metric, out / f"sweep_{metric}.png")
     return SweepResult(

@@ -51,14 +51,14 @@ def test_every_missing_key_is_named(raw):
                 params_from_dict(data, source="x.toml")
             msg = str(info.value)
             assert "\n" not in msg
-            assert f"'{section}.{key}'" in msg and "missing" in msg and msg.startswith("x.toml")
+            assert f": {section}.{key}: " in msg and "missing" in msg and msg.startswith("x.toml")
 
 
 @pytest.mark.parametrize("section", CONTROLLER_SECTIONS)
 def test_missing_section_is_named(raw, section):
     data = copy.deepcopy(raw)
     del data[section]
-    with pytest.raises(ParameterError, match=f"'{section}' is missing"):
+    with pytest.raises(ParameterError, match=f": {section}: is missing"):
         params_from_dict(data)
 
 
@@ -71,7 +71,7 @@ def test_negative_lengths_are_rejected(raw):
         with pytest.raises(ParameterError) as info:
             params_from_dict(data, source="x.toml")
         msg = str(info.value)
-        assert f"'geometry.{key}'" in msg and "must be > 0" in msg and "\n" not in msg
+        assert f": geometry.{key}: " in msg and "must be > 0" in msg and "\n" not in msg
 
 
 @pytest.mark.parametrize("key", ["q1_range", "q2_range", "q3_range", "q4_range"])
@@ -82,21 +82,25 @@ def test_joint_range_with_min_not_below_max_is_rejected(raw, key, bounds):
     with pytest.raises(ParameterError) as info:
         params_from_dict(data, source="x.toml")
     msg = str(info.value)
-    assert f"'joints.{key}'" in msg and "lower < upper" in msg and "\n" not in msg
+    assert f": joints.{key}: " in msg and "lower < upper" in msg and "\n" not in msg
 
 
 def test_wrong_types_and_unknown_keys_are_rejected(raw):
     data = copy.deepcopy(raw)
     data["geometry"]["l1"] = "long"
-    with pytest.raises(ParameterError, match="'geometry.l1' must be a number"):
+    with pytest.raises(ParameterError, match="geometry.l1: must be a number"):
         params_from_dict(data)
     data = copy.deepcopy(raw)
     data["joints"]["q5_range"] = [0.0, 1.0]
-    with pytest.raises(ParameterError, match="'joints.q5_range' is not a known key"):
+    with pytest.raises(
+        ParameterError,
+        match=r"joints.q5_range: unknown key \(did you mean 'q4_range'\?\); allowed: q1_range, "
+        r"q2_range",
+    ):
         params_from_dict(data)
     data = copy.deepcopy(raw)
     data["colour"] = "red"  # a top-level value, not a table
-    with pytest.raises(ParameterError, match="'colour' is not a known section"):
+    with pytest.raises(ParameterError, match=r"colour: must be a table \(\[colour\]\), got 'red'"):
         params_from_dict(data)
 
 

@@ -318,10 +318,10 @@ def test_reference_from_config_builds_each_type(tmp_path):
 )
 def test_reference_from_config_errors_name_key_and_allowed(cfg, key, allowed):
     with pytest.raises(TrajectoryError) as exc:
-        reference_from_config(cfg, source="scn.toml [reference]")
+        reference_from_config(cfg, source="scn.toml: reference")
     msg = str(exc.value)
-    assert "\n" not in msg and "scn.toml" in msg
-    assert f"'{key}'" in msg and allowed in msg
+    assert "\n" not in msg and msg.startswith(f"scn.toml: reference.{key}: ")
+    assert allowed in msg
 
 
 def test_csv_config_path_relative_to_base_dir(tmp_path):
@@ -347,7 +347,7 @@ def test_figure_eight_size_is_its_bounding_box():
     p = ref.pose(np.linspace(0.0, 40.0, 40001))
     np.testing.assert_allclose([p[:, 0].min(), p[:, 0].max()], [0.0, 2.0], atol=1e-6)
     np.testing.assert_allclose([p[:, 1].min(), p[:, 1].max()], [-1.5, -0.5], atol=1e-6)
-    with pytest.raises(TrajectoryError, match="'size' or both"):
+    with pytest.raises(TrajectoryError, match="reference.size: is required .* or both"):
         reference_from_config(
             {
                 "type": "figure_eight",
@@ -402,5 +402,7 @@ def test_a_time_scale_starts_at_the_reference_start_and_1_is_the_reference_itsel
 
 @pytest.mark.parametrize("bad", [0, -1.0, 101.0, float("nan"), True, "3", [3.0]])
 def test_a_bad_time_scale_is_refused_naming_the_key_and_range(bad):
-    with pytest.raises(TrajectoryError, match=r"time_scale' must be a number > 0 and <= 100"):
+    with pytest.raises(
+        TrajectoryError, match=r"reference.time_scale: must be a number > 0 and <= 100"
+    ):
         reference_from_config({"type": "paper", "time_scale": bad}, source="s.toml: reference")

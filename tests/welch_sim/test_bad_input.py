@@ -53,7 +53,7 @@ KIN = '[run]\nmode = "kinematic"\nduration = 1.0\n'
         (KIN + "[controller]\nyaw_margin = 10.0\n", "controller.yaw_margin: must be in"),
         (
             KIN + '[reference]\ntype = "paper"\ntime_scale = 0.0\n',
-            "reference: key 'time_scale' must be a number > 0 and <= 100",
+            "reference.time_scale: must be a number > 0 and <= 100",
         ),
         (KIN + "[gait]\nlanding_hold = -1.0\n", "gait.landing_hold: must be >= 0"),
     ],

@@ -76,8 +76,8 @@ def test_scenario_file_with_a_line_reference(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("text", "match"),
     [
-        ('name = "x"\n', "'reference' is missing"),
-        ('[reference]\ntype = "spiral"\n', "'type'"),
+        ('name = "x"\n', "reference: is missing"),
+        ('[reference]\ntype = "spiral"\n', "reference.type: must be one of paper, line"),
         ("[reference\n", "invalid TOML"),
     ],
 )

@@ -44,14 +44,14 @@ def test_every_missing_key_is_named(raw):
                 _model(data)
             msg = str(info.value)
             assert "\n" not in msg
-            assert f"'{section}.{key}'" in msg and "missing" in msg and msg.startswith("x.toml")
+            assert f": {section}.{key}: " in msg and "missing" in msg and msg.startswith("x.toml")
 
 
 @pytest.mark.parametrize("section", MODEL_SECTIONS)
 def test_missing_section_is_named(raw, section):
     data = copy.deepcopy(raw)
     del data[section]
-    with pytest.raises(ParameterError, match=f"x.toml: key '{section}' is missing"):
+    with pytest.raises(ParameterError, match=f"x.toml: {section}: is missing"):
         _model(data)
 
 
@@ -62,25 +62,31 @@ def test_negative_masses_are_rejected(raw):
         with pytest.raises(ParameterError) as info:
             _model(data)
         msg = str(info.value)
-        assert f"'mass.{key}'" in msg and "must be > 0" in msg and "\n" not in msg
+        assert f": mass.{key}: " in msg and "must be > 0" in msg and "\n" not in msg
 
 
 def test_wrong_types_and_unknown_keys_and_sections_are_rejected(raw):
     data = copy.deepcopy(raw)
     data["cup"]["radius"] = "big"
-    with pytest.raises(ParameterError, match="'cup.radius' must be a number"):
+    with pytest.raises(ParameterError, match="cup.radius: must be a number"):
         _model(data)
     data = copy.deepcopy(raw)
     data["sim"]["noslip_iterations"] = 2.5
-    with pytest.raises(ParameterError, match="'sim.noslip_iterations' must be an integer"):
+    with pytest.raises(ParameterError, match="sim.noslip_iterations: must be an integer"):
         _model(data)
     data = copy.deepcopy(raw)
     data["cup"]["colour"] = 1.0
-    with pytest.raises(ParameterError, match="'cup.colour' is not a known key"):
+    with pytest.raises(
+        ParameterError, match=r"cup.colour: unknown key( \(did you mean '\w+'\?\))?; allowed: "
+    ):
         _model(data)
     data = copy.deepcopy(raw)
     data["lights"] = {"n": 2}
-    with pytest.raises(ParameterError, match="x.toml: key 'lights' is not a known section"):
+    with pytest.raises(
+        ParameterError,
+        match=r"x.toml: lights: unknown key( \(did you mean '\w+'\?\))?; allowed: "
+        r"geometry, joints, ",
+    ):
         _model(data)
 
 
@@ -102,13 +108,13 @@ def test_values_outside_mujocos_choices_are_rejected(raw, section, key, value, r
     bad[section][key] = value
     with pytest.raises(ParameterError) as exc:
         _model(bad, source="p.toml")
-    assert str(exc.value) == f"p.toml: key '{section}.{key}' {rule}"
+    assert str(exc.value) == f"p.toml: {section}.{key}: {rule}"
 
 
 def test_a_bad_model_value_stops_the_model_build(raw):
     bad = copy.deepcopy(raw)
     bad["contact"]["condim"] = 5
-    with pytest.raises(ParameterError, match="'contact.condim'"):
+    with pytest.raises(ParameterError, match="contact.condim: "):
         load_scene("floor", params=params_from_dict(bad, source="p.toml"))
 
 

@@ -145,7 +145,7 @@ _NO_TYPE = 'is missing (e.g. type = "paper")'
         (
             {"run": {"mode": "physic"}},
             "run.mode",
-            "must be one of kinematic, physics, got 'physic'",
+            "must be one of kinematic, physics, got 'physic' (did you mean 'physics'?)",
         ),
         ({"run": {"duration": -1.0}}, "run.duration", "must be > 0, got -1.0"),
         (

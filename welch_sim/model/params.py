@@ -14,7 +14,9 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from controllers.messages import unknown_key
 from controllers.params import (
+    PARAM_SECTIONS,
     GeometryParams,
     JointParams,
     WelchParams,
@@ -182,7 +184,8 @@ def model_params(params: WelchParams | ModelParams | None = None) -> ModelParams
     }
     extra = sorted(set(tables) - set(_SECTIONS))
     if extra:
-        raise ParameterError(f"{src}: key '{extra[0]}' is not a known section")
+        known = [*PARAM_SECTIONS, *_SECTIONS]
+        raise ParameterError(f"{src}: {extra[0]}: {unknown_key(extra[0], known)}")
     return ModelParams(robot=robot, **sections)
 
 
