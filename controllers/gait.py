@@ -141,6 +141,7 @@ from controllers.gait_pattern import GaitPattern, GaitPatternError, make_pattern
 from controllers.geometry import N_LEGS, RobotGeometry
 from controllers.ik import IkResult, leg_ik
 from controllers.limb import GaitState, PeriodState
+from controllers.messages import not_one_of
 from controllers.stride import gamma_b
 
 STANCE = 0
@@ -201,9 +202,10 @@ class GaitConfig:
     switch: tuple[tuple[float, str], ...] = ()
 
     def __post_init__(self):
-        src = "controllers/gait.py: GaitConfig"
+        # Messages as a scenario's: "gait.<key>: <rule>, got <value>" (the [gait] table).
+        src = "gait"
         try:
-            pattern = make_pattern(self.type, self.duty, self.offsets, where=f"{src}")
+            pattern = make_pattern(self.type, self.duty, self.offsets, where=src)
         except GaitPatternError as exc:
             raise GaitError(str(exc)) from None
         object.__setattr__(self, "_pattern", pattern)
@@ -212,36 +214,37 @@ class GaitConfig:
             at, kind = entry
             if not (math.isfinite(at) and at > last and at >= 0.0):
                 raise GaitError(
-                    f"{src}.switch[{k}].at = {at!r}, allowed finite, >= 0 and after the "
-                    f"previous switch ({last!r} s)"
+                    f"{src}.switch[{k}].at: must be finite, >= 0 and after the previous "
+                    f"switch ({last!r} s), got {at!r}"
                 )
             if kind not in ("tripod", "ripple", "wave"):
-                raise GaitError(f"{src}.switch[{k}].type = {kind!r}, allowed tripod, ripple, wave")
+                raise GaitError(
+                    f"{src}.switch[{k}].type: {not_one_of(kind, ('tripod', 'ripple', 'wave'))}"
+                )
             last = at
         if not (math.isfinite(self.lift_height) and self.lift_height >= 0.0):
-            raise GaitError(f"{src}.lift_height = {self.lift_height!r}, allowed [0, inf) m")
+            raise GaitError(f"{src}.lift_height: must be in [0, inf) m, got {self.lift_height!r}")
         if not (self.lift_speed > 0.0):  # inf allowed: no bound (a fixed lift)
-            raise GaitError(f"{src}.lift_speed = {self.lift_speed!r}, allowed (0, inf] m/s")
+            raise GaitError(f"{src}.lift_speed: must be in (0, inf] m/s, got {self.lift_speed!r}")
         if not (math.isfinite(self.suction_lead) and self.suction_lead >= 0.0):
-            raise GaitError(f"{src}.suction_lead = {self.suction_lead!r}, allowed [0, T/2) s")
+            raise GaitError(f"{src}.suction_lead: must be in [0, T/2) s, got {self.suction_lead!r}")
         if not (math.isfinite(self.suction_engage) and self.suction_engage > self.suction_lead):
             raise GaitError(
-                f"{src}.suction_engage = {self.suction_engage!r}, allowed (suction_lead = "
-                f"{self.suction_lead!r}, T/2) s"
+                f"{src}.suction_engage: must be in (suction_lead = {self.suction_lead!r}, T/2) "
+                f"s, got {self.suction_engage!r}"
             )
-        if self.swing_profile not in SWING_PROFILES:
-            raise GaitError(
-                f"{src}.swing_profile = {self.swing_profile!r}, allowed {SWING_PROFILES}"
-            )
-        if self.swing_frame not in SWING_FRAMES:
-            raise GaitError(f"{src}.swing_frame = {self.swing_frame!r}, allowed {SWING_FRAMES}")
-        if self.surface_legs not in SURFACE_LEGS:
-            raise GaitError(f"{src}.surface_legs = {self.surface_legs!r}, allowed {SURFACE_LEGS}")
+        for key, allowed in (
+            ("swing_profile", SWING_PROFILES),
+            ("swing_frame", SWING_FRAMES),
+            ("surface_legs", SURFACE_LEGS),
+        ):
+            if getattr(self, key) not in allowed:
+                raise GaitError(f"{src}.{key}: {not_one_of(getattr(self, key), allowed)}")
         if not (math.isfinite(self.press_depth) and self.press_depth >= 0.0):
-            raise GaitError(f"{src}.press_depth = {self.press_depth!r}, allowed [0, inf) m")
+            raise GaitError(f"{src}.press_depth: must be in [0, inf) m, got {self.press_depth!r}")
         hold = self.landing_hold
         if hold is not None and not (math.isfinite(hold) and hold >= 0.0):
-            raise GaitError(f"{src}.landing_hold = {hold!r}, allowed [0, inf) s")
+            raise GaitError(f"{src}.landing_hold: must be in [0, inf) s, got {hold!r}")
 
     @property
     def pattern(self) -> GaitPattern:

@@ -70,6 +70,7 @@ import math
 import numpy as np
 
 from controllers.exceptions import WelchError
+from controllers.messages import not_one_of
 
 GAIT_TYPES = ("tripod", "ripple", "wave", "custom")
 _STABILITY_TOL = 1e-9  # [m] a support margin below this is not stable
@@ -204,7 +205,7 @@ def preset(name: str) -> GaitPattern:
         return GaitPattern("ripple", 2.0 / 3.0, (0.0, third, 2 * third, 0.0, third, 2 * third))
     if name == "wave":
         return GaitPattern("wave", 5.0 / 6.0, tuple(j / 6.0 for j in range(6)))
-    raise GaitPatternError(f"gait type = {name!r}, allowed tripod, ripple, wave, custom")
+    raise GaitPatternError(f"gait.type: {not_one_of(name, ('tripod', 'ripple', 'wave'))}")
 
 
 TRIPOD = preset("tripod")
@@ -219,15 +220,19 @@ def make_pattern(kind: str, duty=None, offsets=None, where: str = "gait") -> Gai
             ``custom``, or a pattern :func:`check_pattern` rejects.
     """
     if kind not in GAIT_TYPES:
-        raise GaitPatternError(f"{where}.type = {kind!r}, allowed {', '.join(GAIT_TYPES)}")
+        raise GaitPatternError(f"{where}.type: {not_one_of(kind, GAIT_TYPES)}")
     if kind != "custom":
         if duty is not None or offsets is not None:
+            key = "duty" if duty is not None else "offsets"
             raise GaitPatternError(
-                f'{where}.duty/offsets: allowed only with type = "custom" (type = {kind!r})'
+                f'{where}.{key}: is allowed only with type = "custom", got type = {kind!r}'
             )
         return preset(kind)
     if duty is None or offsets is None:
-        raise GaitPatternError(f'{where}: type = "custom" needs both duty and offsets')
+        key = "duty" if duty is None else "offsets"
+        raise GaitPatternError(
+            f'{where}.{key}: is missing (type = "custom" needs duty and offsets)'
+        )
     pat = GaitPattern("custom", float(duty), tuple(float(a) for a in offsets))
     check_pattern(pat, where)
     return pat
@@ -241,21 +246,21 @@ def check_pattern(pat: GaitPattern, where: str = "gait", feet_xy=None) -> None:
     """
     b = pat.duty
     if not (math.isfinite(b) and 0.0 < b < 1.0):
-        raise GaitPatternError(f"{where}.duty = {b!r}, allowed (0, 1)")
+        raise GaitPatternError(f"{where}.duty: must be in (0, 1), got {b!r}")
     if len(pat.offsets) != 6:
-        raise GaitPatternError(f"{where}.offsets: allowed 6 values, got {len(pat.offsets)}")
+        raise GaitPatternError(f"{where}.offsets: must hold 6 values, got {len(pat.offsets)}")
     for j, a in enumerate(pat.offsets):
         if not (math.isfinite(a) and 0.0 <= a <= b + 1e-12):
             raise GaitPatternError(
-                f"{where}.offsets[{j}] = {a!r}, allowed [0, duty = {b:.6g}] (offsets in [0, 1)"
-                " whose swing of 1 - duty ends inside the stride period)"
+                f"{where}.offsets[{j}]: must be in [0, duty = {b:.6g}] (a swing of 1 - duty "
+                f"that ends inside the stride period), got {a!r}"
             )
     for stance in pat.support_sets():
         if len(stance) < 3:
             legs = ", ".join(str(j + 1) for j in stance) or "none"
             raise GaitPatternError(
-                f"{where}: only {len(stance)} feet in stance (legs {legs}) at some instant;"
-                " allowed at least 3"
+                f"{where}.offsets: must keep at least 3 feet in stance at every instant, got "
+                f"only {len(stance)} feet in stance (legs {legs})"
             )
     if feet_xy is None:
         ang = np.arange(6) * (np.pi / 3.0)
@@ -265,6 +270,6 @@ def check_pattern(pat: GaitPattern, where: str = "gait", feet_xy=None) -> None:
         if not m > _STABILITY_TOL:
             legs = ", ".join(str(j + 1) for j in stance)
             raise GaitPatternError(
-                f"{where}: stance legs {legs} do not hold the body centre inside their support"
-                f" polygon (margin {m:.4g} m); allowed a positive margin at every instant"
+                f"{where}.offsets: must keep the body centre inside the stance feet's support "
+                f"polygon at every instant, got stance legs {legs} (margin {m:.4g} m)"
             )

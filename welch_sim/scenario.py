@@ -414,8 +414,12 @@ def _controller_tables(
         raise _err(src, "controller", str(exc)) from None
     try:
         gait_cfg = dataclasses.replace(base.gait, **gait_kw)
-    except WelchError as exc:
+    except WelchError as exc:  # GaitConfig's messages are "gait.<key>: <rule>"
+        key, _, rule = str(exc).partition(": ")
+        if key.startswith("gait"):
+            raise _err(src, key, rule) from None
         raise _err(src, "gait", str(exc)) from None
+
     try:
         loads = dataclasses.replace(base.loads, **load_kw)
         paper = dataclasses.replace(base, mpc=mpc, gait=gait_cfg, loads=loads, **paper_kw)

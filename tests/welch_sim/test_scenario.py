@@ -331,3 +331,49 @@ def test_an_override_keeps_the_plugin_keys_it_does_not_name_for_the_same_policy(
     assert with_overrides(plain, controller={"policy": "d:make"}).plugin == PluginSpec(
         policy="d:make", level="stride", options={}
     )
+
+
+_TRIPOD_OFFSETS = "[0.0, 0.5, 0.0, 0.5, 0.0, 0.5]"
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (
+            f'[gait]\ntype = "custom"\nduty = 1.5\noffsets = {_TRIPOD_OFFSETS}\n',
+            "gait.duty: must be in (0, 1), got 1.5",
+        ),
+        (
+            '[gait]\ntype = "custom"\nduty = 0.5\n',
+            'gait.offsets: is missing (type = "custom" needs duty and offsets)',
+        ),
+        (
+            f'[gait]\ntype = "custom"\noffsets = {_TRIPOD_OFFSETS}\n',
+            'gait.duty: is missing (type = "custom" needs duty and offsets)',
+        ),
+        (
+            "[gait]\nduty = 0.5\n",
+            "gait.duty: is allowed only with type = \"custom\", got type = 'tripod'",
+        ),
+        (
+            '[gait]\ntype = "custom"\nduty = 0.5\noffsets = [0.0, 0.6, 0.0, 0.5, 0.0, 0.5]\n',
+            "gait.offsets[1]: must be in [0, duty = 0.5] (a swing of 1 - duty that ends inside "
+            "the stride period), got 0.6",
+        ),
+        (
+            "[gait]\nsuction_engage = 0.005\n",
+            "gait.suction_engage: must be in (suction_lead = 0.01, T/2) s, got 0.005",
+        ),
+        (
+            '[[gait.switch]]\nat = 2.0\ntype = "wave"\n'
+            '[[gait.switch]]\nat = 1.0\ntype = "ripple"\n',
+            "gait.switch[1].at: must be finite, >= 0 and after the previous switch (2.0 s), "
+            "got 1.0",
+        ),
+    ],
+)
+def test_a_gait_refusal_names_the_file_and_the_gait_key(tmp_path, text, message):
+    p = _write(tmp_path, text)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(str(p))
+    assert str(err.value) == f"{p}: {message}"
