@@ -175,6 +175,37 @@ def swing_profile(s):
     return s - np.sin(w) / (2.0 * np.pi), 0.5 * (1.0 - np.cos(w))
 
 
+def max_lift_height(geom: RobotGeometry, step: float = 1e-3, tol: float = 1e-7) -> float:
+    """[m] The highest lift of the nominal foot p0, along the support normal, at which
+    its leg's IK keeps all four joints in range: the sanity bound of ``lift_height``.
+
+    A swing reaches its full lift at mid-swing, near p0 in the body frame, so a lift
+    above this one cannot be walked whatever the stride (for the shipped robot 0.2543 m,
+    where joint 2 reaches its upper limit pi/2). A lift below it can still take joint 3
+    below its range at the ends of a long stride (module docstring, "Lift height"):
+    the monitor counts that. Found by scanning the lift in ``step`` s from 0 to the
+    first one out of range and bisecting to ``tol``.
+    """
+    p0 = np.asarray(geom.nominal_foot_in_body, dtype=float)
+
+    def in_range(h: float) -> bool:
+        p = p0.copy()
+        p[:, 2] += h
+        return bool(leg_ik(p, geom).ok.all())
+
+    if not in_range(0.0):
+        return 0.0
+    top = 2.0 * geom.l3 + geom.l2 + geom.l4  # the foot beyond the leg's reach
+    lo = 0.0
+    while lo < top and in_range(lo + step):
+        lo += step
+    hi = lo + step
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if in_range(mid) else (lo, mid)
+    return lo
+
+
 @dataclasses.dataclass(frozen=True)
 class GaitConfig:
     """Tripod gait settings (see the module docstring for each choice)."""

@@ -25,6 +25,7 @@ import traceback
 import numpy as np
 
 from controllers.feasible import FeasibleRegion
+from controllers.gait import max_lift_height
 from controllers.geometry import RobotGeometry
 from controllers.interface import (
     Action,
@@ -292,6 +293,7 @@ def reference_stride_length(s: Scenario, geom: RobotGeometry):
     """Eq. 16 mean stride of the feasible region (the MPC's margins included)."""
     c = s.controller
     check_margins(s, geom)
+    check_lift_height(s, geom)
     bounds = LimbBounds.from_geometry(
         geom, stretch_max=geom.s_hor_max - c.mpc.stretch_margin, yaw_margin=c.mpc.yaw_margin
     )
@@ -334,6 +336,57 @@ def check_margins(s: Scenario, geom: RobotGeometry) -> None:
             )
 
 
+def check_lift_height(s: Scenario, geom: RobotGeometry) -> None:
+    """``gait.lift_height`` within the robot's reach (:func:`controllers.gait.max_lift_height`).
+
+    Raises:
+        ScenarioError: naming the file, the key and this robot's range.
+    """
+    h = s.controller.gait.lift_height
+    limit = max_lift_height(geom)
+    if not h <= limit:
+        raise ScenarioError(
+            f"{s.blame('gait.lift_height')}: must be in (0, {limit:.4f}] m (the highest lift "
+            f"of the nominal foot at which the leg's IK keeps every joint in range), got {h}"
+        )
+
+
+def max_payload_kg(params) -> float:
+    """[kg] The sanity bound of ``physics.payload_kg``: the most the six joint-2 servos
+    could hold with the legs in the nominal stance on the floor, less the robot.
+
+    In the nominal stance (all joints 0) a cup's vertical force F acts L2 ahead of
+    joint 2 and under joints 3 and 4, so joint 2 holds F L2 alone; six legs at their
+    torque limit hold ``6 force_limit / L2`` newtons, the weight of robot and payload
+    (the links' own weight ignored: the bound is an upper one).
+    """
+    from welch_sim.loads import GRAVITY
+    from welch_sim.model.layout import build_tree, total_mass
+    from welch_sim.model.params import model_params
+
+    mp = model_params(params)
+    weight = 6.0 * mp.actuator.force_limit / mp.geometry.l2
+    return weight / GRAVITY - total_mass(build_tree(mp))
+
+
+def check_payload(s: Scenario, params) -> None:
+    """``physics.payload_kg`` at most :func:`max_payload_kg` (checked when it is set).
+
+    Raises:
+        ScenarioError: naming the file, the key and this robot's range.
+    """
+    kg = s.physics.payload_kg
+    if kg <= 0.0:
+        return
+    limit = max_payload_kg(params)
+    if not kg <= limit:
+        raise ScenarioError(
+            f"{s.blame('physics.payload_kg')}: must be in [0, {limit:.1f}] kg (the most six "
+            f"joint-2 servos at their torque limit hold in the nominal stance, 6 force_limit "
+            f"/ (g l2), less the robot's mass), got {kg}"
+        )
+
+
 #: [bytes] the most a run's records (RECORD_FIELDS and the sampled reference) may take;
 #: a longer run is refused before it starts (about 4.6 h of simulated time at ts = 10 ms).
 MAX_RECORD_BYTES = 1 << 30
@@ -369,6 +422,7 @@ def prepare(s: Scenario) -> Prepared:
     """
     ts = s.controller.ts
     geom, params = make_geometry(s)
+    check_payload(s, params)
     reference = reference_from_config(s.reference, base_dir=s.base_dir, source=s.blame("reference"))
     t0 = reference.t_start
     length = reference.t_end - t0

@@ -194,7 +194,6 @@ _POSITIVE = {
 _NONNEG = {
     "physics.fall_height_fraction",
     "physics.fall_rise",
-    "physics.fall_tilt",
     "run.settle_time",
     "controller.stretch_margin",
     "controller.yaw_margin",
@@ -233,7 +232,11 @@ _RANGES = {
     "physics.stance_stiffness": (0.01, 1.0, "(of kp)"),
     # the targets' lead per joint kind (controllers/paper.py PaperControllerConfig)
     "controller.servo_lead": (0.0, 0.1, "s"),
+    # a tilt angle: 0 would call every pose a fall, beyond pi no tilt reaches it
+    "physics.fall_tilt": (0.0, math.pi, "rad"),
 }
+# Keys of _RANGES whose lower end is excluded: (lower, upper].
+_OPEN_BELOW = {"physics.fall_tilt"}
 _TOP_KEYS = {"name", "description", "reference", "disturbance", "controller", "gait", *_TABLES}
 
 
@@ -309,10 +312,14 @@ def _check_value(src: str, key: str, value: Any) -> None:
     if key in _RANGES:
         lo, hi, unit = _RANGES[key]
         values = value if isinstance(value, tuple) else (value,)
-        if not all(lo <= v <= hi for v in values):
+        above = (lambda v: v > lo) if key in _OPEN_BELOW else (lambda v: v >= lo)
+        if not all(above(v) and v <= hi for v in values):
             shown = list(value) if isinstance(value, tuple) else value
+            bracket = "(" if key in _OPEN_BELOW else "["
             raise _err(
-                src, key, f"must be in [{lo:g}, {hi:g}]{' ' + unit if unit else ''}, got {shown!r}"
+                src,
+                key,
+                f"must be in {bracket}{lo:g}, {hi:g}]{' ' + unit if unit else ''}, got {shown!r}",
             )
 
 
