@@ -479,11 +479,16 @@ def unsafe_reasons(summary: dict) -> list[str]:
 
 
 def print_summary(s: Scenario, summary: dict, wall_s: float) -> None:
-    """The one-line summary of a run (``run`` and ``view``)."""
+    """The one-line summary of a run (``run`` and ``view``).
+
+    The RMS error is taken after ``run.settle_time``; a run shorter than that takes it
+    over the whole run (``rms_window_start_s`` 0), and the line says why.
+    """
+    start, settle = summary["rms_window_start_s"], summary["settle_time_s"]
+    short = f" (the whole run: shorter than settle_time {settle:g} s)" if start < settle else ""
     print(
         f"{s.name}: {summary['mode']} {summary['scene']}, {summary['duration_s']:.1f} s in "
-        f"{wall_s:.1f} s; RMS position error after "
-        f"{summary['rms_window_start_s']:.0f} s: "
+        f"{wall_s:.1f} s; RMS position error after {start:g} s{short}: "
         f"{summary['rms_position_error_m'] * 100:.2f} cm; "
         f"joint-limit violations: {summary['joint_limit_violations']}"
     )

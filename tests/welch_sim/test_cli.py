@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -110,3 +111,37 @@ def test_a_kinematic_run_without_a_video_says_nothing(tmp_path, capsys):
     assert main([*argv, "--quiet"]) == 0
     assert capsys.readouterr().err == ""
     assert "video_error" not in json.loads((out / "summary.json").read_text())
+
+
+def _rms_from_rows(path, t_from: float) -> float:
+    import csv
+
+    with open(path) as fh:
+        rows = [r for r in csv.DictReader(fh) if float(r["t"]) >= t_from - 1e-9]
+    err = [
+        math.hypot(float(r["x"]) - float(r["x_ref"]), float(r["y"]) - float(r["y_ref"]))
+        for r in rows
+    ]
+    return math.sqrt(sum(e * e for e in err) / len(err))
+
+
+@pytest.mark.parametrize(
+    "settle, window, note",
+    [
+        (15.0, 0.0, " (the whole run: shorter than settle_time 15 s)"),  # the default
+        (1.0, 1.0, ""),
+    ],
+)
+def test_the_rms_window_is_the_settle_time_or_the_whole_of_a_shorter_run(
+    tmp_path, capsys, settle, window, note
+):
+    scen = tmp_path / "s.toml"
+    scen.write_text(f'[run]\nmode = "kinematic"\nduration = 2.0\nsettle_time = {settle}\n')
+    out = tmp_path / "out"
+    assert main(["run", str(scen), "--out", str(out), "--no-plots"]) == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["rms_window_start_s"] == window
+    rms = _rms_from_rows(out / "timeseries.csv", window)
+    assert summary["rms_position_error_m"] == pytest.approx(rms, rel=1e-6)
+    assert f"RMS position error after {window:g} s{note}: {rms * 100:.2f} cm" in line, line
