@@ -49,8 +49,9 @@ def add_run_parser(sub) -> None:
         "timeseries.csv, periods.csv, summary.json, PNG plots and (physics mode) video.mp4 "
         "into --out. Flags override the file. Exit codes: 0 success, 2 bad input (also a "
         "policy that cannot be loaded or fails on its first call), 3 the robot fell, "
-        "detached from the wall or violated a joint limit, or the policy failed later, "
-        "130 interrupted.",
+        "detached from the wall or violated a joint limit, the MPC fell back on more than "
+        "run.max_fallback_share of the ticks, or the policy failed later, 130 interrupted, "
+        "141 stdout's reader closed it early.",
     )
     p.add_argument("scenario", help="scenario TOML file or shipped scenario name (see 'list')")
     p.add_argument(

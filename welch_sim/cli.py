@@ -2,7 +2,8 @@
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the file, key and the
 allowed values); 3 a run finished but the robot fell, detached from the wall or
-violated a joint limit (outputs are written); 130 interrupted (partial outputs); 141
+violated a joint limit, or its MPC fell back on more than ``run.max_fallback_share`` of
+the ticks (outputs are written); 130 interrupted (partial outputs); 141
 stdout's reader closed it early (``welch-sim list | head -2``: no traceback, as a
 program killed by SIGPIPE).
 

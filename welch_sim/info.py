@@ -110,6 +110,12 @@ def compute_info(scenario: str | None = None, gait: str | None = None) -> dict:
         "reference": label,
         "reference_duration_s": reference.t_end - reference.t_start,
     }
+    if run_s is not None and run_s.plugin is not None and run_s.plugin.level == "joint":
+        # A joint-level policy drives the joints itself (a transition's plan, say): the
+        # reference's stride periods and the servo bound on them are not what it runs.
+        out.update(n_periods=None, period_min_s=None, period_max_s=None)
+        out["driven_by"] = f"the joint-level policy {run_s.plugin.policy!r}"
+        return out
     # What a run of the scenario uses: Eq. 16 with the controller's margins, and the
     # periods moved onto the control-tick grid (welch_sim.runner.prepare).
     try:
@@ -184,6 +190,12 @@ def run_info(args: argparse.Namespace) -> int:
         f"reference                                      : {info['reference']}, "
         f"{info['reference_duration_s']:.2f} s"
     )
+    if info.get("driven_by"):
+        print(
+            f"stride periods (Eq. 17-18)                     : none of the reference's: "
+            f"{info['driven_by']} drives the run (its own plan and timing)"
+        )
+        return 0
     print(f"stride periods (Eq. 17-18)                     : {info['n_periods']}")
     print(
         f"T_sp min / max                                 : {info['period_min_s']:.4f} / "

@@ -118,3 +118,19 @@ def test_info_shows_the_servo_speed_bound(capsys):
     # The paper's periods (0.5 s at the shortest) are shorter than the servos allow.
     assert info["run_period_min_s"] < info["servo_period_min_headroom_s"]
     assert info["servo_reference_too_fast"] is True
+
+
+def test_a_plan_driven_scenario_prints_no_stride_periods(capsys):
+    import json as _json
+
+    from welch_sim.scenario import load_scenario
+
+    policy = load_scenario("floor_to_wall").plugin.policy
+    assert main(["info", "floor_to_wall"]) == 0
+    text = capsys.readouterr().out
+    assert f"the joint-level policy {policy!r} drives the run" in text
+    for line in ("T_sp min / max", "a run with the controller's margins", "servo speed bound"):
+        assert line not in text
+    assert main(["info", "floor_to_wall", "--json"]) == 0
+    info = _json.loads(capsys.readouterr().out)
+    assert info["n_periods"] is None and "run_n_periods" not in info
