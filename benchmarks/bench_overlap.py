@@ -15,15 +15,20 @@ the GIL); this benchmark puts the controller in a worker process:
   received the tick before, then waits for the new action. The pipe carries the
   pickled :class:`controllers.interface.Observation` and
   :class:`controllers.interface.Action` (a few kB).
+* ``spin``: the same with the pickled messages handed over through shared memory, each
+  side spinning on a sequence number while it waits (no system call and no sleep per
+  hand-off: the waiting process keeps its core busy, so this needs both cores free; on
+  a loaded machine it is far slower than the pipe).
 
-Both loops apply the same actions to the same plant, so the body poses they record
-must be identical bit for bit (checked, ``identical``). Reported per variant: the loop's
-wall time for ``DURATION`` s of ``paper`` in physics with one tick of latency and the
-prediction (the median of ``ROUNDS`` rounds, alternated), the controller's and the
-physics' shares measured in process, and the speed-up ``in_process / worker``. The
-ideal is ``(controller + physics) / max(controller, physics)``; the machine's load
-average is written beside it, since a second core busy with other work gives the worker
-nothing to overlap on. Results in ``benchmarks/results/overlap.json``.
+Every loop applies the same actions to the same plant, so the body poses they record
+must be identical bit for bit (checked for both workers, ``identical``). Reported per
+variant: the loop's wall time for ``DURATION`` s of ``paper`` in physics with one tick
+of latency and the prediction (the median of ``ROUNDS`` rounds, alternated), the
+controller's and the physics' shares measured in process, and the speed-ups
+``in_process / worker`` and ``in_process / spin``. The ideal is ``(controller +
+physics) / max(controller, physics)``; the machine's load average is written beside
+it, since a second core busy with other work gives the workers nothing to overlap on.
+Results in ``benchmarks/results/overlap.json``.
 
     .venv/bin/python benchmarks/bench_overlap.py [--rounds N] [--duration S]
 """
@@ -34,6 +39,7 @@ import argparse
 import json
 import multiprocessing as mp
 import os
+import pickle
 import statistics
 import sys
 import time
@@ -72,6 +78,61 @@ def _worker(conn, duration: float) -> None:
         conn.send(controller.act(obs))
         obs = conn.recv()
     conn.close()
+
+
+class _SpinChannel:
+    """One direction of a hand-off through shared memory: the sender pickles a message
+    into the buffer and then bumps a sequence number; the receiver spins on the number
+    (no system call, no sleep: a waiting process keeps its core busy). x86 stores are
+    seen in program order by the other core, so the payload is complete once the new
+    number shows."""
+
+    SIZE = 1 << 20  # [bytes] the largest message (an observation or action is a few kB)
+
+    def __init__(self, shm):
+        self.shm = shm
+        self.head = np.ndarray((2,), dtype=np.int64, buffer=shm.buf)  # (sequence, length)
+        self.body = shm.buf[16:]
+        self.seen = 0
+
+    def send(self, obj) -> None:
+        data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+        if len(data) > self.SIZE - 16:
+            raise ValueError(f"message of {len(data)} bytes exceeds the channel")
+        self.body[: len(data)] = data
+        self.head[1] = len(data)
+        self.head[0] += 1
+
+    def recv(self):
+        head = self.head
+        while head[0] == self.seen:
+            pass
+        self.seen = int(head[0])
+        return pickle.loads(self.body[: int(head[1])])
+
+    def close(self) -> None:
+        self.head = self.body = None
+        self.shm.close()
+
+
+def _spin_worker(names, duration: float) -> None:
+    """:func:`_worker` over two :class:`_SpinChannel` (observations in, actions out)."""
+    from multiprocessing import shared_memory
+
+    from welch_sim.runner import Session
+
+    inbox = _SpinChannel(shared_memory.SharedMemory(name=names[0]))
+    outbox = _SpinChannel(shared_memory.SharedMemory(name=names[1]))
+    sess = Session(scenario(duration))
+    controller = sess.controller
+    outbox.send("ready")
+    obs = inbox.recv()
+    controller.reset(obs, sess.task)
+    while obs is not None:
+        outbox.send(controller.act(obs))
+        obs = inbox.recv()
+    inbox.close()
+    outbox.close()
 
 
 def run_in_process(duration: float) -> dict:
@@ -114,6 +175,49 @@ def run_worker(duration: float) -> dict:
     return {"loop_s": loop_s, "pose": np.asarray(sess.rec["pose"][: sess.k])}
 
 
+def run_spin_worker(duration: float) -> dict:
+    """:func:`run_worker` with the hand-offs through shared memory, both sides spinning."""
+    from multiprocessing import shared_memory
+
+    from controllers.latency import hold_action
+    from welch_sim.runner import Session
+
+    blocks = [shared_memory.SharedMemory(create=True, size=_SpinChannel.SIZE) for _ in range(2)]
+    try:
+        for b in blocks:
+            b.buf[:16] = bytes(16)
+        ctx = mp.get_context("spawn")
+        proc = ctx.Process(
+            target=_spin_worker, args=([b.name for b in blocks], duration), daemon=True
+        )
+        proc.start()
+        outbox, inbox = _SpinChannel(blocks[0]), _SpinChannel(blocks[1])
+        sess = Session(scenario(duration))
+        sess.latency = 0  # the channel is the one-tick queue, as in run_worker
+        obs = sess.start()
+        assert inbox.recv() == "ready"
+        w0 = time.perf_counter()
+        outbox.send(obs)
+        pending = hold_action()
+        while sess.k < sess.n:
+            go_on = sess.apply(pending)
+            pending = inbox.recv()
+            if not go_on:
+                break
+            obs = sess.observe()
+            outbox.send(obs)
+        loop_s = time.perf_counter() - w0
+        outbox.send(None)
+        proc.join(timeout=30)
+        pose = np.asarray(sess.rec["pose"][: sess.k])
+        outbox.head = outbox.body = inbox.head = inbox.body = None
+    finally:
+        for b in blocks:
+            b.close()
+            b.unlink()
+    return {"loop_s": loop_s, "pose": pose}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=ROUNDS)
@@ -122,14 +226,21 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    run_in_process(0.5), run_worker(0.5)  # imports and first calls
+    load_at_start = list(os.getloadavg())
+    run_in_process(0.5), run_worker(0.5), run_spin_worker(0.5)  # imports and first calls
     rows = []
     identical = True
     for _ in range(args.rounds):
         a = run_in_process(args.duration)
         b = run_worker(args.duration)
-        identical &= a["pose"].shape == b["pose"].shape and np.array_equal(a["pose"], b["pose"])
-        rows.append({k: v for k, v in a.items() if k != "pose"} | {"worker_s": b["loop_s"]})
+        c = run_spin_worker(args.duration)
+        for other in (b, c):
+            same = a["pose"].shape == other["pose"].shape
+            identical &= same and np.array_equal(a["pose"], other["pose"])
+        rows.append(
+            {k: v for k, v in a.items() if k != "pose"}
+            | {"worker_s": b["loop_s"], "spin_worker_s": c["loop_s"]}
+        )
     med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
     ideal = (med["controller_s"] + med["plant_s"]) / max(med["controller_s"], med["plant_s"])
     out = {
@@ -142,8 +253,11 @@ def main(argv=None) -> int:
         "controller_s": med["controller_s"],
         "plant_s": med["plant_s"],
         "speedup": med["loop_s"] / med["worker_s"],
+        "spin_worker_loop_s": med["spin_worker_s"],
+        "spin_speedup": med["loop_s"] / med["spin_worker_s"],
         "ideal_speedup": ideal,
         "identical": bool(identical),
+        "load_average_at_start": load_at_start,
         "load_average": list(os.getloadavg()),
         "cpus": os.cpu_count(),
     }
