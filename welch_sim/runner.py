@@ -215,15 +215,19 @@ def check_plugin_level(s: Scenario) -> None:
     if s.plugin is None or s.plugin.level != "joint":
         return
     if s.run.mode == "kinematic":
+        mode = s.flags.get("run.mode", "run.mode")
         raise ScenarioError(
-            f"{s.source}: controller.level: a joint-level policy needs run.mode = "
-            '"physics" (the kinematic model moves the body by the stride of Eq. 3)'
+            f"{s.blame('controller.level')}: a joint-level policy needs run.mode = "
+            f'"physics", got "kinematic" ({mode}; the kinematic model moves the body by '
+            "the stride of Eq. 3)"
         )
     if s.controller.stance_feedforward:
+        level = s.flags.get("controller.level", "controller.level")
         raise ScenarioError(
-            f"{s.source}: controller.stance_feedforward: must be false with "
-            'controller.level = "joint" (a joint-level policy sends its own targets; the '
-            "feedforward leads the stance targets of the testbed's gait), got true"
+            f"{s.blame('controller.stance_feedforward')}: must be false with "
+            f'controller.level = "joint" ({level}; a joint-level policy sends its own '
+            "targets; the feedforward leads the stance targets of the testbed's gait), "
+            "got true"
         )
 
 

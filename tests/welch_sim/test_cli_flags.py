@@ -82,3 +82,25 @@ def test_a_bad_flag_value_names_the_flag_not_the_file(tmp_path, capsys, flags, s
     assert code == 2
     assert err.startswith(start), err
     assert "paper_kinematic.toml" not in err and "\n" not in err
+
+
+def test_a_joint_level_policy_in_a_kinematic_run_blames_the_flags_that_set_them(
+    tmp_path, capsys
+):
+    """``paper`` sets neither controller.level nor a policy: with ``--level joint`` and
+    ``--mode kinematic`` the error names both flags, not keys of the file; a file that
+    sets the level is blamed for it, with the flag that made the run kinematic."""
+    from pathlib import Path
+
+    policy = Path(__file__).resolve().parents[2] / "examples" / "joint_policy.py"
+    out = tmp_path / "out"
+    flags = ["--mode", "kinematic", "--out", str(out), "--quiet"]
+    argv = ["run", "paper", "--level", "joint", "--policy", f"{policy}:make", *flags]
+    code, err = _run(argv, capsys)
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert err.startswith("welch-sim: --level: a joint-level policy needs run.mode"), err
+    assert "(--mode;" in err and "paper.toml" not in err, err
+    code, err = _run(["run", "floor_to_wall", *flags], capsys)
+    assert code == 2 and "floor_to_wall.toml: controller.level:" in err, err
+    assert "(--mode;" in err, err
+    assert not out.exists()
