@@ -63,9 +63,13 @@ def scene_inclination(name: str) -> float | None:
     deg = _suffix_in(name, "incline:", INCLINE_RANGE)
     if deg is not None:
         return deg
+    # A suggestion only for a misspelt form: a known form with a suffix out of its range
+    # (or bare "incline") is told the forms, whose ranges say what is allowed.
     base = name.partition(":")[0] if isinstance(name, str) else name
-    forms = ("floor", "wall", "ceiling", "incline", "corner", "corner_wall", "ledge")
-    raise ValueError(f"must be one of {SCENE_FORMS}, got {name!r}{did_you_mean(base, forms)}")
+    forms = ("floor", "wall", "ceiling", "incline:DEG", "corner", "corner_wall", "ledge")
+    known = {f.partition(":")[0] for f in forms}
+    hint = "" if base in known else did_you_mean(base, forms)
+    raise ValueError(f"must be one of {SCENE_FORMS}, got {name!r}{hint}")
 
 
 def corner_distance(name: str) -> float | None:

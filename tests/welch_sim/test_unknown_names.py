@@ -83,6 +83,19 @@ def test_an_unknown_scene_name_gets_a_did_you_mean(tmp_path, capsys):
     assert err.endswith("got 'flor' (did you mean 'floor'?)")
 
 
+@pytest.mark.parametrize("name", ["incline:200", "incline", "corner:0.1", "ledge:abc"])
+def test_a_known_scene_form_out_of_range_gets_no_suggestion_of_itself(name):
+    """A known form with a suffix out of its range (or bare ``incline``, which needs
+    one) is told the forms and their ranges, not "did you mean" its own form."""
+    from welch_sim.inclination import SCENE_FORMS, scene_inclination
+
+    with pytest.raises(ValueError) as exc:
+        scene_inclination(name)
+    assert str(exc.value) == f"must be one of {SCENE_FORMS}, got {name!r}"
+    with pytest.raises(ValueError, match=r"\(did you mean 'incline:DEG'\?\)$"):
+        scene_inclination("inclne:30")
+
+
 @pytest.mark.parametrize(
     "data, expected",
     [
