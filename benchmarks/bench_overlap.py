@@ -37,9 +37,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import multiprocessing as mp
 import os
 import pickle
+import platform
 import statistics
 import sys
 import time
@@ -52,6 +54,9 @@ RESULT = ROOT / "benchmarks" / "results" / "overlap.json"
 SCENARIO = "paper"
 DURATION = 10.0  # [s] simulated
 ROUNDS = 3
+#: CPUs whose other cores see a core's stores in program order (x86's TSO), which the
+#: spinning channel's hand-off relies on
+SPIN_MACHINES = ("x86_64", "amd64", "i386", "i686")
 
 
 def scenario(duration: float):
@@ -103,10 +108,15 @@ class _SpinChannel:
         self.head[1] = len(data)
         self.head[0] += 1
 
-    def recv(self):
+    def recv(self, alive):
+        """The next message; ``alive()`` is asked every 2^16 spins whether the other
+        side still runs (a RuntimeError if not, instead of spinning for ever)."""
         head = self.head
+        spins = 0
         while head[0] == self.seen:
-            pass
+            spins += 1
+            if not spins & 0xFFFF and not alive():
+                raise RuntimeError("the other side of the channel has stopped")
         self.seen = int(head[0])
         return pickle.loads(self.body[: int(head[1])])
 
@@ -123,14 +133,19 @@ def _spin_worker(names, duration: float) -> None:
 
     inbox = _SpinChannel(shared_memory.SharedMemory(name=names[0]))
     outbox = _SpinChannel(shared_memory.SharedMemory(name=names[1]))
+    parent = os.getppid()
+
+    def alive():
+        return os.getppid() == parent
+
     sess = Session(scenario(duration))
     controller = sess.controller
     outbox.send("ready")
-    obs = inbox.recv()
+    obs = inbox.recv(alive)
     controller.reset(obs, sess.task)
     while obs is not None:
         outbox.send(controller.act(obs))
-        obs = inbox.recv()
+        obs = inbox.recv(alive)
     inbox.close()
     outbox.close()
 
@@ -175,8 +190,11 @@ def run_worker(duration: float) -> dict:
     return {"loop_s": loop_s, "pose": np.asarray(sess.rec["pose"][: sess.k])}
 
 
-def run_spin_worker(duration: float) -> dict:
-    """:func:`run_worker` with the hand-offs through shared memory, both sides spinning."""
+def run_spin_worker(duration: float) -> dict | None:
+    """:func:`run_worker` with the hand-offs through shared memory, both sides spinning;
+    None on a CPU whose stores another core may see out of order (not x86)."""
+    if platform.machine().lower() not in SPIN_MACHINES:
+        return None
     from multiprocessing import shared_memory
 
     from controllers.latency import hold_action
@@ -195,13 +213,14 @@ def run_spin_worker(duration: float) -> dict:
         sess = Session(scenario(duration))
         sess.latency = 0  # the channel is the one-tick queue, as in run_worker
         obs = sess.start()
-        assert inbox.recv() == "ready"
+        alive = proc.is_alive
+        assert inbox.recv(alive) == "ready"
         w0 = time.perf_counter()
         outbox.send(obs)
         pending = hold_action()
         while sess.k < sess.n:
             go_on = sess.apply(pending)
-            pending = inbox.recv()
+            pending = inbox.recv(alive)
             if not go_on:
                 break
             obs = sess.observe()
@@ -216,6 +235,10 @@ def run_spin_worker(duration: float) -> dict:
             b.close()
             b.unlink()
     return {"loop_s": loop_s, "pose": pose}
+
+
+def _or_none(x: float) -> float | None:
+    return None if math.isnan(x) else x
 
 
 def main(argv=None) -> int:
@@ -235,11 +258,12 @@ def main(argv=None) -> int:
         b = run_worker(args.duration)
         c = run_spin_worker(args.duration)
         for other in (b, c):
-            same = a["pose"].shape == other["pose"].shape
-            identical &= same and np.array_equal(a["pose"], other["pose"])
+            if other is not None:
+                same = a["pose"].shape == other["pose"].shape
+                identical &= same and np.array_equal(a["pose"], other["pose"])
         rows.append(
             {k: v for k, v in a.items() if k != "pose"}
-            | {"worker_s": b["loop_s"], "spin_worker_s": c["loop_s"]}
+            | {"worker_s": b["loop_s"], "spin_worker_s": c["loop_s"] if c else math.nan}
         )
     med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
     ideal = (med["controller_s"] + med["plant_s"]) / max(med["controller_s"], med["plant_s"])
@@ -253,8 +277,8 @@ def main(argv=None) -> int:
         "controller_s": med["controller_s"],
         "plant_s": med["plant_s"],
         "speedup": med["loop_s"] / med["worker_s"],
-        "spin_worker_loop_s": med["spin_worker_s"],
-        "spin_speedup": med["loop_s"] / med["spin_worker_s"],
+        "spin_worker_loop_s": _or_none(med["spin_worker_s"]),
+        "spin_speedup": _or_none(med["loop_s"] / med["spin_worker_s"]),
         "ideal_speedup": ideal,
         "identical": bool(identical),
         "load_average_at_start": load_at_start,
