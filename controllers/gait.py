@@ -57,8 +57,10 @@ touch-down. Where the horizontal interpolation is carried out (``swing_frame``):
   by an amount no lift height removes (the lift is second order in time, the overshoot
   first order). Provided for comparison; see ``tests/controllers/test_gait.py``.
 
-Lift height: in ``"body"`` frame the only joint limit the lift can reach is the lower
-limit of joint 3 (a raised ankle close to joint 2 folds the knee). At the default
+Lift height: in ``"body"`` frame, over the strides of the paper's references, the joint
+limit a growing lift reaches first is the lower limit of joint 3 (a raised ankle close to
+joint 2 folds the knee); over the nominal foot p0 itself it is joint 2 at pi/2, at
+:func:`max_lift_height` (0.2543 m, the scenario's bound on ``lift_height``). At the default
 0.03 m every joint stays in range for all strides feasible under Eq. 10-11 with
 ``S_l <= 0.3 m`` and ``|S_z| <= 0.8 rad`` (checked by the tests over whole periods).
 

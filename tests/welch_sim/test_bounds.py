@@ -1,5 +1,6 @@
 """The sanity bounds of values that cannot mean what they say: the swing lift beyond the
-leg's reach, a payload no servo could hold, a fall tilt that is not an angle. Each bound
+leg's reach, a payload beyond a loose upper bound (six joint-2 servos at their torque
+limit in the nominal six-leg stance), a fall tilt that is not an angle. Each bound
 is checked against a derivation of its own (forward kinematics, the quasi-static servo
 torques, MuJoCo's compiled masses), and every shipped scenario's value lies inside it."""
 
