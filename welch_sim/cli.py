@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import select
 import signal
 import sys
 
@@ -54,11 +55,11 @@ def main(argv: list[str] | None = None) -> int:
     a Ctrl-C while the interpreter shuts down cannot turn the exit code into a traceback.
     """
     try:
-        try:
-            code = _main(argv)
-        finally:
-            sys.stdout.flush()  # a reader gone (``| head``) shows here, not at the exit
+        code = _main(argv)
+        sys.stdout.flush()  # a reader gone (``| head``) shows here, not at the exit
     except BrokenPipeError:
+        if not _stdout_reader_gone():
+            raise  # a pipe of something else: a real error
         # The reader of stdout closed it early: what it wanted it has, so no traceback.
         # stdout goes to devnull, where the interpreter's last flush cannot fail again.
         devnull = os.open(os.devnull, os.O_WRONLY)
@@ -68,6 +69,18 @@ def main(argv: list[str] | None = None) -> int:
     if argv is None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     return code
+
+
+def _stdout_reader_gone() -> bool:
+    """Whether stdout is a pipe whose reader has closed it (its write end polls as an
+    error); False for anything that is not such a pipe."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        return False
+    poller = select.poll()
+    poller.register(fd, select.POLLOUT)
+    return any(event & select.POLLERR for _, event in poller.poll(0))
 
 
 def _main(argv: list[str] | None) -> int:

@@ -37,6 +37,33 @@ def test_a_reader_that_closes_stdout_early_gets_no_traceback(args):
     assert proc.returncode == 128 + signal.SIGPIPE  # what a shell reports for SIGPIPE
 
 
+def test_a_broken_pipe_that_is_not_stdouts_is_an_error(monkeypatch):
+    """Only stdout's reader gone is the quiet exit 141: a BrokenPipeError from anything
+    else (a worker's pipe, a socket) while stdout is fine propagates."""
+    import welch_sim.cli as cli
+
+    def broken(argv):
+        raise BrokenPipeError("a worker's pipe")
+
+    monkeypatch.setattr(cli, "_main", broken)
+    read_end, write_end = os.pipe()  # stdout a pipe whose reader is still there
+    try:
+        with open(write_end, "w", closefd=False) as out:
+            monkeypatch.setattr(sys, "stdout", out)
+            assert not cli._stdout_reader_gone()
+            with pytest.raises(BrokenPipeError, match="a worker's pipe"):
+                cli.main([])
+        os.close(read_end)  # now the reader is gone: the same error is the quiet exit
+        read_end = None
+        with open(write_end, "w", closefd=False) as out:
+            monkeypatch.setattr(sys, "stdout", out)
+            assert cli._stdout_reader_gone()
+    finally:
+        os.close(write_end)
+        if read_end is not None:
+            os.close(read_end)
+
+
 _OSMESA_PROBE = """
 import mujoco
 try:
