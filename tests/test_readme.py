@@ -27,7 +27,14 @@ def test_the_layout_row_of_examples_names_every_example():
 
 
 def test_run_help_gives_every_exit_code_the_readme_gives():
+    """The exit codes of the README's paragraph on them (each a number after "Exit codes:"
+    or a semicolon) are each in ``run --help``, and so is the fallback share's key that
+    the paragraph names among the reasons for 3."""
+    para = " ".join(README.split("Exit codes:", 1)[1].split("\n\n", 1)[0].split())
+    codes = re.findall(r"(?:^|; )(\d+)\b", para.strip())
+    assert {"0", "2", "3", "130", "141"} <= set(codes), codes
     sub = build_parser()._subparsers._group_actions[0].choices["run"]
     text = " ".join(sub.format_help().split())
-    for why in ("2 bad input", "130 interrupted", "141", "run.max_fallback_share"):
-        assert why in text, why
+    for code in codes:
+        assert re.search(rf"\b{code}\b", text), code
+    assert "run.max_fallback_share" in para and "run.max_fallback_share" in text
