@@ -8,8 +8,9 @@ servo with proportional gain kp produces ``kp (q_t - q) - kv qd``; leading its t
 it carries ``tau``. :class:`StanceFeedforward` wraps a joint-level controller and leads
 each stance leg's targets by the model's servo torques at the measured joints and
 heading over the servos' stance gain (and a restarted ramp's start, ``Action.q_from``,
-by the same offset, so that the servos restart from the led targets they were last
-sent), so that the stance legs hold the load the model
+by the lead of the targets sent the tick before, so that the servos restart from what
+they were last sent, as a ramp that is not restarted does), so that the stance legs
+hold the load the model
 (and the load constraints built on it) prescribes, and are stiff (or compliant, with
 ``[physics] stance_stiffness``) only to the rest. The Dynamixel-P servos take no torque
 feedforward in position mode (their feedforward gains are the trajectory's velocity and
@@ -55,6 +56,7 @@ class StanceFeedforward:
         self.ticks = 0  # ticks with a feedforward applied
         self.skipped = 0  # stance ticks the model could not evaluate (targets unchanged)
         self.first_skip: tuple[float, str] | None = None  # ([s] its time, why)
+        self._sent = np.zeros((6, 4))  # [rad] the lead of the targets sent last tick
 
     def __getattr__(self, name):  # the runner's optional hooks (request_gait, governor, ...)
         if name == "inner":
@@ -64,38 +66,43 @@ class StanceFeedforward:
     def reset(self, observation, task):
         self.ticks = self.skipped = 0
         self.first_skip = None
+        self._sent = np.zeros((6, 4))  # [rad] the lead of the targets sent last tick
         return self.inner.reset(observation, task)
 
     def act(self, observation):
         return self.lead(observation, self.inner.act(observation))
 
     def lead(self, observation, action):
-        """``action`` with the stance legs' targets (and ``q_from``, when given) leading
-        by ``tau / kp_stance`` (as it is with fewer than three stance legs or where the
-        model fails)."""
+        """``action`` with the stance legs' targets leading by ``tau / kp_stance`` (as it
+        is with fewer than three stance legs or where the model fails), and a restarted
+        ramp's start (``q_from``, when given) by the lead the targets sent last tick had:
+        the servos restart from what they were last sent, as a ramp that is not
+        restarted does, whichever legs stood then and now."""
+        led = np.zeros((6, 4))
         stance = (np.asarray(action.suction) > 0.5) & (np.asarray(observation.cups) > 0.5)
-        if stance.sum() < 3:
+        if stance.sum() >= 3:
+            try:
+                tau = stance_loads(
+                    self.model, np.asarray(observation.q), float(observation.pose[2]), stance
+                ).torque
+            except LoadModelError as exc:
+                self._skip(observation, f"the load model failed: {exc}")
+            else:
+                if np.all(np.isfinite(tau)):
+                    led[stance] = tau[stance] / self.kp
+                    self.ticks += 1
+                else:
+                    self._skip(observation, "the load model's torques are not finite")
+        sent, self._sent = self._sent, led
+        if action.q_from is None and not led.any():
             return action
-        try:
-            tau = stance_loads(
-                self.model, np.asarray(observation.q), float(observation.pose[2]), stance
-            ).torque
-        except LoadModelError as exc:
-            return self._skip(observation, f"the load model failed: {exc}", action)
-        if not np.all(np.isfinite(tau)):
-            return self._skip(observation, "the load model's torques are not finite", action)
-        q = np.array(action.q, dtype=float).reshape(6, 4)
-        lead = tau[stance] / self.kp
-        q[stance] += lead
+        q = np.array(action.q, dtype=float).reshape(6, 4) + led
         q_from = action.q_from
-        if q_from is not None:  # a restarted ramp starts from the led targets too
-            q_from = np.array(q_from, dtype=float).reshape(6, 4)
-            q_from[stance] += lead
-        self.ticks += 1
+        if q_from is not None:
+            q_from = np.array(q_from, dtype=float).reshape(6, 4) + sent
         return dataclasses.replace(action, q=q, q_from=q_from)
 
-    def _skip(self, observation, why: str, action):
+    def _skip(self, observation, why: str) -> None:
         self.skipped += 1
         if self.first_skip is None:
             self.first_skip = (float(observation.t), why)
-        return action

@@ -262,7 +262,7 @@ def test_stance_feedforward_needs_a_physics_run():
 def test_the_load_constraints_keep_the_cups_where_the_free_run_loses_them(monkeypatch):
     """The short version of the slow claim test below: the first 6 s of
     scenarios/wall_payload_compliant.toml. Without the load constraints the run loses its
-    first cup at 3.6 s and falls at 5.3 s (docs/loads.md, "Load constraints"); with them
+    first cup at 3.6 s and falls at 4.4 s (docs/loads.md, "Load constraints"); with them
     (the shipped file) no cup detaches, no joint leaves its range and the robot stands
     at 6 s. The constrained MPC costs ~40 ms a step: the test takes 25-40 s on the
     loaded 2-core machine.
@@ -396,45 +396,61 @@ def test_the_feedforward_counts_its_ticks():
 
 
 class _Restarting:
-    """Home targets with every cup on; from the second tick on each action restarts the
-    servos' ramp from the targets of the tick before (``q_from``), as the gait does at a
-    stride period's start."""
+    """Home targets with the cups of ``suction[k]`` on at tick k; from the second tick on
+    each action restarts the servos' ramp from the targets of the tick before
+    (``q_from``), as the gait does at a stride period's start."""
 
     name = "restarting"
 
-    def __init__(self):
+    def __init__(self, suction):
+        self.suction = [np.asarray(x, dtype=float) for x in suction]
         self.last = None
+        self.k = 0
 
     def reset(self, observation, task):
-        self.last = None
+        self.last, self.k = None, 0
 
     def act(self, observation):
         q = np.full((6, 4), 0.05)
         q_from = None if self.last is None else self.last.copy()
         self.last = q
-        return Action(q=q, suction=np.ones(6), q_from=q_from)
+        suction = self.suction[min(self.k, len(self.suction) - 1)]
+        self.k += 1
+        return Action(q=q, suction=suction, q_from=q_from)
 
 
-def test_a_restarted_ramp_starts_from_the_led_targets_sent_last():
-    """The feedforward leads a restarted ramp's start (``q_from``) by the same offset as
-    the targets: where the inner controller restarts from the targets it sent last, the
-    servos restart from the led targets they were last sent, not from the unled ones
-    (no one-tick dip of the stance servos' torque). On the wall under 5 kg, observation
-    unchanged between the two ticks: the second tick's ``q_from`` is the first tick's
-    sent ``q``; and the lead itself is the model's torques over the stance gains."""
+@pytest.mark.parametrize("second", ["same stance", "tripod A alone"])
+def test_a_restarted_ramp_starts_from_the_targets_sent_last(second):
+    """The feedforward leads a restarted ramp's start (``q_from``) by the lead of the
+    targets sent the tick before: where the inner controller restarts from the targets it
+    sent last, the servos restart from exactly what they were last sent, as an
+    unrestarted ramp does, also where the stance set changes between the two ticks (six
+    cups, then tripod A's three: the legs that lift restart from their led targets, the
+    three that stand from the six-cup lead, not the three-cup one). On the wall under
+    5 kg: the first tick's targets lead by the model's six-cup torques over the stance
+    gains; the second tick's by the torques of its own stance set."""
     from controllers.loads_model import stance_loads
     from controllers.stance_feedforward import StanceFeedforward
 
     plant = _plant((0.7, 0.7, 0.7, 1.0), 5.0)
     model = loads.controller_load_model(PARAMS, "wall", 5.0)
     kp = np.array([ACT.kp, ACT.kp, ACT.kp, ACT.cup_kp]) * np.array([0.7, 0.7, 0.7, 1.0])
-    ctrl = StanceFeedforward(_Restarting(), model, kp)
+    tripod_a = np.array([1, 0, 1, 0, 1, 0], dtype=float)
+    suction2 = np.ones(6) if second == "same stance" else tripod_a
+    ctrl = StanceFeedforward(_Restarting([np.ones(6), suction2]), model, kp)
     seen = _Seen(plant)
     first = ctrl.act(seen)
-    second = ctrl.act(seen)
-    tau = stance_loads(model, seen.q, float(seen.pose[2]), np.ones(6, dtype=bool)).torque
-    assert np.abs(tau / kp).max() > 1e-3  # [rad] a lead worth checking
-    np.testing.assert_allclose(first.q, 0.05 + tau / kp, rtol=0, atol=1e-15)
+    later = ctrl.act(seen)
+    q, theta = seen.q, float(seen.pose[2])
+    tau6 = stance_loads(model, q, theta, np.ones(6, dtype=bool)).torque
+    assert np.abs(tau6 / kp).max() > 1e-3  # [rad] a lead worth checking
+    np.testing.assert_allclose(first.q, 0.05 + tau6 / kp, rtol=0, atol=1e-15)
     assert first.q_from is None
-    np.testing.assert_array_equal(second.q_from, first.q)
-    np.testing.assert_array_equal(second.q, first.q)
+    np.testing.assert_array_equal(later.q_from, first.q)
+    stance2 = suction2 > 0.5
+    tau2 = stance_loads(model, q, theta, stance2).torque
+    want = np.full((6, 4), 0.05)
+    want[stance2] += tau2[stance2] / kp
+    np.testing.assert_allclose(later.q, want, rtol=0, atol=1e-15)
+    if second != "same stance":
+        assert np.abs(tau2[stance2] - tau6[stance2]).max() > 0.1  # [N m] the split changed
