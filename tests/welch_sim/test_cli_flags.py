@@ -84,9 +84,7 @@ def test_a_bad_flag_value_names_the_flag_not_the_file(tmp_path, capsys, flags, s
     assert "paper_kinematic.toml" not in err and "\n" not in err
 
 
-def test_a_joint_level_policy_in_a_kinematic_run_blames_the_flags_that_set_them(
-    tmp_path, capsys
-):
+def test_a_joint_level_policy_in_a_kinematic_run_blames_the_flags_that_set_them(tmp_path, capsys):
     """``paper`` sets neither controller.level nor a policy: with ``--level joint`` and
     ``--mode kinematic`` the error names both flags, not keys of the file; a file that
     sets the level is blamed for it, with the flag that made the run kinematic."""
