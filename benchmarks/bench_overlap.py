@@ -163,7 +163,6 @@ def run_in_process(duration: float) -> dict:
 
 
 def run_worker(duration: float) -> dict:
-    from controllers.latency import hold_action
     from welch_sim.runner import Session
 
     ctx = mp.get_context("spawn")
@@ -174,20 +173,27 @@ def run_worker(duration: float) -> dict:
     sess.latency = 0  # the pipe is the one-tick queue: the action applied is last tick's
     obs = sess.start()
     assert here.recv() == "ready"  # the worker's imports and set-up are not timed
-    w0 = time.perf_counter()
-    here.send(obs)  # the worker resets its controller on it, then acts on it
-    pending = hold_action()
-    while sess.k < sess.n:
-        go_on = sess.apply(pending)  # physics of tick k beside the worker's act(obs_k)
-        pending = here.recv()
-        if not go_on:
-            break
-        obs = sess.observe()
-        here.send(obs)
-    loop_s = time.perf_counter() - w0
+    loop_s = _drive(sess, obs, here.send, here.recv)
     here.send(None)
     proc.join(timeout=30)
     return {"loop_s": loop_s, "pose": np.asarray(sess.rec["pose"][: sess.k])}
+
+
+def _drive(sess, obs, send, recv) -> float:
+    """The timed loop beside a worker: send tick k's observation, run the physics of
+    tick k with the action received the tick before, receive the new one; [s]."""
+    from controllers.latency import hold_action
+
+    w0 = time.perf_counter()
+    send(obs)  # the worker resets its controller on it, then acts on it
+    pending = hold_action()
+    while sess.k < sess.n:
+        go_on = sess.apply(pending)  # physics of tick k beside the worker's act(obs_k)
+        pending = recv()
+        if not go_on:
+            break
+        send(sess.observe())
+    return time.perf_counter() - w0
 
 
 def run_spin_worker(duration: float) -> dict | None:
@@ -197,7 +203,6 @@ def run_spin_worker(duration: float) -> dict | None:
         return None
     from multiprocessing import shared_memory
 
-    from controllers.latency import hold_action
     from welch_sim.runner import Session
 
     blocks = [shared_memory.SharedMemory(create=True, size=_SpinChannel.SIZE) for _ in range(2)]
@@ -215,17 +220,7 @@ def run_spin_worker(duration: float) -> dict | None:
         obs = sess.start()
         alive = proc.is_alive
         assert inbox.recv(alive) == "ready"
-        w0 = time.perf_counter()
-        outbox.send(obs)
-        pending = hold_action()
-        while sess.k < sess.n:
-            go_on = sess.apply(pending)
-            pending = inbox.recv(alive)
-            if not go_on:
-                break
-            obs = sess.observe()
-            outbox.send(obs)
-        loop_s = time.perf_counter() - w0
+        loop_s = _drive(sess, obs, outbox.send, lambda: inbox.recv(alive))
         outbox.send(None)
         proc.join(timeout=30)
         pose = np.asarray(sess.rec["pose"][: sess.k])
