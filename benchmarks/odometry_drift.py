@@ -47,7 +47,7 @@ def _rz(a: float) -> np.ndarray:
 
 
 def _observe(plant, sites, est, true_pose, joints, cups) -> dict:
-    rot, pos = plant._frame()
+    rot, pos = plant.base_frame()
     values = {"q": joints, "stance": cups, "est": est, "true": true_pose, "rot": rot}
     values.update(pos=pos, sites=sites)
     return {k: np.array(v, dtype=float) for k, v in values.items()}

@@ -388,6 +388,12 @@ class PhysicsPlant:
             self._frame_key = key
         return self._frame_cache
 
+    def base_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(R_sb (3, 3), p_s (3,))``: copies of the base's rotation and position in the
+        support frame now (the frame the pose, height and surface are measured in)."""
+        rot, pos = self._frame()
+        return rot.copy(), pos.copy()
+
     def pose(self) -> np.ndarray:
         """Measured body pose in plane coordinates; theta unwrapped continuously."""
         rot, local = self._frame()

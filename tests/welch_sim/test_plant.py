@@ -320,3 +320,28 @@ def test_a_servo_lead_of_its_lag_removes_a_position_servos_lag():
     for name in ("realistic_floor", "realistic_wall"):
         lead = load_scenario(name).controller.servo_lead
         assert lead == pytest.approx([lead_of["q1-q3"]] * 3 + [lead_of["q4"]], rel=1e-6)
+
+
+def test_base_frame_is_the_base_body_seen_from_the_support_site():
+    """``base_frame()`` against MuJoCo's own kinematics: the base body's world pose
+    (``xpos``, ``xmat`` after ``mj_forward``) expressed in the ``support`` site's world
+    frame (``site_xpos``, ``site_xmat``), on the wall after a few ticks; copies, so a
+    caller cannot change the plant's cached frame."""
+    import mujoco
+
+    plant = PhysicsPlant(GEOM, TS, "wall", 0.002)
+    plant.reset((0.1, -0.2, 0.3), settle=0.2)
+    for k in range(3):
+        plant.apply(k * TS, Action(q=np.zeros((6, 4)), suction=np.ones(6)))
+    m, d = plant.model, plant.data
+    mujoco.mj_forward(m, d)
+    sid = m.site("support").id
+    r_site = d.site_xmat[sid].reshape(3, 3)
+    rot, pos = plant.base_frame()
+    np.testing.assert_allclose(rot, r_site.T @ d.xmat[plant.base].reshape(3, 3), atol=1e-12)
+    np.testing.assert_allclose(pos, r_site.T @ (d.xpos[plant.base] - d.site_xpos[sid]), atol=1e-12)
+    assert plant.pose()[:2] == pytest.approx(pos[:2], abs=1e-12)
+    rot[:] = 0.0
+    pos[:] = 0.0
+    again_rot, again_pos = plant.base_frame()
+    assert np.abs(again_rot).max() > 0.5 and np.abs(again_pos).max() > 0.05
