@@ -234,6 +234,8 @@ _RANGES = {
     "controller.servo_lead": (0.0, 0.1, "s"),
     # a tilt angle: 0 would call every pose a fall, beyond pi no tilt reaches it
     "physics.fall_tilt": (0.0, math.pi, "rad"),
+    # a fraction of the nominal body height: above 1 a robot standing as built has fallen
+    "physics.fall_height_fraction": (0.0, 1.0, "(of the nominal height)"),
 }
 # Keys of _RANGES whose lower end is excluded: (lower, upper].
 _OPEN_BELOW = {"physics.fall_tilt"}

@@ -77,6 +77,10 @@ KIN = '[run]\nmode = "kinematic"\nduration = 1.0\n'
         ("[physics]\npayload_kg = 1e6\n", "physics.payload_kg: must be in [0, 94.1] kg"),
         ("[physics]\nfall_tilt = 1e9\n", "physics.fall_tilt: must be in (0, 3.14159] rad"),
         ("[physics]\nfall_tilt = 0.0\n", "physics.fall_tilt: must be in (0, 3.14159] rad"),
+        (
+            "[physics]\nfall_height_fraction = 1.5\n",
+            "physics.fall_height_fraction: must be in [0, 1] (of the nominal height)",
+        ),
     ],
 )
 def test_implausible_values_exit_2_naming_the_range(tmp_path, capsys, text, fragment):
