@@ -49,7 +49,8 @@ no plots unless ``--video`` / ``--plots``), ``plan.json`` (the parameters of eve
 Status: ``ok``; ``unsafe`` (the run finished but the robot fell, detached or violated a
 joint limit, as the exit code 3 of ``welch-sim run``); ``failed`` (it raised, e.g. an
 invalid combination such as ``controller.n_c > controller.n_p``: the error's one line is
-recorded and the sweep goes on; a run its start would refuse for its cups,
+recorded and the sweep goes on; a run whose reference table its type does not take
+(an unknown key, a bad value) or that its start would refuse for its cups,
 ``physics.odometry_fit = "vacuum"`` with ideal cups, is refused with the sweep file
 before anything is written). A worker process that dies takes the runs it was
 running with it (recorded as failed); the pool is restarted for the rest.
@@ -381,16 +382,44 @@ def sweep_from_dict(data: dict, source: str = "<dict>", base_dir: Path | None = 
 
 
 def _check_runs(src: str, base: Scenario, runs: list, where: dict) -> None:
-    """Refuse, before anything is written, an expanded run that its own start would
-    refuse as bad input for the cups it runs with: ``physics.odometry_fit = "vacuum"``
+    """Refuse, before anything is written, an expanded run whose reference table its
+    own start would refuse (an unknown key, a bad value), or that its start would refuse
+    as bad input for the cups it runs with: ``physics.odometry_fit = "vacuum"``
     with ideal cups (:func:`welch_sim.runner.odometry_fit_problem`). The error names the
     sweep file, the run and its keys (with the table each is given in, ``where``). A run
     whose keys do not combine into a scenario (e.g. ``controller.n_c > controller.n_p``)
     is left to fail when it runs (module docstring, "Status")."""
+    from controllers.exceptions import TrajectoryError
     from controllers.params import load_params
+    from controllers.references import reference_from_config
     from welch_sim.model.params import model_params
     from welch_sim.runner import odometry_fit_problem
 
+    def where_of(r):
+        keys = ", ".join(
+            f"{where[k]}.{k} = {json.dumps(_jsonable(v))}" for k, v in r.params.items()
+        )
+        return f"run {r.run_id} ({keys or 'the base alone'})"
+
+    # The reference table is free-form in a sweep (its keys depend on its type): each
+    # distinct one a run gives is built once here, so that an unknown key or a bad value
+    # is refused with the sweep file before any run starts.
+    built: set[str] = set()
+    for r in runs:
+        if not any(k.startswith("reference.") for k in r.params):
+            continue
+        try:
+            s = apply_params(base, r.params)
+        except ScenarioError:
+            continue  # the run's own start reports it (module docstring, "Status")
+        key = json.dumps(_jsonable(s.reference), sort_keys=True) + str(s.base_dir)
+        if key in built:
+            continue
+        try:
+            reference_from_config(s.reference, base_dir=s.base_dir, source="reference")
+        except TrajectoryError as exc:
+            raise _err(src, where_of(r), str(exc)) from None
+        built.add(key)
     cups: dict = {}  # the model parameters of each params file, read once
     for r in runs:
         if r.params.get("physics.odometry_fit", base.physics.odometry_fit) != "vacuum":
@@ -409,10 +438,7 @@ def _check_runs(src: str, base: Scenario, runs: list, where: dict) -> None:
                 cups[path] = None
         why = None if cups[path] is None else odometry_fit_problem(s, cups[path])
         if why is not None:
-            keys = ", ".join(
-                f"{where[k]}.{k} = {json.dumps(_jsonable(v))}" for k, v in r.params.items()
-            )
-            raise _err(src, f"run {r.run_id} ({keys or 'the base alone'})", why)
+            raise _err(src, where_of(r), why)
 
 
 def load_sweep(path: str | Path) -> Sweep:
@@ -421,7 +447,11 @@ def load_sweep(path: str | Path) -> Sweep:
     if not p.is_file() and p.suffix != ".toml" and (SWEEP_DIR / f"{p}.toml").is_file():
         p = SWEEP_DIR / f"{p}.toml"
     if not p.is_file():
-        raise ScenarioError(f"{p}: sweep file not found")
+        shipped = sorted(f.stem for f in SWEEP_DIR.glob("*.toml"))
+        raise ScenarioError(
+            f"{p}: sweep file not found{did_you_mean(str(path), shipped)}; shipped sweeps: "
+            + ", ".join(shipped)
+        )
     return sweep_from_dict(read_toml(p), source=str(p), base_dir=p.parent)
 
 
@@ -872,8 +902,18 @@ def _finish(sweep: Sweep, out: Path, rows: dict, done_ids: set, metric, interrup
     plot_path = None
     finished = [r for r in ordered if r["status"] in ("ok", "unsafe")]
     if finished:
-        allowed = [k for k, v in finished[0]["summary"].items() if _is_number(v)]
+        # a metric is known if some finished run has it as a number; a summary key that
+        # is null in every finished run (time_to_reach_s of runs that never reach) is
+        # named as such, not as unknown
+        allowed = list(
+            dict.fromkeys(k for r in finished for k, v in r["summary"].items() if _is_number(v))
+        )
         if metric not in allowed:
+            if any(metric in r["summary"] for r in finished):
+                raise ScenarioError(
+                    f"{where}: metric {metric!r} is null in every finished run "
+                    f"({len(finished)}), nothing to plot; numeric ones: " + ", ".join(allowed)
+                )
             raise ScenarioError(
                 f"{where}: unknown metric {metric!r}"
                 f"{did_you_mean(metric, allowed)}; allowed: " + ", ".join(allowed)
@@ -941,6 +981,11 @@ def add_sweep_parser(sub) -> None:
 
 
 def cmd_sweep(args) -> int:
+    if args.address is not None and args.backend != "ray":
+        raise ScenarioError(
+            f"--address: needs --backend ray (a Ray cluster's address), got --backend "
+            f"{args.backend}"
+        )
     sweep = load_sweep(args.sweep)
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers: must be an integer >= 1, got {args.workers}")

@@ -322,3 +322,55 @@ def test_a_sweep_never_replaces_what_it_did_not_write(tmp_path, capsys):
     assert main(["sweep", str(sweep), "--out", str(done), "--quiet"]) == 2
     assert "notes.txt" in capsys.readouterr().err
     assert (done / "r0000" / "notes.txt").read_text() == "keep"
+
+
+def test_a_reference_key_its_type_does_not_take_is_refused_up_front(tmp_path, capsys):
+    """The reference table is free-form in a sweep: a key its type does not take is
+    refused with the sweep file and the run before any run starts (exit 2, one line,
+    nothing written), as the same key in a scenario is."""
+    path = tmp_path / "typo.toml"
+    path.write_text(
+        'name = "typo"\nbase = "paper_kinematic"\n[set]\n"run.duration" = 1.0\n'
+        '[grid]\n"reference.speeed" = [0.1, 0.2]\n'
+    )
+    out = tmp_path / "o"
+    assert main(["sweep", str(path), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert f"{path}: run r0000 (" in err and "grid.reference.speeed = 0.1" in err, err
+    assert "reference.speeed: unknown key for type 'paper'" in err, err
+    assert not out.exists()
+
+
+def test_a_metric_null_in_every_finished_run_is_named_null(first, sweep_file, tmp_path, capsys):
+    """A summary key that no finished run has as a number (e.g. a time to converge that
+    no short run reaches) is not "unknown": the error says it is null."""
+    src, res = first
+    summaries = [json.loads((src / r["run_id"] / "summary.json").read_text()) for r in res.rows]
+    null = [k for k in summaries[0] if all(s.get(k) is None for s in summaries)]
+    assert null, "every summary key has a value in some run"
+    out = tmp_path / "null"
+    shutil.copytree(src, out)
+    args = ["sweep", str(sweep_file), "--out", str(out), "--quiet", "--metric", null[0]]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert f"metric {null[0]!r} is null in every finished run ({len(summaries)})" in err, err
+    assert "unknown" not in err and err.count("\n") == 1
+
+
+def test_an_unknown_sweep_name_lists_the_shipped_ones(capsys):
+    from welch_sim.sweep import SWEEP_DIR
+
+    assert main(["sweep", "paper_kinematic_horizn", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "sweep file not found (did you mean 'paper_kinematic_horizon'?)" in err, err
+    for f in SWEEP_DIR.glob("*.toml"):
+        assert f.stem in err
+
+
+def test_an_address_without_the_ray_backend_is_bad_input(sweep_file, tmp_path, capsys):
+    out = tmp_path / "o"
+    argv = ["sweep", str(sweep_file), "--out", str(out), "--address", "1.2.3.4:6379"]
+    assert main([*argv, "--quiet"]) == 2
+    assert "--address: needs --backend ray" in capsys.readouterr().err
+    assert not out.exists()
