@@ -1,5 +1,9 @@
 """Ctrl-C (SIGINT) in ``welch-sim run`` and ``sweep``: what stops and what is still written.
 
+SIGTERM (a batch scheduler's stop at its time limit, ``kill PID``) is handled as a
+Ctrl-C wherever the guard handles SIGINT: the rows and runs so far are written and the
+command exits with 130.
+
 A :class:`Guard` replaces Python's SIGINT handler for the length of a run or a sweep and
 decides, by the phase the program is in, what a Ctrl-C does:
 
@@ -47,6 +51,7 @@ class Guard:
         self.count = 0  # SIGINTs received while installed
         self._told = False
         self._previous = None
+        self._previous_term = None
         self.installed = False
 
     @property
@@ -62,11 +67,20 @@ class Guard:
         ):
             self._previous = signal.signal(signal.SIGINT, self._on_sigint)
             self.installed = True
+            # SIGTERM (a scheduler's stop, ``kill``) as Ctrl-C, where it has its default
+            # action or is ours: never in a sweep's workers, which ignore SIGINT and must
+            # die of the SIGTERM their pool stops them with
+            term = signal.getsignal(signal.SIGTERM)
+            if term is signal.SIG_DFL or isinstance(getattr(term, "__self__", None), Guard):
+                self._previous_term = signal.signal(signal.SIGTERM, self._on_sigint)
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if self.installed:
             signal.signal(signal.SIGINT, self._previous)
+            if self._previous_term is not None:
+                signal.signal(signal.SIGTERM, self._previous_term)
+                self._previous_term = None
             self.installed = False
         if self.count and exc_type is not None and issubclass(exc_type, Exception):
             # An error after a Ctrl-C is its consequence: a C extension interrupted while

@@ -307,6 +307,32 @@ def test_ctrl_c_on_a_sweep_writes_the_finished_runs_and_exits_130(tmp_path):
 
 
 @needs_proc
+def test_sigterm_on_a_sweep_is_a_ctrl_c(tmp_path):
+    """SIGTERM to the sweep's process (``kill PID``, a scheduler's stop at its time
+    limit) once a run is done: as a Ctrl-C, the finished runs and the table are written,
+    nothing half-written is left, no semaphore leaks, and the exit code is 130."""
+    sweep = _sweep_file(tmp_path, n_runs=6, duration=1.0)
+    out = tmp_path / "sw"
+    proc = _popen(
+        _welch_sim("sweep", sweep, "--workers", "1", "--out", out),
+        tmp_path,
+        start_new_session=True,
+    )
+    first = proc.stdout.readline().decode()
+    assert first.startswith("[1/6] r0000 ok"), first
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    err = err.decode()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "leaked" not in err, err
+    rows = {r["run_id"]: r for r in _rows(out / "sweep.csv")}
+    assert len(rows) == 6 and rows["r0000"]["status"] == "ok"
+    assert rows["r0005"]["status"] == "interrupted"
+    assert not [p for p in out.rglob(".welch-sim-tmp*")]
+    _wait_for(lambda: not _group_alive(proc.pid), 30, "the workers to end")
+
+
+@needs_proc
 def test_sweep_workers_end_when_the_sweep_is_killed(tmp_path):
     # Runs of 50 s at 10 ms of sleep per tick: a worker left running would go on for a
     # minute; it must end within seconds of its parent.
