@@ -455,15 +455,17 @@ def load_sweep(path: str | Path) -> Sweep:
     return sweep_from_dict(read_toml(p), source=str(p), base_dir=p.parent)
 
 
-def apply_params(base: Scenario, params: dict) -> Scenario:
-    """``base`` with the ``"table.field"`` overrides applied (validated by ``with_overrides``)."""
+def apply_params(base: Scenario, params: dict, source: str | None = None) -> Scenario:
+    """``base`` with the ``"table.field"`` overrides applied (validated by ``with_overrides``;
+    its errors name ``source``, by default the base's file with the sweep's keys)."""
+    source = source or f"{base.source} with the run's sweep keys"
     changes: dict[str, dict] = {}
     for key, v in params.items():
         table, _, name = key.partition(".")
         if table in _FREE_TABLES and table not in changes:
             changes[table] = dict(getattr(base, table))
         changes.setdefault(table, {})[name] = v
-    return with_overrides(base, **changes) if changes else base
+    return with_overrides(base, source=source, **changes) if changes else base
 
 
 # ---- running ---------------------------------------------------------------------------

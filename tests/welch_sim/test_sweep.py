@@ -119,6 +119,7 @@ def test_failed_runs_are_recorded_and_do_not_stop_the_sweep(tmp_path, capsys):
     for d in ("1.0", "80.0"):
         bad = rows[("3", d)]
         assert bad["status"] == "failed" and "controller.n_c" in bad["error"], bad
+        assert "paper_kinematic.toml with the run's sweep keys: controller.n_c" in bad["error"]
         assert bad["rms_position_error_m"] == ""
     # 80 s is longer than the paper's reference: raised by the run loop itself
     long = rows[("1", "80.0")]
