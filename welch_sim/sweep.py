@@ -784,6 +784,34 @@ def write_table(sweep: Sweep, rows: list[dict], path: Path) -> list[str]:
     return header
 
 
+def read_table(path: str | Path) -> list[dict]:
+    """``sweep.csv`` (or the table of any sweep) as one dict per run, each cell typed
+    back as :func:`write_table` wrote it: empty is None, ``True``/``False`` a bool, an
+    integer an int, a number a float (written as its ``repr``, so read back exactly), a
+    JSON list or table a list or dict, anything else the string. A string parameter
+    that reads as a number (``"1"``) comes back as the number."""
+
+    def cell(text: str):
+        if text == "":
+            return None
+        if text in ("True", "False"):
+            return text == "True"
+        for kind in (int, float):
+            try:
+                return kind(text)
+            except ValueError:
+                pass
+        if text[0] in "[{":
+            try:
+                return json.loads(text)
+            except ValueError:
+                pass
+        return text
+
+    with open(path, newline="") as fh:
+        return [{k: cell(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
 def plot_metric(sweep: Sweep, rows: list[dict], metric: str, path: Path) -> Path:
     """``metric`` against each swept parameter (one panel each), finished runs only."""
     from welch_sim.figures import agg_figure, save_png

@@ -375,3 +375,25 @@ def test_an_address_without_the_ray_backend_is_bad_input(sweep_file, tmp_path, c
     assert main([*argv, "--quiet"]) == 2
     assert "--address: needs --backend ray" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_read_table_gives_the_runs_values_back_typed(first):
+    """``read_table``: every metric a run's summary.json holds as a number comes back as
+    that number exactly, a null as None, the parameters as plan.json has them, the
+    status as its string and ``resumed`` as 0."""
+    from welch_sim.sweep import read_table
+
+    out, res = first
+    plan = json.loads((out / "plan.json").read_text())
+    params = plan["runs"]
+    rows = read_table(out / "sweep.csv")
+    assert [r["run_id"] for r in rows] == [r["run_id"] for r in res.rows]
+    for row in rows:
+        summary = json.loads((out / row["run_id"] / "summary.json").read_text())
+        for k, v in summary.items():
+            if k in row and (v is None or isinstance(v, (int, float))):
+                assert row[k] == v and type(row[k]) is type(v), (k, row[k], v)
+        assert row["run.duration"] == params[row["run_id"]]["run.duration"]
+        pose = params[row["run_id"]]["initial.pose"]
+        assert [row[f"initial.pose[{i}]"] for i in range(3)] == pose
+        assert row["status"] == "ok" and row["resumed"] == 0
