@@ -19,18 +19,21 @@ random samples drawn with a seed. Example (``scenarios/sweeps/paper_kinematic_ho
     [random]                              # optional: n samples of these distributions
     n = 4
     "initial.pose" = {low = [-0.1, -1.1, -0.2], high = [0.1, -0.9, 0.2]}
-    "controller.q_weight" = {low = 1.0, high = 100.0, log = true}
+    "controller.q_weight" = {low = 1.0, high = 100.0, log = true}  # 3 weights, each drawn
     "controller.limb_model" = {choices = ["period_state", "semi_period"]}
 
 Keys are ``TABLE.FIELD`` of a scenario (``run``, ``initial``, ``controller``, ``gait``,
 ``physics``, ``video``, validated like a scenario file) or ``reference.KEY`` /
-``disturbance.KEY`` (merged into the base's table and checked when the run starts).
+``disturbance.KEY`` (merged into the base's table; a run's reference table is checked
+for its type before any run starts, its disturbances when the run starts).
 A key may appear in only one of ``[set]``, ``[grid]`` and ``[random]``.
 
 Random distributions: ``{low, high}`` is uniform on [low, high] (an integer field draws
-integers, both ends included; a tuple field such as ``initial.pose`` takes a scalar or a
-list per element); ``log = true`` makes it log-uniform (low > 0); ``{choices = [...]}``
-picks one of the values. Samples are drawn once, key by key in file order, from
+integers, both ends included; a tuple field such as ``initial.pose`` or
+``controller.q_weight`` takes a scalar or a list per element and draws each element on
+its own: for one value shared by the elements, list the choices or set the field);
+``log = true`` makes it log-uniform (low > 0); ``{choices = [...]}`` picks one of the
+values. Samples are drawn once, key by key in file order, from
 ``numpy.random.default_rng(seed)``; a scenario's own ``run.seed`` is not changed unless
 swept or set.
 
