@@ -878,7 +878,42 @@ def run_sweep(
     if backend == "ray":
         _import_ray()  # before any work: a clear message when the extra is missing
     out = Path(out)
-    trusted = _prepare_out(sweep, out, force)
+    check_not_dangling(out)
+    if not out.exists():  # made (empty) first, so that the lock covers the plan's writing
+        out.mkdir(parents=True)
+    lock = _lock_out(out) if out.is_dir() else None
+    try:
+        trusted = _prepare_out(sweep, out, force)
+        return _run_locked(
+            sweep, out, trusted, workers, backend, address, metric, plots, video, progress
+        )
+    finally:
+        if lock is not None:
+            os.close(lock)
+
+
+def _lock_out(out: Path) -> int | None:
+    """An exclusive lock on the directory ``out`` for this sweep (a descriptor to close;
+    None where the platform has no ``flock``): two sweeps writing into one directory
+    would overwrite each other's runs and table. The lock goes with the process."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows
+        return None
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise ScenarioError(
+            f"{out}: --out: another sweep is writing into it; wait for it to end or choose "
+            "another directory"
+        ) from None
+    return fd
+
+
+def _run_locked(sweep, out, trusted, workers, backend, address, metric, plots, video, progress):
+    """:func:`run_sweep` once ``out`` is prepared and locked."""
     rows = {
         r.run_id: {"run_id": r.run_id, "params": r.params, "resumed": False, **_row("failed", None)}
         for r in sweep.runs

@@ -397,3 +397,26 @@ def test_read_table_gives_the_runs_values_back_typed(first):
         pose = params[row["run_id"]]["initial.pose"]
         assert [row[f"initial.pose[{i}]"] for i in range(3)] == pose
         assert row["status"] == "ok" and row["resumed"] == 0
+
+
+def test_a_second_sweep_into_a_directory_being_written_is_refused(sweep_file, tmp_path, capsys):
+    """While one sweep writes into a directory (its lock held, here by this process), a
+    second one into it is bad input (exit 2, one line) and writes nothing there; once
+    the lock is released the same sweep runs."""
+    import fcntl
+    import os
+
+    out = tmp_path / "busy"
+    out.mkdir()
+    fd = os.open(out, os.O_RDONLY)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    try:
+        argv = ["sweep", str(sweep_file), "--out", str(out), "--quiet"]
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert f"{out}: --out: another sweep is writing into it" in err and err.count("\n") == 1
+        assert list(out.iterdir()) == []
+    finally:
+        os.close(fd)
+    assert main(["sweep", str(sweep_file), "--out", str(out), "--quiet", "--workers", "2"]) == 0
+    assert (out / "sweep.csv").is_file()
