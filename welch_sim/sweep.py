@@ -865,11 +865,14 @@ def run_sweep(
     video: bool = False,
     force: bool = False,
     progress=None,
+    summary_only: bool = False,
 ) -> SweepResult:
     """Run every run of ``sweep`` (resuming finished ones) and write the table and plot.
 
     ``progress(row, n_done, n_total)`` is called as each run finishes or is resumed.
-    Returns a :class:`SweepResult` (its rows in run-id order).
+    With ``summary_only`` each run's directory keeps its ``summary.json`` and
+    ``periods.csv`` (and the plots or video asked for), not its per-tick tables
+    (:data:`PER_TICK_FILES`). Returns a :class:`SweepResult` (its rows in run-id order).
     """
     if backend not in ("local", "ray"):
         raise ScenarioError(f"--backend: must be one of local, ray, got {backend!r}")
@@ -884,12 +887,18 @@ def run_sweep(
     lock = _lock_out(out) if out.is_dir() else None
     try:
         trusted = _prepare_out(sweep, out, force)
+        drop = PER_TICK_FILES if summary_only else ()
         return _run_locked(
-            sweep, out, trusted, workers, backend, address, metric, plots, video, progress
+            sweep, out, trusted, workers, backend, address, metric, plots, video, progress, drop
         )
     finally:
         if lock is not None:
             os.close(lock)
+
+
+#: A run's per-tick tables, which ``--summary-only`` does not keep (timeseries.csv is
+#: about 68 kB per simulated second).
+PER_TICK_FILES = ("timeseries.csv", "loads.csv")
 
 
 def _lock_out(out: Path) -> int | None:
@@ -912,8 +921,11 @@ def _lock_out(out: Path) -> int | None:
     return fd
 
 
-def _run_locked(sweep, out, trusted, workers, backend, address, metric, plots, video, progress):
-    """:func:`run_sweep` once ``out`` is prepared and locked."""
+def _run_locked(
+    sweep, out, trusted, workers, backend, address, metric, plots, video, progress, drop
+):
+    """:func:`run_sweep` once ``out`` is prepared and locked (``drop``: the files a
+    finished run's directory does not keep)."""
     rows = {
         r.run_id: {"run_id": r.run_id, "params": r.params, "resumed": False, **_row("failed", None)}
         for r in sweep.runs
@@ -922,6 +934,8 @@ def _run_locked(sweep, out, trusted, workers, backend, address, metric, plots, v
     total = len(sweep.runs)
 
     def on_done(run_id: str, row: dict) -> None:
+        for name in drop:
+            (out / run_id / name).unlink(missing_ok=True)
         rows[run_id].update(row)
         done_ids.add(run_id)
         if progress is not None:
@@ -1040,6 +1054,12 @@ def add_sweep_parser(sub) -> None:
     p.add_argument("--plots", action="store_true", help="write each run's PNG plots (slower)")
     p.add_argument("--video", action="store_true", help="keep video.mp4 for physics runs")
     p.add_argument(
+        "--summary-only",
+        action="store_true",
+        help="keep each run's summary.json and periods.csv, not its timeseries.csv and "
+        "loads.csv (about 68 kB per simulated second each run)",
+    )
+    p.add_argument(
         "--force",
         action="store_true",
         help="use an --out that is not this sweep's output; re-run runs whose parameters changed",
@@ -1078,6 +1098,7 @@ def cmd_sweep(args) -> int:
         metric=metric,
         plots=args.plots,
         video=args.video,
+        summary_only=args.summary_only,
         force=args.force,
         progress=progress,
     )

@@ -420,3 +420,27 @@ def test_a_second_sweep_into_a_directory_being_written_is_refused(sweep_file, tm
         os.close(fd)
     assert main(["sweep", str(sweep_file), "--out", str(out), "--quiet", "--workers", "2"]) == 0
     assert (out / "sweep.csv").is_file()
+
+
+def test_summary_only_keeps_each_runs_summary_and_resumes(sweep_file, first, tmp_path):
+    """``--summary-only``: every run's directory holds its summary.json and periods.csv
+    but no timeseries.csv or loads.csv; the table is the full sweep's (its metrics come
+    from the summaries), and running the sweep again resumes every run."""
+    src, _ = first
+    out = tmp_path / "lean"
+    argv = ["sweep", str(sweep_file), "--out", str(out), "--quiet", "--workers", "2"]
+    assert main([*argv, "--summary-only"]) == 0
+    run_dirs = sorted(p for p in out.iterdir() if p.is_dir())
+    assert len(run_dirs) == 4
+    for d in run_dirs:
+        names = {p.name for p in d.iterdir()}
+        assert {"summary.json", "periods.csv"} <= names, names
+        assert not names & {"timeseries.csv", "loads.csv"}, names
+        assert (src / d.name / "timeseries.csv").is_file()  # the full sweep keeps them
+    lean, full = read_table(out / "sweep.csv"), read_table(src / "sweep.csv")
+    compared = [k for k in full[0] if k not in WALL_CLOCK]
+    assert [{k: r[k] for k in compared} for r in lean] == [
+        {k: r[k] for k in compared} for r in full
+    ]
+    res = run_sweep(load_sweep(sweep_file), out, workers=2, summary_only=True)
+    assert res.n_resumed == 4
