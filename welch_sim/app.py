@@ -142,7 +142,10 @@ def add_run_parser(sub) -> None:
 
 
 def add_list_parser(sub) -> None:
-    p = sub.add_parser("list", help="list the shipped scenarios")
+    p = sub.add_parser("list", help="list the shipped scenarios (or sweeps)")
+    p.add_argument(
+        "--sweeps", action="store_true", help="list the shipped sweeps (welch-sim sweep NAME)"
+    )
     p.set_defaults(func=cmd_list)
 
 
@@ -514,6 +517,16 @@ def cmd_run(args) -> int:
 
 
 def cmd_list(args) -> int:
+    if getattr(args, "sweeps", False):
+        from welch_sim.sweep import SWEEP_DIR, load_sweep
+
+        for path in sorted(SWEEP_DIR.glob("*.toml")):
+            try:
+                desc = load_sweep(path).description
+            except WelchSimError as exc:
+                desc = f"(invalid: {exc})"
+            print(f"{path.stem:24s} {desc}")
+        return EXIT_OK
     for name, path in shipped_scenarios().items():
         try:
             desc = load_scenario(str(path)).description

@@ -452,8 +452,8 @@ def load_sweep(path: str | Path) -> Sweep:
     if not p.is_file():
         shipped = sorted(f.stem for f in SWEEP_DIR.glob("*.toml"))
         raise ScenarioError(
-            f"{p}: sweep file not found{did_you_mean(str(path), shipped)}; shipped sweeps: "
-            + ", ".join(shipped)
+            f"{p}: sweep file not found{did_you_mean(str(path), shipped)}; shipped sweeps "
+            "(welch-sim list --sweeps): " + ", ".join(shipped)
         )
     return sweep_from_dict(read_toml(p), source=str(p), base_dir=p.parent)
 

@@ -365,8 +365,15 @@ def test_an_unknown_sweep_name_lists_the_shipped_ones(capsys):
     assert main(["sweep", "paper_kinematic_horizn", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "sweep file not found (did you mean 'paper_kinematic_horizon'?)" in err, err
+    assert "(welch-sim list --sweeps)" in err
     for f in SWEEP_DIR.glob("*.toml"):
         assert f.stem in err
+    # welch-sim list --sweeps: one line per shipped sweep, its name and description
+    assert main(["list", "--sweeps"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == sorted(f.stem for f in SWEEP_DIR.glob("*.toml"))
+    for line in lines:
+        assert load_sweep(line.split()[0]).description in line
 
 
 def test_an_address_without_the_ray_backend_is_bad_input(sweep_file, tmp_path, capsys):
