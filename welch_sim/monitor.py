@@ -51,8 +51,12 @@ class TickChecks:
     violations: int  # joint-steps outside their range by more than LIMIT_TOLERANCE
     max_excess: float  # [rad] largest excess over a limit in this tick (0 if none)
     max_stretch: float  # [m] largest horizontal foot-to-hip distance in this tick
-    detached: int  # cups that lost contact while held on (counted once per event)
-    detached_legs: tuple[int, ...] = ()  # their legs, 1..6
+    detached_legs: tuple[int, ...] = ()  # legs (1..6) whose cups lost contact while held on
+
+    @property
+    def detached(self) -> int:
+        """Cups that lost contact while held on (counted once per event)."""
+        return len(self.detached_legs)
 
 
 class Monitor:
@@ -101,7 +105,6 @@ class Monitor:
         top = float(over.max())
         viol = 0 if top <= LIMIT_TOLERANCE else int(np.count_nonzero(over > LIMIT_TOLERANCE))
         max_stretch = float(horizontal_stretch(q, self.geom).reshape(-1).max())
-        detached = 0
         legs = ()
         if contacts is not None:
             on = suction > 0.5
@@ -109,15 +112,10 @@ class Monitor:
             # attached from now on: commanded on and touching (a cup that was attached and
             # still touches, or touches now; a lost one does not touch)
             self._attached = on & contacts
-            detached = int(np.count_nonzero(lost))
-            if detached:
+            if lost.any():
                 legs = tuple(int(j) + 1 for j in np.flatnonzero(lost))
         return TickChecks(
-            violations=viol,
-            max_excess=max(top, 0.0),
-            max_stretch=max_stretch,
-            detached=detached,
-            detached_legs=legs,
+            violations=viol, max_excess=max(top, 0.0), max_stretch=max_stretch, detached_legs=legs
         )
 
 
