@@ -69,19 +69,25 @@ def scenario(duration: float):
     )
 
 
-def _worker(conn, duration: float) -> None:
-    """The controller's process: reset on the first observation, then one action per
-    observation until it receives None."""
+def _serve(duration: float, send, recv) -> None:
+    """The controller's side of a worker: the scenario's controller (built by a Session
+    of its own), reset on the first observation, then one action per observation until
+    it receives None."""
     from welch_sim.runner import Session
 
     sess = Session(scenario(duration))
     controller = sess.controller
-    conn.send("ready")
-    obs = conn.recv()
+    send("ready")
+    obs = recv()
     controller.reset(obs, sess.task)
     while obs is not None:
-        conn.send(controller.act(obs))
-        obs = conn.recv()
+        send(controller.act(obs))
+        obs = recv()
+
+
+def _worker(conn, duration: float) -> None:
+    """The controller's process behind a pipe."""
+    _serve(duration, conn.send, conn.recv)
     conn.close()
 
 
@@ -126,10 +132,9 @@ class _SpinChannel:
 
 
 def _spin_worker(names, duration: float) -> None:
-    """:func:`_worker` over two :class:`_SpinChannel` (observations in, actions out)."""
+    """The controller's process behind two :class:`_SpinChannel` (observations in,
+    actions out)."""
     from multiprocessing import shared_memory
-
-    from welch_sim.runner import Session
 
     inbox = _SpinChannel(shared_memory.SharedMemory(name=names[0]))
     outbox = _SpinChannel(shared_memory.SharedMemory(name=names[1]))
@@ -138,14 +143,7 @@ def _spin_worker(names, duration: float) -> None:
     def alive():
         return os.getppid() == parent
 
-    sess = Session(scenario(duration))
-    controller = sess.controller
-    outbox.send("ready")
-    obs = inbox.recv(alive)
-    controller.reset(obs, sess.task)
-    while obs is not None:
-        outbox.send(controller.act(obs))
-        obs = inbox.recv(alive)
+    _serve(duration, outbox.send, lambda: inbox.recv(alive))
     inbox.close()
     outbox.close()
 
