@@ -205,7 +205,8 @@ class CornerTransition:
     def touch(self, k: int) -> tuple[float, float] | None:
         """``(time after the arrival's start [s], press [m])`` at which the arriving cup
         of cup step ``k`` (an index of :attr:`segments`) first reported contact in the
-        "contact" arrival; None before it has (and with the timed arrival)."""
+        "contact" arrival; None before it has (and with the timed arrival). The press is
+        the one commanded then (``min(press, press_rate * time)``), not a measurement."""
         seg = self.segments[k]
         if seg.leg is None:
             raise ValueError(f"step {k} ({self.plan.steps[k].label}) is a body move")

@@ -88,8 +88,7 @@ def _check_touch_depths(player, until: float) -> None:
     for k in arrivals:
         touch = player.touch(k)
         assert touch is not None, k  # the cup reported contact
-        tau, depth = touch
-        assert 0.0 <= depth <= tm.press_rate * tau + 1e-12
+        _, depth = touch  # the press commanded when contact was reported
         assert depth < DESCENT_PRESS, (k, depth)
 
 

@@ -37,5 +37,6 @@ def test_scenario_with_sets_the_payload_duration_and_keys():
     assert s.physics.stance_stiffness == (0.5, 0.5, 0.5, 1.0)
     with pytest.raises(SystemExit, match="--set 'physics'"):
         bench.scenario_with("wall_climb", 0.0, 1.0, ["physics"])
-    compliance = _load("stance_compliance")  # imports the public name (or raises)
-    assert compliance.scenario_with.__name__ == "scenario_with"
+    compliance = _load("stance_compliance")  # the same helper, imported under its name
+    s = compliance.scenario_with("wall_climb", 7.5, 0.5, [])
+    assert s.physics.payload_kg == 7.5 and s.run.duration == 0.5
