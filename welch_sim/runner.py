@@ -21,6 +21,7 @@ import dataclasses
 import math
 import time
 import traceback
+from pathlib import Path
 
 import numpy as np
 
@@ -160,12 +161,17 @@ class Prepared:
     recorded_reference: object = None  # the reference the tracking is measured against
 
 
+def params_path(s: Scenario) -> Path:
+    """The robot parameter file ``s`` runs with: its ``physics.params``, read beside the
+    scenario file like ``reference.path``, else the shipped one."""
+    return s.base_dir / s.physics.params if s.physics.params else DEFAULT_PARAMS_PATH
+
+
 def make_geometry(s: Scenario) -> tuple[RobotGeometry, object]:
     """The robot's geometry and parameters; a physics run also checks the model's tables
     (masses, servos, cups, contacts) and the scenario against them
     (:func:`check_odometry_fit`) here, before any output is written."""
-    # Like reference.path, a relative physics.params is read beside the scenario file.
-    params = load_params(s.base_dir / s.physics.params) if s.physics.params else load_params()
+    params = load_params(params_path(s))
     if s.run.mode == "physics":
         from welch_sim.model import params as model_params
 
@@ -566,7 +572,6 @@ class Session:
                 self.surfaces = CupSurfaces(self.plant.model, task.n_ticks)
         self.dist = parse_disturbances(s.disturbance, s.source)
         self.events: list = []
-        self._detachments_logged = 0  # cup detachments written to events
         self.noise = None
         self.sensing = None
         if s.physics.sensing == "realistic" and self.plant.mode == "physics":
@@ -817,9 +822,9 @@ class Session:
         tot["violations"] += checks.violations
         tot["max_excess"] = max(tot["max_excess"], checks.max_excess)
         tot["clamps"] += tick.clamps
-        tot["detachments"] += checks.detached
-        if checks.detached:
+        if checks.detached:  # before the count grows: it is the number logged so far
             self._log_detachments(t, checks.detached_legs)
+        tot["detachments"] += checks.detached
         self.k = k + 1
         self.timing["plant"] += w1 - w0
         self.timing["record"] += time.perf_counter() - w1
@@ -841,14 +846,11 @@ class Session:
         """``events``: each cup lost during stance in the tick at ``t`` (its row in
         timeseries.csv), the first :data:`DETACHMENT_EVENTS` of a run; then one line
         saying that the rest are counted, not listed."""
-        logged = self._detachments_logged
-        for leg in legs:
+        for logged, leg in enumerate(legs, start=self.totals["detachments"]):
             if logged < DETACHMENT_EVENTS:
                 self.events.append((t, f"leg {leg}: cup detached during stance"))
             elif logged == DETACHMENT_EVENTS:
                 self.events.append((t, "further cup detachments counted, not listed"))
-            logged += 1
-        self._detachments_logged = logged
 
     def _no_load_speeds(self, shape) -> np.ndarray:
         """The no-load speeds broadcast to the joint rates' ``shape`` (made once per shape:
@@ -1029,7 +1031,7 @@ def odometry_fit_problem(s: Scenario, mp) -> str | None:
     if ph.cup_model is not None:
         where = "physics.cup_model"
     else:
-        where = f"[cup] model of {s.base_dir / ph.params if ph.params else DEFAULT_PARAMS_PATH}"
+        where = f"[cup] model of {params_path(s)}"
     return (
         f'physics.odometry_fit: "vacuum" needs cup model "vacuum" (physics.cup_model, or '
         f'[cup] model of the params file), the run\'s is "{cups}" ({where}); '

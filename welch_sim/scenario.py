@@ -192,7 +192,6 @@ _POSITIVE = {
     "controller.reference_stride_m",
 }
 _NONNEG = {
-    "physics.fall_height_fraction",
     "physics.fall_rise",
     "run.settle_time",
     "controller.stretch_margin",

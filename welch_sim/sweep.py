@@ -396,7 +396,7 @@ def _check_runs(src: str, base: Scenario, runs: list, where: dict) -> None:
     from controllers.params import load_params
     from controllers.references import reference_from_config
     from welch_sim.model.params import model_params
-    from welch_sim.runner import odometry_fit_problem
+    from welch_sim.runner import odometry_fit_problem, params_path
 
     def where_of(r):
         keys = ", ".join(
@@ -408,40 +408,33 @@ def _check_runs(src: str, base: Scenario, runs: list, where: dict) -> None:
     # distinct one a run gives is built once here, so that an unknown key or a bad value
     # is refused with the sweep file before any run starts.
     built: set[str] = set()
+    cups: dict = {}  # the model parameters of each params file, read once
     for r in runs:
-        if not any(k.startswith("reference.") for k in r.params):
+        reference = any(k.startswith("reference.") for k in r.params)
+        fit = r.params.get("physics.odometry_fit", base.physics.odometry_fit) == "vacuum"
+        if not (reference or fit):
             continue
         try:
             s = apply_params(base, r.params)
         except ScenarioError:
             continue  # the run's own start reports it (module docstring, "Status")
-        key = json.dumps(_jsonable(s.reference), sort_keys=True) + str(s.base_dir)
-        if key in built:
-            continue
-        try:
-            reference_from_config(s.reference, base_dir=s.base_dir, source="reference")
-        except TrajectoryError as exc:
-            raise _err(src, where_of(r), str(exc)) from None
-        built.add(key)
-    cups: dict = {}  # the model parameters of each params file, read once
-    for r in runs:
-        if r.params.get("physics.odometry_fit", base.physics.odometry_fit) != "vacuum":
-            continue
-        try:
-            s = apply_params(base, r.params)
-        except ScenarioError:
-            continue
-        if s.run.mode != "physics" or s.physics.odometry_fit != "vacuum":
-            continue
-        path = s.base_dir / s.physics.params if s.physics.params else None
-        if path not in cups:
+        key = json.dumps(_jsonable(s.reference), sort_keys=True)
+        if reference and key not in built:
             try:
-                cups[path] = model_params(load_params(path))
-            except (ScenarioError, ParameterError):  # the run's own start reports it
-                cups[path] = None
-        why = None if cups[path] is None else odometry_fit_problem(s, cups[path])
-        if why is not None:
-            raise _err(src, where_of(r), why)
+                reference_from_config(s.reference, base_dir=s.base_dir, source="reference")
+            except TrajectoryError as exc:
+                raise _err(src, where_of(r), str(exc)) from None
+            built.add(key)
+        if fit:
+            path = params_path(s)
+            if path not in cups:
+                try:
+                    cups[path] = model_params(load_params(path))
+                except (ScenarioError, ParameterError):  # the run's own start reports it
+                    cups[path] = None
+            why = None if cups[path] is None else odometry_fit_problem(s, cups[path])
+            if why is not None:
+                raise _err(src, where_of(r), why)
 
 
 def load_sweep(path: str | Path) -> Sweep:
