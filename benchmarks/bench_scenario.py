@@ -41,6 +41,7 @@ functions by own time and by cumulative time, and the cost of writing the output
 
 from __future__ import annotations
 
+import argparse
 import cProfile
 import json
 import os
@@ -331,7 +332,10 @@ def output_costs(res):
     return t
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    ).parse_args(argv)
     t_start = time.perf_counter()
     kin = load_scenario("paper_kinematic")
     phys = with_overrides(load_scenario("paper"), run={"mode": "physics", "video": False})

@@ -50,7 +50,7 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
   second QP's step is typically ~1/30 of the first, so with a limb constraint active
   two QPs per step are the rule and the returned stride is within ~1e-6 of the SQP
   fixed point (the benchmark compares it with SLSQP).
-* The first QP of every step is solved by OSQP (``osqp_eps_abs = osqp_eps_rel = 1e-4``,
+* The first QP of a step is solved by OSQP (``osqp_eps_abs = osqp_eps_rel = 1e-4``,
   warm-started, at most 4000 ADMM iterations: a few QPs in the first seconds of the
   paper runs, with strides at their bounds, need more than 1000) and then refined
   exactly: starting from the active set OSQP reports,
@@ -65,6 +65,21 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
   unbounded limb rows, decay over the warm-started solves into subnormal floats, which
   slow the compiled solver's arithmetic on many CPUs. The strides stay the same bit for
   bit (tests/welch_sim/test_mpc_duals.py).
+* Hot start (``qp_hot_start``, on by default): the first QP of a step is first tried
+  by that refinement from the previous step's final active set without its limb rows
+  (the refinement adds those that bind), and OSQP is called only when the refinement
+  does not end on the QP's optimum. The QP has a unique optimum (P is positive
+  definite) and the refinement returns a point only when it is that optimum exactly,
+  so the strides are those of OSQP followed by the refinement; they could differ only
+  where the refinement of OSQP's active set fails (OSQP's approximate solution is then
+  applied) or where two working sets give the same optimum in different rounding. On
+  the shipped runs the strides and the QPs per step are the same to the bit; in the
+  5000 steps of ``paper_kinematic`` OSQP is called about 200 times and the median
+  step takes about 30 % less time (``benchmarks/bench_mpc.py``). Keeping the limb rows
+  in the guess calls OSQP less often but can end a step on a working set holding a
+  limb row of zero multiplier, which is not taken for the relaxation's optimum and
+  costs the step a second QP. ``qp_hot_start = false`` has the solver take every
+  step's first QP (the form described above).
 * ``qp_solver = "daqp"`` or ``"quadprog"`` (:mod:`controllers.qp`, the optional extra
   ``welch-sim[solvers]``) replaces OSQP by an exact dense active-set solver; the
   refinement and everything else stay the same (its multipliers give the active set).
@@ -204,6 +219,10 @@ class MpcConfig:
     # The QP solver: "osqp" (ADMM, the default), or the exact dense active-set solvers
     # "daqp" and "quadprog" of controllers/qp.py (the optional extra welch-sim[solvers]).
     qp_solver: str = "osqp"
+    # The first QP of a step tried first by the exact active-set solve on the previous
+    # step's final active set, the solver called only when that set is not optimal
+    # (module docstring); False: the solver takes every step's first QP.
+    qp_hot_start: bool = True
 
     def __post_init__(self):
         def is_int(v):
@@ -596,6 +615,7 @@ class StrideMpc:
         """Forget the SQP warm start (the previous solution)."""
         self._x_warm = np.zeros(self._n)
         self._relax_next = False  # start the next step with the relaxation (no limb rows)
+        self._hot = None  # the last step's final active set (MpcConfig.qp_hot_start)
         if self._solver is not None:
             self._solver.warm_start(x=np.zeros(self._n), y=np.zeros(self._m))
 
@@ -755,14 +775,18 @@ class StrideMpc:
         limb_free = False  # the last QP's exact active set holds no limb row
         qp_iters = 0
         converged = False
+        solver_has_cost = False  # the solver holds this step's P and q
+        if self._hot is not None:  # qp_hot_start: the last step's final active set
+            work = self._hot_guess()
         it = 0
         while True:
             # The QP of SQP iteration it + 1, linearised at x: first a KKT solve on the
             # previous QP's active set (exact if that set is still optimal), else OSQP.
             x_new, work = self._kkt(*work) if work is not None else (None, None)
             if x_new is None:
-                # The first QP of a step always goes to the solver (OSQP with P and q).
-                failed, n_iter, sol_x, sol_y = self._qp(q, px, it == 0)
+                # The solver's first QP of a step takes P and q (OSQP's update).
+                failed, n_iter, sol_x, sol_y = self._qp(q, px, not solver_has_cost)
+                solver_has_cost = True
                 qp_iters += n_iter
                 if failed is not None:
                     return self._fallback(failed, u_ref, ups_prev, t0, it + 1, qp_iters)
@@ -821,6 +845,7 @@ class StrideMpc:
             x[:_NU] = u - base
             g_x = self._limb.values(u)
         self._relax_next = bool(limb_on and converged and limb_free)
+        self._hot = work if c.qp_hot_start and converged else None
         if fallback:
             self.reset()
         else:
@@ -841,6 +866,15 @@ class StrideMpc:
             line_search_alpha=alpha,
             delta_horizon=x.reshape(c.n_c, _NU).copy(),
         )
+
+    def _hot_guess(self):
+        """The working set a step's first QP starts from (``qp_hot_start``): the last
+        step's final active set without its limb rows (linearised elsewhere, or absent
+        from this QP if it is the relaxation; the refinement adds those that bind)."""
+        low, up = self._hot
+        low, up = low.copy(), up.copy()
+        low[self._r_limb] = up[self._r_limb] = False
+        return low, up
 
     def _qp(self, q, px, new_cost):
         """Solve the current QP: ``(failure status or None, iterations, x, y)``."""

@@ -661,3 +661,70 @@ def test_an_unknown_solver_is_refused_with_the_allowed_names():
     with pytest.raises(SolverError) as err:
         MpcConfig(qp_solver="cvxopt")
     assert str(err.value).endswith("qp_solver = 'cvxopt': allowed: 'osqp', 'daqp', 'quadprog'")
+
+
+# ---- the hot start (MpcConfig.qp_hot_start) -----------------------------------------------
+def _counting_solves(mpc):
+    """Count the solver's solves of ``mpc`` (OSQP or the dense solver)."""
+    solver = qp_object(mpc)
+    solve = solver.solve
+    count = [0]
+
+    def counted(*a, **k):
+        count[0] += 1
+        return solve(*a, **k)
+
+    solver.solve = counted
+    return count
+
+
+def test_hot_start_gives_the_strides_of_the_solver_on_every_step(qp_solver):
+    """Starting a step's first QP from the last step's active set changes no stride: the
+    refinement returns only the QP's unique optimum, whichever set it started from."""
+    cold = StrideMpc(GEOM, dataclasses.replace(PAPER_BOUNDS, qp_hot_start=False))
+    hot = StrideMpc(GEOM, dataclasses.replace(PAPER_BOUNDS, qp_hot_start=True))
+    n_cold, n_hot = _counting_solves(cold), _counting_solves(hot)
+    a, b = closed_loop(cold, 300), closed_loop(hot, 300)
+    assert sum(r.active.any() for r in a) > 10  # limb rows were active
+    for ra, rb in zip(a, b, strict=True):
+        assert ra.status == rb.status == "solved"
+        assert ra.sqp_iters == rb.sqp_iters
+        assert np.max(np.abs(ra.u - rb.u)) <= 1e-12
+    assert n_cold[0] >= 300  # every step's first QP went to the solver
+    assert n_hot[0] < n_cold[0] / 3  # most steps did without it
+
+
+@OSQP_ONLY
+def test_osqp_gets_the_steps_cost_when_called_after_a_hot_start(monkeypatch):
+    """A hot-started step whose later SQP iteration needs OSQP hands it this step's P and
+    q first (OSQP still holds an earlier step's otherwise)."""
+    mpc = StrideMpc(GEOM, dataclasses.replace(PAPER_BOUNDS, qp_hot_start=True))
+    solver = mpc._solver
+    log = []  # per step, in order: "hot" (the hot guess was optimal), q given to an
+    # update (True / False), "solve"
+    update, solve, kkt, step = solver.update, solver.solve, mpc._kkt, mpc.step
+    monkeypatch.setattr(solver, "update", lambda **k: (log[-1].append("q" in k), update(**k)))
+    monkeypatch.setattr(solver, "solve", lambda **k: (log[-1].append("solve"), solve(**k))[1])
+
+    def kkt_failing_before_later_solves(low, up):
+        # As it is: the hot guess (the step's first call) and the refinement of a solve;
+        # failed: a later SQP iteration's try from the previous QP's set, so that the
+        # solver is called then.
+        if not log[-1]:
+            x, work = kkt(low, up)
+            log[-1].append("hot" if x is not None else "cold")
+            return x, work
+        return kkt(low, up) if log[-1][-1] == "solve" else (None, None)
+
+    def logged(*a, **k):
+        log.append([])
+        return step(*a, **k)
+
+    monkeypatch.setattr(mpc, "_kkt", kkt_failing_before_later_solves)
+    monkeypatch.setattr(mpc, "step", logged)
+    closed_loop(mpc, 300)
+    hot_then_solver = [e for e in log if e[:1] == ["hot"] and "solve" in e]
+    assert len(hot_then_solver) > 5  # the path was taken
+    for entries in log:
+        if "solve" in entries:
+            assert entries[entries.index("solve") - 1] is True  # the update had q

@@ -5,6 +5,8 @@ rows) decay over consecutive warm-started solves towards the subnormal floats; t
 sets those below ``controllers.mpc._DUAL_FLUSH`` to exactly 0 before the next solve.
 Checked here against the same run with the flush off: without it subnormal duals do
 occur, with it none reaches a warm start, and the strides are the same bit for bit.
+The run has OSQP solve every step's first QP (``qp_hot_start = false``): with the hot
+start OSQP sees a few QPs of a run only, too few for the duals to decay that far.
 """
 
 from __future__ import annotations
@@ -36,7 +38,11 @@ def _run(monkeypatch, flush):
 
     monkeypatch.setattr(mpc_module._LeanOSQP, "solve", solved)
     monkeypatch.setattr(mpc_module._LeanOSQP, "warm_start", warmed)
-    s = with_overrides(load_scenario("paper_kinematic"), run={"duration": 8.0})
+    s = with_overrides(
+        load_scenario("paper_kinematic"),
+        run={"duration": 8.0},
+        controller={"qp_hot_start": False},  # OSQP takes every step's first QP
+    )
     r = run_loop(s)
     monkeypatch.undo()
     return r.u, returned, warm
