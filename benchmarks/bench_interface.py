@@ -19,6 +19,7 @@ CPU times and the medians are reported beside it. Results in
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import statistics
@@ -72,7 +73,10 @@ def run(src: Path, name: str) -> dict:
     return res
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    ).parse_args(argv)
     t_start = time.perf_counter()
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:

@@ -29,6 +29,7 @@ schedule of render processes can finish the video sooner. Results go to
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -179,7 +180,10 @@ def make_run_floor(sizes, runs, cpus) -> dict:
     }
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    ).parse_args(argv)
     t_start = time.perf_counter()
     geom = RobotGeometry.from_params()
     plant = PhysicsPlant(geom, 0.01, "floor", 0.002, params=load_params())

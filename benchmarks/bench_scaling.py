@@ -12,6 +12,7 @@ passes (by median) is reported, as in ``bench_mpc.py``. Results go to
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import sys
@@ -67,7 +68,10 @@ def time_config(geom, cfg, records):
     }
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    ).parse_args(argv)
     t_start = time.perf_counter()
     geom = RobotGeometry.from_params()
     records = record_states(StrideMpc(geom, MpcConfig()))

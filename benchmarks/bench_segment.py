@@ -11,6 +11,7 @@ a constant sample count per second of reference. Results go to
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import time
@@ -39,7 +40,10 @@ class Counting(Reference):
         return self.inner._sample(t)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    ).parse_args(argv)
     rows = []
     for length in (1000.0, 4000.0, 20000.0):
         ref = Counting(LineReference([0.0, 0.0], [0.1, 0.0], duration=length))

@@ -11,6 +11,7 @@ go to ``benchmarks/results/sweep.json``.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import sys
@@ -31,7 +32,10 @@ WALL_CLOCK = {"wall_time_s", "real_time_factor", "mpc_ms_median", "mpc_ms_p99", 
 RESULT = ROOT / "benchmarks" / "results" / "sweep.json"
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    ).parse_args(argv)
     t_start = time.perf_counter()
     sweep = sweep_from_dict(
         {

@@ -11,6 +11,7 @@ table.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import sys
@@ -41,7 +42,10 @@ KEYS = (
 )
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    ).parse_args(argv)
     t0 = time.perf_counter()
     table = {}
     for name in SCENARIOS:
