@@ -58,7 +58,7 @@ sys.path.insert(0, str(ROOT))
 
 from controllers.feasible import FeasibleRegion  # noqa: E402
 from controllers.frames import compose, relative_pose, wrap_angle  # noqa: E402
-from controllers.gait_pattern import preset  # noqa: E402
+from controllers.gait_pattern import NAMED_GAITS, preset  # noqa: E402
 from controllers.geometry import RobotGeometry  # noqa: E402
 from controllers.limb import GaitLimbKernel, LimbBounds, limb_constraints  # noqa: E402
 from controllers.mpc import MpcConfig, StrideMpc  # noqa: E402
@@ -275,7 +275,7 @@ def time_own_runs(gait: str) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--gait", choices=["tripod", "ripple", "wave"], default="tripod")
+    ap.add_argument("--gait", choices=NAMED_GAITS, default="tripod")
     args = ap.parse_args(argv)
     load_at_start = os.getloadavg()[0]
     geom = RobotGeometry.from_params()

@@ -139,7 +139,7 @@ import numpy as np
 
 from controllers.exceptions import WelchError
 from controllers.frames import express, express_xy, place, place_xy, relative_pose3
-from controllers.gait_pattern import GaitPattern, GaitPatternError, make_pattern
+from controllers.gait_pattern import NAMED_GAITS, GaitPattern, GaitPatternError, make_pattern
 from controllers.geometry import N_LEGS, RobotGeometry
 from controllers.ik import IkResult, leg_ik
 from controllers.limb import GaitState, PeriodState
@@ -250,10 +250,8 @@ class GaitConfig:
                     f"{src}.switch[{k}].at: must be finite, >= 0 and after the previous "
                     f"switch ({last!r} s), got {at!r}"
                 )
-            if kind not in ("tripod", "ripple", "wave"):
-                raise GaitError(
-                    f"{src}.switch[{k}].type: {not_one_of(kind, ('tripod', 'ripple', 'wave'))}"
-                )
+            if kind not in NAMED_GAITS:
+                raise GaitError(f"{src}.switch[{k}].type: {not_one_of(kind, NAMED_GAITS)}")
             last = at
         if not (math.isfinite(self.lift_height) and self.lift_height >= 0.0):
             raise GaitError(f"{src}.lift_height: must be in [0, inf) m, got {self.lift_height!r}")

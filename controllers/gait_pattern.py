@@ -72,7 +72,8 @@ import numpy as np
 from controllers.exceptions import WelchError
 from controllers.messages import not_one_of
 
-GAIT_TYPES = ("tripod", "ripple", "wave", "custom")
+NAMED_GAITS = ("tripod", "ripple", "wave")  # the patterns with a name (and no offsets)
+GAIT_TYPES = (*NAMED_GAITS, "custom")
 _STABILITY_TOL = 1e-9  # [m] a support margin below this is not stable
 
 

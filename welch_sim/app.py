@@ -10,6 +10,7 @@ import threading
 import time
 from pathlib import Path
 
+from controllers.gait_pattern import NAMED_GAITS
 from welch_sim.exceptions import ScenarioError, WelchSimError
 from welch_sim.scenario import (
     Scenario,
@@ -103,7 +104,7 @@ def add_run_parser(sub) -> None:
     )
     p.add_argument(
         "--gait",
-        choices=["tripod", "ripple", "wave"],
+        choices=NAMED_GAITS,
         help="gait pattern (replaces the file's [gait] type, duty and offsets): tripod "
         "(duty 1/2), ripple (2/3, opposite pairs), wave (5/6, one leg at a time)",
     )
@@ -518,9 +519,9 @@ def cmd_run(args) -> int:
 
 def cmd_list(args) -> int:
     if getattr(args, "sweeps", False):
-        from welch_sim.sweep import SWEEP_DIR, load_sweep
+        from welch_sim.sweep import load_sweep, shipped_sweeps
 
-        for path in sorted(SWEEP_DIR.glob("*.toml")):
+        for path in shipped_sweeps():
             try:
                 desc = load_sweep(path).description
             except WelchSimError as exc:

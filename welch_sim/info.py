@@ -18,7 +18,7 @@ import numpy as np
 from controllers.exceptions import WelchError
 from controllers.feasible import FeasibleRegion
 from controllers.gait import GaitConfig
-from controllers.gait_pattern import make_pattern
+from controllers.gait_pattern import NAMED_GAITS, make_pattern
 from controllers.geometry import RobotGeometry
 from controllers.limb import LimbBounds
 from controllers.planning import segment
@@ -44,7 +44,7 @@ def add_info_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--gait",
-        choices=["tripod", "ripple", "wave"],
+        choices=NAMED_GAITS,
         help="gait pattern whose limb rows define the feasible region (default: the "
         "scenario's [gait] type, else tripod)",
     )

@@ -17,7 +17,7 @@ from typing import Any
 
 from controllers.exceptions import WelchError
 from controllers.gait import GaitConfig
-from controllers.gait_pattern import GAIT_TYPES
+from controllers.gait_pattern import GAIT_TYPES, NAMED_GAITS
 from controllers.loads_model import LoadBounds
 from controllers.messages import did_you_mean, not_one_of, unknown_key
 from controllers.mpc import MpcConfig
@@ -381,8 +381,8 @@ def _gait_switches(src: str, switch: Any) -> tuple[tuple[float, str], ...]:
         at, kind = entry["at"], entry["type"]
         if isinstance(at, bool) or not isinstance(at, int | float) or not math.isfinite(at):
             raise _err(src, f"{key}.at", f"must be a finite number of seconds, got {at!r}")
-        if kind not in ("tripod", "ripple", "wave"):
-            raise _err(src, f"{key}.type", not_one_of(kind, ("tripod", "ripple", "wave")))
+        if kind not in NAMED_GAITS:
+            raise _err(src, f"{key}.type", not_one_of(kind, NAMED_GAITS))
         out.append((float(at), kind))
     return tuple(out)
 

@@ -437,13 +437,18 @@ def _check_runs(src: str, base: Scenario, runs: list, where: dict) -> None:
                 raise _err(src, where_of(r), why)
 
 
+def shipped_sweeps() -> list[Path]:
+    """The sweep files shipped in ``scenarios/sweeps``, sorted by name."""
+    return sorted(SWEEP_DIR.glob("*.toml"))
+
+
 def load_sweep(path: str | Path) -> Sweep:
     """Read and validate a sweep TOML file (a path, or the name of one in ``scenarios/sweeps``)."""
     p = Path(path)
     if not p.is_file() and p.suffix != ".toml" and (SWEEP_DIR / f"{p}.toml").is_file():
         p = SWEEP_DIR / f"{p}.toml"
     if not p.is_file():
-        shipped = sorted(f.stem for f in SWEEP_DIR.glob("*.toml"))
+        shipped = [f.stem for f in shipped_sweeps()]
         raise ScenarioError(
             f"{p}: sweep file not found{did_you_mean(str(path), shipped)}; shipped sweeps "
             "(welch-sim list --sweeps): " + ", ".join(shipped)
