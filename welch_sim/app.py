@@ -449,15 +449,8 @@ def unsafe_reasons(summary: dict) -> list[str]:
             f"(max excess {summary['max_joint_limit_excess_rad']:.4f} rad)"
         )
     if summary.get("mode") == "physics" and summary.get("cup_detachments", 0) > 0:
-        first = next(
-            (
-                e
-                for e in summary.get("events") or ()
-                if e["what"].endswith("detached during stance")
-            ),
-            None,
-        )
-        where = f" (first: {first['what'].split(':')[0]} at {first['t']:.2f} s)" if first else ""
+        first = summary.get("first_cup_detachment")
+        where = f" (first: leg {first['leg']} at {first['t']:.2f} s)" if first else ""
         why.append(f"{summary['cup_detachments']} cup detachments during stance{where}")
     if summary.get("servo_model") == "speed_limited" and summary.get(
         "joint_speed_over_limit_steps"

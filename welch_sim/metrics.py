@@ -104,6 +104,7 @@ def summarize(result) -> dict:
         "max_stretch_m": float(result.stretch.max()) if len(t) else 0.0,
         "command_clamps": int(result.clamps.sum()),
         "cup_detachments": int(result.detached.sum()),
+        "first_cup_detachment": _first_detachment(result),
         "ik_unreachable": int(result.unreachable.sum()),
         **_servo_report(result),
         **_estimator_report(result),
@@ -170,6 +171,12 @@ def _disturbance_report(result, err) -> list:
 def _at(t, x, when):
     idx = np.searchsorted(t, when - 1e-9)
     return float(x[idx]) if idx < len(x) else None
+
+
+def _first_detachment(result) -> dict | None:
+    """``{"t", "leg"}`` of the run's first cup lost during stance (None if none was)."""
+    first = getattr(result, "first_detachment", None)
+    return None if first is None else {"t": first[0], "leg": first[1]}
 
 
 def _excess_by_joint(result) -> dict:

@@ -145,6 +145,8 @@ class RunResult:
     controller_summary: dict | None = None  # a plug-in's run_summary(t, pose), summary.json
     # (ticks with the stance feedforward applied, stance ticks it skipped): None without it
     feedforward_counts: tuple[int, int] | None = None
+    # (t of its tick, leg 1..6) of the run's first cup lost during stance, else None
+    first_detachment: tuple[float, int] | None = None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -572,6 +574,7 @@ class Session:
                 self.surfaces = CupSurfaces(self.plant.model, task.n_ticks)
         self.dist = parse_disturbances(s.disturbance, s.source)
         self.events: list = []
+        self.first_detachment = None  # (t, leg) of the first cup lost during stance
         self.noise = None
         self.sensing = None
         if s.physics.sensing == "realistic" and self.plant.mode == "physics":
@@ -846,6 +849,8 @@ class Session:
         """``events``: each cup lost during stance in the tick at ``t`` (its row in
         timeseries.csv), the first :data:`DETACHMENT_EVENTS` of a run; then one line
         saying that the rest are counted, not listed."""
+        if self.first_detachment is None and len(legs):
+            self.first_detachment = (float(t), int(legs[0]))
         for logged, leg in enumerate(legs, start=self.totals["detachments"]):
             if logged < DETACHMENT_EVENTS:
                 self.events.append((t, f"leg {leg}: cup detached during stance"))
@@ -910,6 +915,7 @@ class Session:
             feedforward_counts=(
                 None if (ff := self.feedforward) is None else (ff.ticks, ff.skipped)
             ),
+            first_detachment=self.first_detachment,
             **rows,
         )
 

@@ -269,7 +269,8 @@ def test_the_load_constraints_keep_the_cups_where_the_free_run_loses_them(monkey
 
     The free run's detachments also check their events (with the list cut at two): one
     per cup lost, at a tick that counted one, naming a leg whose cup was commanded on,
-    then one line for the rest; the CLI's reason names the first."""
+    then one line for the rest; the CLI's reason names the first, which
+    ``first_cup_detachment`` gives as numbers."""
     import welch_sim.runner as runner
     from welch_sim.app import unsafe_reasons
     from welch_sim.metrics import summarize
@@ -289,9 +290,13 @@ def test_the_load_constraints_keep_the_cups_where_the_free_run_loses_them(monkey
     assert sum("further cup detachments" in e["what"] for e in free["events"]) == 1
     first = lost[0]["what"].split(":")[0]
     assert any(f"(first: {first} at {lost[0]['t']:.2f} s)" in w for w in unsafe_reasons(free))
+    # the structured first detachment: the record's first tick that counted one
+    k0 = int(np.flatnonzero(r_free.detached > 0)[0])
+    assert free["first_cup_detachment"] == {"t": float(r_free.t[k0]), "leg": int(first[4:])}
     held = summarize(_compliant_run(6.0))
     assert held["load_constraints"] is True and held["duration_s"] == pytest.approx(6.0)
     assert held["cup_detachments"] == 0 and held["joint_limit_violations"] == 0
+    assert held["first_cup_detachment"] is None
     assert not held["fell"]
     assert held["stance_feedforward_skipped"] == 0
 
