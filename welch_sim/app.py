@@ -142,12 +142,14 @@ def add_run_parser(sub) -> None:
     p.set_defaults(func=cmd_run)
 
 
-def add_list_parser(sub) -> None:
+def add_list_parser(sub, list_sweeps) -> None:
+    """Register ``welch-sim list``; ``list_sweeps()`` prints the shipped sweeps (the
+    sweep module's :func:`welch_sim.sweep.list_sweeps`, passed in: it imports this one)."""
     p = sub.add_parser("list", help="list the shipped scenarios (or sweeps)")
     p.add_argument(
         "--sweeps", action="store_true", help="list the shipped sweeps (welch-sim sweep NAME)"
     )
-    p.set_defaults(func=cmd_list)
+    p.set_defaults(func=cmd_list, list_sweeps=list_sweeps)
 
 
 VIEW_KEYS = """keys (besides MuJoCo's own):
@@ -512,14 +514,7 @@ def cmd_run(args) -> int:
 
 def cmd_list(args) -> int:
     if getattr(args, "sweeps", False):
-        from welch_sim.sweep import load_sweep, shipped_sweeps
-
-        for path in shipped_sweeps():
-            try:
-                desc = load_sweep(path).description
-            except WelchSimError as exc:
-                desc = f"(invalid: {exc})"
-            print(f"{path.stem:24s} {desc}")
+        args.list_sweeps()
         return EXIT_OK
     for name, path in shipped_scenarios().items():
         try:

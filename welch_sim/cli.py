@@ -30,7 +30,7 @@ EXIT_BROKEN_PIPE = 141
 def build_parser() -> argparse.ArgumentParser:
     from welch_sim.app import add_list_parser, add_run_parser, add_view_parser
     from welch_sim.info import add_info_parser
-    from welch_sim.sweep import add_sweep_parser
+    from welch_sim.sweep import add_sweep_parser, list_sweeps
 
     parser = argparse.ArgumentParser(
         prog="welch-sim",
@@ -41,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"welch-sim {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     add_run_parser(subparsers)
-    add_list_parser(subparsers)
+    add_list_parser(subparsers, list_sweeps)
     add_info_parser(subparsers)
     add_view_parser(subparsers)
     add_sweep_parser(subparsers)

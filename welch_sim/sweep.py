@@ -105,7 +105,7 @@ import numpy as np
 
 from controllers.messages import did_you_mean, unknown_key
 from welch_sim import scenario as scn
-from welch_sim.exceptions import ParameterError, ScenarioError, one_line
+from welch_sim.exceptions import ParameterError, ScenarioError, WelchSimError, one_line
 from welch_sim.interrupts import DEFER, NOTE, RAISE, Guard
 from welch_sim.outputs import check_dir_name, check_not_dangling, check_output_dir
 from welch_sim.scenario import Scenario, load_scenario, read_toml, with_overrides
@@ -440,6 +440,16 @@ def _check_runs(src: str, base: Scenario, runs: list, where: dict) -> None:
 def shipped_sweeps() -> list[Path]:
     """The sweep files shipped in ``scenarios/sweeps``, sorted by name."""
     return sorted(SWEEP_DIR.glob("*.toml"))
+
+
+def list_sweeps() -> None:
+    """Print each shipped sweep's name and description (``welch-sim list --sweeps``)."""
+    for path in shipped_sweeps():
+        try:
+            desc = load_sweep(path).description
+        except WelchSimError as exc:
+            desc = f"(invalid: {exc})"
+        print(f"{path.stem:24s} {desc}")
 
 
 def load_sweep(path: str | Path) -> Sweep:
