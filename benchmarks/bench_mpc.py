@@ -35,7 +35,14 @@ kernel of where the gait stands) are recorded once, then replayed through a fres
 controller per solver, the solvers taking turns pass by pass (the lowest median of
 ``SOLVER_PASSES`` passes is reported). Agreement: the largest stride difference
 against OSQP's. A solver whose package is missing (the ``[solvers]`` extra) is
-reported as such.
+reported as such. The solvers run with ``qp_hot_start = false`` there, so that each
+takes every step's first QP (with the hot start they would see a few per cent of them).
+
+(4) The hot start (``MpcConfig.qp_hot_start``) on those same steps: the run's own
+configuration with it on and off, in turn pass by pass, the lowest median of each;
+the QPs OSQP solved, its ADMM iterations, and the largest stride difference and the
+steps whose SQP iteration count differs between the two
+(``hot_start_on_paper_kinematic``).
 """
 
 from __future__ import annotations
@@ -222,7 +229,7 @@ def time_solvers(geom, cfg, steps):
     for _ in range(SOLVER_PASSES):
         for name in QP_SOLVERS:  # the solvers take turns: the load drifts over minutes
             try:
-                mpc = StrideMpc(geom, dataclasses.replace(cfg, qp_solver=name))
+                mpc = StrideMpc(geom, dataclasses.replace(cfg, qp_solver=name, qp_hot_start=False))
             except Exception as exc:  # noqa: BLE001 - the [solvers] extra is not installed
                 out[name] = {"error": str(exc)}
                 continue
@@ -246,6 +253,45 @@ def time_solvers(geom, cfg, steps):
             "max_abs_u_diff_vs_osqp": float(np.max(np.abs(u - ref_u))),
             "statuses": {str(k): int(v) for k, v in zip(names, counts, strict=True)},
         }
+    return out
+
+
+def time_hot_start(geom, cfg, steps) -> dict:
+    """The run's steps with ``qp_hot_start`` on and off (module docstring, (4))."""
+    best = {}
+    for _ in range(SOLVER_PASSES):
+        for hot in (True, False):  # in turn: the load drifts over minutes
+            mpc = StrideMpc(geom, dataclasses.replace(cfg, qp_hot_start=hot))
+            admm = []
+            solve = mpc._solver.solve
+
+            def counted(solve=solve, admm=admm, **kw):
+                res = solve(**kw)
+                admm.append(int(res.info.iter))
+                return res
+
+            mpc._solver.solve = counted
+            ms, u, iters = [], [], []
+            for args, limb in steps:
+                t0 = time.perf_counter()
+                res = mpc.step(*args, limb=limb)
+                ms.append((time.perf_counter() - t0) * 1e3)
+                u.append(res.u)
+                iters.append(res.sqp_iters)
+            ms = np.asarray(ms)
+            if hot not in best or np.median(ms) < np.median(best[hot][0]):
+                best[hot] = (ms, np.asarray(u), np.asarray(iters), admm)
+    out = {}
+    for hot, (ms, _, _, admm) in best.items():
+        out["on" if hot else "off"] = {
+            "step_ms_median": float(np.median(ms)),
+            "step_ms_mean": float(np.mean(ms)),
+            "step_ms_p99": float(np.percentile(ms, 99)),
+            "osqp_solves": len(admm),
+            "osqp_admm_iterations": int(sum(admm)),
+        }
+    out["max_abs_u_diff"] = float(np.max(np.abs(best[True][1] - best[False][1])))
+    out["steps_with_other_sqp_iters"] = int(np.count_nonzero(best[True][2] != best[False][2]))
     return out
 
 
@@ -351,6 +397,7 @@ def main(argv=None) -> int:
         run_geom, run_cfg, steps = run_steps()
         solvers = time_solvers(run_geom, run_cfg, steps)
         out["solvers_on_paper_kinematic"] = {"n_steps": len(steps), **solvers}
+        out["hot_start_on_paper_kinematic"] = time_hot_start(run_geom, run_cfg, steps)
     else:
         # Paired with the tripod on this loop, alternately (tripod pass, gait pass, ...):
         # the machine's speed drifts over minutes, a pair's ratio much less.
@@ -394,6 +441,19 @@ def main(argv=None) -> int:
                 f"  p99 {row['step_ms_p99']:.4f} ms"
                 f"  max |u - u_osqp| {row['max_abs_u_diff_vs_osqp']:.3g}  {row['statuses']}"
             )
+        hot = out["hot_start_on_paper_kinematic"]
+        print("The hot start on the same steps (qp_hot_start on / off):")
+        for key in ("on", "off"):
+            row = hot[key]
+            print(
+                f"  {key:<9} median {row['step_ms_median']:.4f} ms"
+                f"  mean {row['step_ms_mean']:.4f} ms  p99 {row['step_ms_p99']:.4f} ms"
+                f"  OSQP {row['osqp_solves']} QPs, {row['osqp_admm_iterations']} ADMM iterations"
+            )
+        print(
+            f"  max |u_on - u_off| {hot['max_abs_u_diff']:.3g}, "
+            f"{hot['steps_with_other_sqp_iters']} steps with another QP count"
+        )
         print(f"-> {RESULT.relative_to(ROOT)}")
     else:
         print(f"-> {result.relative_to(ROOT)}")

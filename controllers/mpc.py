@@ -67,19 +67,20 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
   bit (tests/welch_sim/test_mpc_duals.py).
 * Hot start (``qp_hot_start``, on by default): the first QP of a step is first tried
   by that refinement from the previous step's final active set without its limb rows
-  (the refinement adds those that bind), and OSQP is called only when the refinement
-  does not end on the QP's optimum. The QP has a unique optimum (P is positive
-  definite) and the refinement returns a point only when it is that optimum exactly,
-  so the strides are those of OSQP followed by the refinement; they could differ only
-  where the refinement of OSQP's active set fails (OSQP's approximate solution is then
-  applied) or where two working sets give the same optimum in different rounding. On
-  the shipped runs the strides and the QPs per step are the same to the bit; in the
-  5000 steps of ``paper_kinematic`` OSQP is called about 200 times and the median
-  step takes about 30 % less time (``benchmarks/bench_mpc.py``). Keeping the limb rows
-  in the guess calls OSQP less often but can end a step on a working set holding a
-  limb row of zero multiplier, which is not taken for the relaxation's optimum and
-  costs the step a second QP. ``qp_hot_start = false`` has the solver take every
-  step's first QP (the form described above).
+  (linearised at another point; the refinement adds those that bind), and OSQP is
+  called only when the refinement does not end on an optimum. Each QP has one optimum
+  (P is positive definite) and the refinement returns a point only when it passes the
+  optimality test (rows within 1e-9, no multiplier wrong-signed beyond the dual
+  tolerance), so a stride changes only (a) by rounding, where two working sets both
+  pass the test; (b) where one path's working set holds a limb row of zero multiplier
+  and the other's does not, which decides whether the step takes the relaxation's
+  optimum (not seen on the shipped runs); or (c) where the refinement fails and
+  OSQP's approximate solution is applied, or OSQP reaches its iteration limit: OSQP
+  then starts from another point (after steps that did without it, from the last
+  step's exact solution and multipliers, :meth:`StrideMpc._warm_from_exact`, its own
+  last solution being stale). Measured on the shipped scenarios, on against off:
+  docs/performance.md. ``qp_hot_start = false`` has the solver take every step's
+  first QP (the form described above).
 * ``qp_solver = "daqp"`` or ``"quadprog"`` (:mod:`controllers.qp`, the optional extra
   ``welch-sim[solvers]``) replaces OSQP by an exact dense active-set solver; the
   refinement and everything else stay the same (its multipliers give the active set).
@@ -579,6 +580,7 @@ class StrideMpc:
         self._eye_n = np.eye(n)
         self._eye3 = np.eye(_NU)
         self._kkt_limb_free = False  # the last accepted KKT point's set has no limb row
+        self._kkt_dual = (np.zeros(0, dtype=int), None)  # its working rows and multipliers
         self._p_inv = None  # P^-1 of the current step (Schur-complement KKT solves)
         self._x_unc = np.zeros(n)  # unconstrained minimiser -P^-1 q of the current step
         self._dual_tol = 0.0
@@ -616,6 +618,8 @@ class StrideMpc:
         self._x_warm = np.zeros(self._n)
         self._relax_next = False  # start the next step with the relaxation (no limb rows)
         self._hot = None  # the last step's final active set (MpcConfig.qp_hot_start)
+        self._hot_xy = None  # (x, working rows, multipliers) of the last step's last QP
+        self._solver_ran = True  # the solver solved a QP in the last step (else stale)
         if self._solver is not None:
             self._solver.warm_start(x=np.zeros(self._n), y=np.zeros(self._m))
 
@@ -785,6 +789,8 @@ class StrideMpc:
             x_new, work = self._kkt(*work) if work is not None else (None, None)
             if x_new is None:
                 # The solver's first QP of a step takes P and q (OSQP's update).
+                if not solver_has_cost and not self._solver_ran:
+                    self._warm_from_exact()  # hot-started steps left OSQP's start stale
                 failed, n_iter, sol_x, sol_y = self._qp(q, px, not solver_has_cost)
                 solver_has_cost = True
                 qp_iters += n_iter
@@ -846,6 +852,8 @@ class StrideMpc:
             g_x = self._limb.values(u)
         self._relax_next = bool(limb_on and converged and limb_free)
         self._hot = work if c.qp_hot_start and converged else None
+        self._hot_xy = (x.copy(), *self._kkt_dual) if self._hot is not None else None
+        self._solver_ran = solver_has_cost
         if fallback:
             self.reset()
         else:
@@ -875,6 +883,18 @@ class StrideMpc:
         low, up = low.copy(), up.copy()
         low[self._r_limb] = up[self._r_limb] = False
         return low, up
+
+    def _warm_from_exact(self) -> None:
+        """Start OSQP from the last step's exact solution: the primal and the
+        multipliers of its last QP, as the solver would start from its own solution of
+        that step had it solved it (the hot start skipped OSQP since)."""
+        if self._solver is None or self._hot_xy is None:
+            return
+        x, idx, nu = self._hot_xy
+        y = np.zeros(self._m)
+        if idx.size:
+            y[idx] = nu
+        self._solver.warm_start(x=x, y=y)
 
     def _qp(self, q, px, new_cost):
         """Solve the current QP: ``(failure status or None, iterations, x, y)``."""
@@ -962,6 +982,7 @@ class StrideMpc:
             idx = (low | up).nonzero()[0]
             if idx.size == 0:
                 xs = self._x_unc
+                nu = None
             else:
                 aa = self._A[idx]
                 is_low = low[idx]
@@ -987,6 +1008,7 @@ class StrideMpc:
                 if _finite(xs):
                     # the limb rows are the last ones: none in the set if its last is not
                     self._kkt_limb_free = idx.size == 0 or int(idx[-1]) < self._r_limb.start
+                    self._kkt_dual = (idx, nu)  # its multipliers (OSQP's sign convention)
                     return xs, (low, up)
                 return None, None
             if below[j] > above[j]:

@@ -5,7 +5,8 @@ running: a benchmark takes minutes and rewrites its committed JSON in
 The scripts run in one child process (``runpy``, as ``python benchmarks/X.py`` runs
 them), so that the package imports are paid once; a script that ignored its arguments
 would run its benchmark there: it is stopped when it opens a result for writing (so a
-failing test leaves the committed results alone), or by the timeout.
+failing test leaves the committed results alone; ``open``, ``os.open`` and the moves
+``os.replace`` / ``os.rename`` are guarded), or by the timeout.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BENCHMARKS = ROOT / "benchmarks"
 
 _CHILD = r"""
-import builtins, contextlib, io, json, runpy, sys
+import builtins, contextlib, io, json, os, runpy, sys
 results = sys.argv.pop(1)
 real_open = io.open
 
@@ -28,7 +29,22 @@ def guarded(file, mode="r", *args, **kwargs):  # a benchmark that runs cannot wr
         raise RuntimeError(f"{file} opened for writing")
     return real_open(file, mode, *args, **kwargs)
 
+def guarded_os_open(path, flags, *args, **kwargs):  # tempfile.mkstemp's way in
+    if flags & (os.O_WRONLY | os.O_RDWR | os.O_CREAT) and str(path).startswith(results):
+        raise RuntimeError(f"{path} opened for writing")
+    return real_os_open(path, flags, *args, **kwargs)
+
+def guarded_move(real):  # os.replace / os.rename onto a result
+    def move(src, dst, *args, **kwargs):
+        if str(dst).startswith(results):
+            raise RuntimeError(f"{dst} written by a move")
+        return real(src, dst, *args, **kwargs)
+    return move
+
+real_os_open = os.open
 builtins.open = io.open = guarded
+os.open = guarded_os_open
+os.replace, os.rename = guarded_move(os.replace), guarded_move(os.rename)
 out = {}
 for path in sys.argv[1:]:
     for args in (["--help"], ["--no-such-option"]):

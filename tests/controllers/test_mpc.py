@@ -728,3 +728,42 @@ def test_osqp_gets_the_steps_cost_when_called_after_a_hot_start(monkeypatch):
     for entries in log:
         if "solve" in entries:
             assert entries[entries.index("solve") - 1] is True  # the update had q
+
+
+@OSQP_ONLY
+def test_osqp_starts_from_the_last_exact_solution_after_hot_started_steps(monkeypatch):
+    """When the steps before did without OSQP, its own last solution is stale: it is
+    started from the last step's exact solution (primal x; multipliers of the right
+    signs on that QP's active rows) instead."""
+    mpc = StrideMpc(GEOM, dataclasses.replace(PAPER_BOUNDS, qp_hot_start=True))
+    solver = mpc._solver
+    log = []  # per step: ("warm", x, y) and "solve" in order
+    warm_start, solve, step = solver.warm_start, solver.solve, mpc.step
+
+    def warmed(x=None, y=None):
+        log[-1].append(("warm", None if x is None else np.array(x), np.array(y)))
+        return warm_start(x=x, y=y)
+
+    monkeypatch.setattr(solver, "warm_start", warmed)
+    monkeypatch.setattr(solver, "solve", lambda **k: (log[-1].append("solve"), solve(**k))[1])
+    results = []
+
+    def logged(*a, **k):
+        log.append([])
+        results.append(step(*a, **k))
+        return results[-1]
+
+    monkeypatch.setattr(mpc, "step", logged)
+    closed_loop(mpc, 300)
+    checked = 0
+    for k in range(1, len(log)):
+        if "solve" not in log[k] or "solve" in log[k - 1] or not results[k - 1].converged:
+            continue
+        first = log[k].index("solve")
+        warm = [e for e in log[k][:first] if e != "solve" and e[0] == "warm"]
+        assert warm, k  # the stale start was replaced
+        _, x, y = warm[-1]
+        assert np.array_equal(x, results[k - 1].delta_horizon.ravel())
+        assert y.shape == (mpc._m,) and np.all(np.isfinite(y))
+        checked += 1
+    assert checked > 3  # the case occurred
