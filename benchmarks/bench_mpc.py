@@ -222,6 +222,16 @@ def run_steps(scenario="paper_kinematic"):
     return make_geometry(s)[0], s.controller.mpc, steps
 
 
+def replay(mpc, steps):
+    """Each recorded step through ``mpc``: ``(step times [ms], strides, results)``."""
+    ms, results = [], []
+    for args, limb in steps:
+        t0 = time.perf_counter()
+        results.append(mpc.step(*args, limb=limb))
+        ms.append((time.perf_counter() - t0) * 1e3)
+    return np.asarray(ms), np.asarray([r.u for r in results]), results
+
+
 def time_solvers(geom, cfg, steps):
     """Per solver: step times (best pass), strides, statuses; None if not installed."""
     out = {}
@@ -233,16 +243,9 @@ def time_solvers(geom, cfg, steps):
             except Exception as exc:  # noqa: BLE001 - the [solvers] extra is not installed
                 out[name] = {"error": str(exc)}
                 continue
-            ms, u, status = [], [], []
-            for args, limb in steps:
-                t0 = time.perf_counter()
-                res = mpc.step(*args, limb=limb)
-                ms.append((time.perf_counter() - t0) * 1e3)
-                u.append(res.u)
-                status.append(res.status)
-            ms = np.asarray(ms)
+            ms, u, results = replay(mpc, steps)
             if name not in best or np.median(ms) < np.median(best[name][0]):
-                best[name] = (ms, np.asarray(u), status)
+                best[name] = (ms, u, [r.status for r in results])
     ref_u = best["osqp"][1]
     for name, (ms, u, status) in best.items():
         names, counts = np.unique(status, return_counts=True)
@@ -271,16 +274,9 @@ def time_hot_start(geom, cfg, steps) -> dict:
                 return res
 
             mpc._solver.solve = counted
-            ms, u, iters = [], [], []
-            for args, limb in steps:
-                t0 = time.perf_counter()
-                res = mpc.step(*args, limb=limb)
-                ms.append((time.perf_counter() - t0) * 1e3)
-                u.append(res.u)
-                iters.append(res.sqp_iters)
-            ms = np.asarray(ms)
+            ms, u, results = replay(mpc, steps)
             if hot not in best or np.median(ms) < np.median(best[hot][0]):
-                best[hot] = (ms, np.asarray(u), np.asarray(iters), admm)
+                best[hot] = (ms, u, np.asarray([r.sqp_iters for r in results]), admm)
     out = {}
     for hot, (ms, _, _, admm) in best.items():
         out["on" if hot else "off"] = {
