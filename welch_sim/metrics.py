@@ -80,6 +80,9 @@ def summarize(result) -> dict:
         "reference_stride": s.controller.reference_stride if paper else None,
         "limb_constraints": s.controller.mpc.limb_constraints if paper else None,
         "load_constraints": s.controller.load_constraints if paper else None,
+        # the MPC's QP solver and whether its steps start from the last active set
+        "qp_solver": s.controller.mpc.qp_solver if paper else None,
+        "qp_hot_start": s.controller.mpc.qp_hot_start if paper else None,
         # the feedforward leads the gait's stance targets (None with a joint-level plug-in)
         "stance_feedforward": s.controller.stance_feedforward if gait else None,
         # ticks the feedforward led the stance targets, stance ticks its model failed on

@@ -96,3 +96,20 @@ def test_heading_error_counts_whole_turns_behind_a_spinning_reference():
     np.testing.assert_allclose(
         heading_error(types.SimpleNamespace(pose=wrapped, pose_ref=ahead)), 0.0, atol=1e-9
     )
+
+
+@pytest.mark.parametrize("hot", [True, False])
+def test_the_summary_labels_the_mpcs_solver_and_hot_start(hot):
+    """A run's summary says which QP solver the MPC used and whether its steps started
+    from the last active set (the two forms can part where OSQP's iteration limit decides
+    a step: docs/performance.md); both are the scenario's settings."""
+    from welch_sim.metrics import summarize
+    from welch_sim.runner import run_loop
+
+    s = with_overrides(
+        load_scenario("paper_kinematic"),
+        run={"duration": 0.5},
+        controller={"qp_hot_start": hot, "qp_solver": "osqp"},
+    )
+    summary = summarize(run_loop(s))
+    assert summary["qp_hot_start"] is hot and summary["qp_solver"] == "osqp"
