@@ -133,6 +133,7 @@ Phase codes: :data:`STANCE` = 0, :data:`SWING` = 1.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -177,6 +178,7 @@ def swing_profile(s):
     return s - np.sin(w) / (2.0 * np.pi), 0.5 * (1.0 - np.cos(w))
 
 
+@functools.lru_cache(maxsize=16)  # a scan of about 260 IK calls, the same for a geometry
 def max_lift_height(geom: RobotGeometry, step: float = 1e-3, tol: float = 1e-7) -> float:
     """[m] The highest lift of the nominal foot p0, along the support normal, at which
     its leg's IK keeps all four joints in range: the sanity bound of ``lift_height``.

@@ -206,7 +206,7 @@ def preset(name: str) -> GaitPattern:
         return GaitPattern("ripple", 2.0 / 3.0, (0.0, third, 2 * third, 0.0, third, 2 * third))
     if name == "wave":
         return GaitPattern("wave", 5.0 / 6.0, tuple(j / 6.0 for j in range(6)))
-    raise GaitPatternError(f"gait.type: {not_one_of(name, ('tripod', 'ripple', 'wave'))}")
+    raise GaitPatternError(f"gait.type: {not_one_of(name, NAMED_GAITS)}")
 
 
 TRIPOD = preset("tripod")

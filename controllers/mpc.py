@@ -617,8 +617,9 @@ class StrideMpc:
         """Forget the SQP warm start (the previous solution)."""
         self._x_warm = np.zeros(self._n)
         self._relax_next = False  # start the next step with the relaxation (no limb rows)
-        self._hot = None  # the last step's final active set (MpcConfig.qp_hot_start)
-        self._hot_xy = None  # (x, working rows, multipliers) of the last step's last QP
+        # MpcConfig.qp_hot_start: the last step's last QP, ((low, up) its final active
+        # set, x its solution, (working rows, multipliers)); None after a reset
+        self._hot = None
         self._solver_ran = True  # the solver solved a QP in the last step (else stale)
         if self._solver is not None:
             self._solver.warm_start(x=np.zeros(self._n), y=np.zeros(self._m))
@@ -851,8 +852,8 @@ class StrideMpc:
             x[:_NU] = u - base
             g_x = self._limb.values(u)
         self._relax_next = bool(limb_on and converged and limb_free)
-        self._hot = work if c.qp_hot_start and converged else None
-        self._hot_xy = (x.copy(), *self._kkt_dual) if self._hot is not None else None
+        hot = c.qp_hot_start and converged and work is not None
+        self._hot = (work, x, self._kkt_dual) if hot else None
         self._solver_ran = solver_has_cost
         if fallback:
             self.reset()
@@ -879,8 +880,7 @@ class StrideMpc:
         """The working set a step's first QP starts from (``qp_hot_start``): the last
         step's final active set without its limb rows (linearised elsewhere, or absent
         from this QP if it is the relaxation; the refinement adds those that bind)."""
-        low, up = self._hot
-        low, up = low.copy(), up.copy()
+        low, up = self._hot[0]  # the refinement's own copies, replaced at the step's end
         low[self._r_limb] = up[self._r_limb] = False
         return low, up
 
@@ -888,9 +888,9 @@ class StrideMpc:
         """Start OSQP from the last step's exact solution: the primal and the
         multipliers of its last QP, as the solver would start from its own solution of
         that step had it solved it (the hot start skipped OSQP since)."""
-        if self._solver is None or self._hot_xy is None:
+        if self._solver is None or self._hot is None:
             return
-        x, idx, nu = self._hot_xy
+        _, x, (idx, nu) = self._hot
         y = np.zeros(self._m)
         if idx.size:
             y[idx] = nu

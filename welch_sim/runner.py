@@ -305,7 +305,6 @@ def reference_stride_length(s: Scenario, geom: RobotGeometry):
     """Eq. 16 mean stride of the feasible region (the MPC's margins included)."""
     c = s.controller
     check_margins(s, geom)
-    check_lift_height(s, geom)
     bounds = LimbBounds.from_geometry(
         geom, stretch_max=geom.s_hor_max - c.mpc.stretch_margin, yaw_margin=c.mpc.yaw_margin
     )
@@ -449,6 +448,7 @@ def prepare(s: Scenario) -> Prepared:
             f"{length:.3f} s, got {duration}"
         )
     check_record_size(s, duration)
+    check_lift_height(s, geom)
     region, stride_len = reference_stride_length(s, geom)
     engage = s.controller.gait.suction_engage
     # Every swing, (1 - duty) of the period, outlasts the cups' engage lead (overlap).

@@ -390,10 +390,7 @@ class VideoRecorder:
         except BaseException as exc:
             self._pool.shutdown(cancel_futures=True)
             self._pool = None
-            raise RendererError(
-                f"{type(exc).__name__}: {exc}".splitlines()[0]
-                + f" [in a render process; MUJOCO_GL={gl_backend() or '(unset)'}]"
-            ) from exc
+            raise RendererError(f"{gl_failure(exc)} (in a render process)") from exc
         failed = [w for w in why if w is not None]
         if failed:
             self._pool.shutdown(cancel_futures=True)
