@@ -227,51 +227,33 @@ def apply_flags(s: Scenario, args) -> Scenario:
     CSV's length where it does not (``welch_sim.runner.prepare``).
     """
     flag = args.__dict__.get
-    run, ctrl, initial = {}, {}, {}
-    if flag("mode"):
-        run["mode"] = flag("mode")
-    if flag("scene"):
-        run["scene"] = flag("scene")
-    if flag("duration") is not None:
-        if not (math.isfinite(flag("duration")) and flag("duration") > 0):
-            raise WelchSimError(f"--duration: must be > 0, got {flag('duration')}")
-        run["duration"] = flag("duration")
-    if flag("seed") is not None:
-        run["seed"] = flag("seed")
-    if flag("video") is not None:
-        run["video"] = flag("video")
-    if flag("no_limb_constraints"):
-        ctrl["limb_constraints"] = False
-    if flag("reference_stride"):
-        ctrl["reference_stride"] = flag("reference_stride")
-    if flag("policy"):
-        ctrl["policy"] = flag("policy")
-    if flag("level"):
-        ctrl["level"] = flag("level")
-    if flag("initial_pose") is not None:
-        if not all(math.isfinite(v) for v in flag("initial_pose")):
-            raise WelchSimError(
-                f"--initial-pose: must be 3 finite numbers, got {flag('initial_pose')}"
-            )
-        initial["pose"] = tuple(flag("initial_pose"))
-    changes = {}
-    if run:
-        changes["run"] = run
-    if ctrl:
-        changes["controller"] = ctrl
-    if initial:
-        changes["initial"] = initial
-    if flag("gait"):
-        changes["gait"] = {"type": flag("gait"), "duty": None, "offsets": None}
-    if flag("reference_csv") is not None:
-        changes["reference"] = {"type": "csv", "path": str(Path(flag("reference_csv")).resolve())}
-    if not changes:
-        return s
-    flags = {
-        key: _flag_name(dest, flag(dest))
-        for dest, key in FLAG_KEYS.items()
-        if flag(dest) is not None and (flag(dest) is not False or dest == "video")
+    # The flags given, in FLAG_KEYS's order (a store_true flag left off is False, an
+    # empty string is no value; --no-video is a False given)
+    given = {
+        dest: flag(dest)
+        for dest in FLAG_KEYS
+        if flag(dest) is not None
+        and flag(dest) != ""
+        and (flag(dest) is not False or dest == "video")
     }
+    if not given:
+        return s
+    changes: dict[str, dict] = {}
+    for dest, value in given.items():
+        if dest == "duration" and not (math.isfinite(value) and value > 0):
+            raise WelchSimError(f"--duration: must be > 0, got {value}")
+        if dest == "initial_pose":
+            if not all(math.isfinite(v) for v in value):
+                raise WelchSimError(f"--initial-pose: must be 3 finite numbers, got {value}")
+            value = tuple(value)
+        if dest == "gait":  # the named pattern replaces the file's duty and offsets
+            changes["gait"] = {"type": value, "duty": None, "offsets": None}
+        elif dest == "reference_csv":
+            changes["reference"] = {"type": "csv", "path": str(Path(value).resolve())}
+        else:
+            table, _, key = FLAG_KEYS[dest].partition(".")
+            changes.setdefault(table, {})[key] = False if dest == "no_limb_constraints" else value
+    flags = {FLAG_KEYS[dest]: _flag_name(dest, value) for dest, value in given.items()}
     try:
         out = with_overrides(s, source=f"{s.source} with command-line flags", **changes)
     except ScenarioError as exc:
