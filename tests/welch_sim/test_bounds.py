@@ -25,10 +25,10 @@ from welch_sim.scenario import load_scenario, scenario_from_dict, shipped_scenar
 GEOM = RobotGeometry.from_params()
 
 
-def test_the_lift_bound_is_where_joint_2_reaches_its_upper_limit_over_the_nominal_foot():
-    # Forward kinematics alone: joint 2 at its upper limit, the cup kept parallel to the
-    # support (q4 = -(q2 + q3)); the knee q3 that puts the foot over p0 horizontally
-    # gives the lift at which the raised nominal foot leaves joint 2's range.
+def _fk_lift() -> tuple[float, float]:
+    """``(lift, q3)`` by forward kinematics alone: joint 2 at its upper limit, the cup kept
+    parallel to the support (q4 = -(q2 + q3)); the knee q3 that puts the foot over p0
+    horizontally gives the lift at which the raised nominal foot leaves joint 2's range."""
     q2 = GEOM.joint_upper[1]
     p0 = GEOM.nominal_foot_in_body[0]
 
@@ -38,7 +38,19 @@ def test_the_lift_bound_is_where_joint_2_reaches_its_upper_limit_over_the_nomina
         return GEOM.foot_in_body(q)[0]
 
     q3 = brentq(lambda a: foot(a)[0] - p0[0], -math.pi / 2, 0.0)
-    lift = foot(q3)[2] - p0[2]
+    return foot(q3)[2] - p0[2], q3
+
+
+def _mujoco_payload_kg() -> float:
+    """Six joint-2 servos at their torque limit, each holding a sixth of the weight L2
+    ahead of it, less the robot's mass as MuJoCo compiled it."""
+    mp = load_model_params()
+    robot_kg = float(load_scene("floor").body_mass.sum())
+    return 6.0 * mp.actuator.force_limit / (9.81 * GEOM.l2) - robot_kg
+
+
+def test_the_lift_bound_is_where_joint_2_reaches_its_upper_limit_over_the_nominal_foot():
+    lift, q3 = _fk_lift()
     assert GEOM.joint_lower[2] <= q3 <= GEOM.joint_upper[2]
     assert max_lift_height(GEOM) == pytest.approx(lift, abs=1e-6)
 
@@ -67,14 +79,17 @@ def test_every_shipped_scenario_is_inside_the_bounds():
 
 
 KIN = '[run]\nmode = "kinematic"\nduration = 1.0\n'
+# The bounds the messages must state, derived as in the tests above (not the code's)
+LIFT = _fk_lift()[0]
+PAYLOAD = _mujoco_payload_kg()
 
 
 @pytest.mark.parametrize(
     "text, fragment",
     [
-        (KIN + "[gait]\nlift_height = 0.5\n", "gait.lift_height: must be in (0, 0.2543] m"),
-        (KIN + "[gait]\nlift_height = 5.0\n", "gait.lift_height: must be in (0, 0.2543] m"),
-        ("[physics]\npayload_kg = 1e6\n", "physics.payload_kg: must be in [0, 94.1] kg"),
+        (KIN + "[gait]\nlift_height = 0.5\n", f"gait.lift_height: must be in (0, {LIFT:.4f}] m"),
+        (KIN + "[gait]\nlift_height = 5.0\n", f"gait.lift_height: must be in (0, {LIFT:.4f}] m"),
+        ("[physics]\npayload_kg = 1e6\n", f"physics.payload_kg: must be in [0, {PAYLOAD:.1f}] kg"),
         ("[physics]\nfall_tilt = 1e9\n", "physics.fall_tilt: must be in (0, 3.14159] rad"),
         ("[physics]\nfall_tilt = 0.0\n", "physics.fall_tilt: must be in (0, 3.14159] rad"),
         (
