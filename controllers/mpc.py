@@ -60,6 +60,11 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
   idea of OSQP's own "polishing", which stays off because it prints to stdout when no
   constraint is active. The QP of a later SQP iteration is first tried by the same
   refinement from the previous QP's active set; OSQP is called when it fails.
+  When OSQP stops at its iteration limit, the refinement is tried from its last
+  iterate's active set (up to ``_RECOVERY_ROUNDS`` working-set corrections): if it
+  ends on the exact optimum (the same test) the step goes on with it, as after a
+  solve; only otherwise is the step a ``"fallback_max_iter"``
+  (``StrideMpc.qp_recoveries`` counts the QPs so recovered).
   Multipliers OSQP returns below 1e-200 in magnitude are set to exactly 0 before its
   next warm start (``_DUAL_FLUSH``): those of inactive rows, above all the relaxation's
   unbounded limb rows, decay over the warm-started solves into subnormal floats, which
@@ -67,20 +72,22 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
   bit (tests/welch_sim/test_mpc_duals.py).
 * Hot start (``qp_hot_start``, on by default): the first QP of a step is first tried
   by that refinement from the previous step's final active set without its limb rows
-  (linearised at another point; the refinement adds those that bind), and OSQP is
-  called only when the refinement does not end on an optimum. Each QP has one optimum
+  (linearised at another point; the refinement adds those that bind), with up to
+  ``_HOT_START_ROUNDS`` working-set corrections, and OSQP is called only when the
+  refinement does not end on an optimum. Each QP has one optimum
   (P is positive definite) and the refinement returns a point only when it passes the
   optimality test (rows within 1e-9, no multiplier wrong-signed beyond the dual
   tolerance), so a stride changes only (a) by rounding, where two working sets both
   pass the test; (b) where one path's working set holds a limb row of zero multiplier
   and the other's does not, which decides whether the step takes the relaxation's
   optimum (not seen on the shipped runs); or (c) where the refinement fails and
-  OSQP's approximate solution is applied, or OSQP reaches its iteration limit: OSQP
-  then starts from another point (after steps that did without it, from the last
-  step's exact solution and multipliers, :meth:`StrideMpc._warm_from_exact`, its own
-  last solution being stale). Measured on the shipped scenarios, on against off:
-  docs/performance.md. ``qp_hot_start = false`` has the solver take every step's
-  first QP (the form described above).
+  OSQP's approximate solution is applied, or OSQP reaches its iteration limit and the
+  refinement cannot recover the QP from its last iterate: OSQP then starts from
+  another point (after steps that did without it, from the last step's exact solution
+  and multipliers, :meth:`StrideMpc._warm_from_exact`, its own last solution being
+  stale). Measured on the shipped scenarios, on against off: docs/performance.md.
+  ``qp_hot_start = false`` has the solver take every step's first QP (the form
+  described above).
 * ``qp_solver = "daqp"`` or ``"quadprog"`` (:mod:`controllers.qp`, the optional extra
   ``welch-sim[solvers]``) replaces OSQP by an exact dense active-set solver; the
   refinement and everything else stay the same (its multipliers give the active set).
@@ -101,7 +108,8 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
 
 Fallback policy (never raises, never returns NaN). Triggered by: non-finite inputs
 (``"fallback_nonfinite"``), an OSQP status other than solved / solved_inaccurate
-(``"fallback_infeasible"`` for primal or dual infeasibility, ``"fallback_max_iter"``,
+(``"fallback_infeasible"`` for primal or dual infeasibility, ``"fallback_max_iter"``
+where the refinement does not recover the QP from OSQP's last iterate,
 ``"fallback_time_limit"``, ``"fallback_non_convex"``, ``"fallback_osqp_<status>"``), a
 non-finite QP solution or linearisation (``"fallback_nonfinite"``), or any exception
 inside the step (``"fallback_exception"``). The stride returned is the first of
@@ -175,6 +183,13 @@ _OSQP_INFTY = 1e30  # OSQP's infinity (the wrapper clips bounds to it the same w
 _DUAL_FLUSH = 1e-200
 _REFINE_TOL = 1e-9  # [m | rad] row tolerance for accepting the active-set refinement
 _ACTIVE_SET_ROUNDS = 4  # working-set corrections of the KKT refinement
+# Working-set corrections from the hot start's guess (the last step's active set): a
+# step whose active set changed by more rows than a few still ends on the refinement.
+_HOT_START_ROUNDS = 12
+# Working-set corrections when recovering a QP at OSQP's iteration limit (rare: the
+# step would otherwise be a fallback, so more rounds than usual are worth trying).
+_RECOVERY_ROUNDS = 24
+_MAX_ITER = int(osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
 _BISECTION_POINTS = 16  # points per bisection round
 _BISECTION_ROUNDS = 4  # resolution 16^-4 of the segment
 
@@ -587,6 +602,9 @@ class StrideMpc:
         self._p = None  # P of the current step (the dense solvers take it whole)
         self._dense = None  # the dense active-set solver (MpcConfig.qp_solver), if any
         self._solver = None  # OSQP, if that is the solver
+        # QPs at OSQP's iteration limit solved exactly from its last iterate's active set
+        # (StrideMpc._recovered) since the MPC was made; each would have been a fallback.
+        self.qp_recoveries = 0
         if c.qp_solver != "osqp":
             self._dense = make_dense_solver(c.qp_solver, m, self._r_del)
             self.reset()
@@ -781,13 +799,16 @@ class StrideMpc:
         qp_iters = 0
         converged = False
         solver_has_cost = False  # the solver holds this step's P and q
+        rounds = _ACTIVE_SET_ROUNDS
         if self._hot is not None:  # qp_hot_start: the last step's final active set
             work = self._hot_guess()
+            rounds = _HOT_START_ROUNDS
         it = 0
         while True:
             # The QP of SQP iteration it + 1, linearised at x: first a KKT solve on the
             # previous QP's active set (exact if that set is still optimal), else OSQP.
-            x_new, work = self._kkt(*work) if work is not None else (None, None)
+            x_new, work = self._kkt(*work, rounds=rounds) if work is not None else (None, None)
+            rounds = _ACTIVE_SET_ROUNDS
             if x_new is None:
                 # The solver's first QP of a step takes P and q (OSQP's update).
                 if not solver_has_cost and not self._solver_ran:
@@ -796,17 +817,23 @@ class StrideMpc:
                 solver_has_cost = True
                 qp_iters += n_iter
                 if failed is not None:
-                    return self._fallback(failed, u_ref, ups_prev, t0, it + 1, qp_iters)
-                x_new = np.array(sol_x, dtype=float)
-                if not _finite(x_new):
-                    return self._fallback(
-                        "fallback_nonfinite", u_ref, ups_prev, t0, it + 1, qp_iters
-                    )
-                if c.refine_active_set:
-                    guess = self._active_set(x_new, np.asarray(sol_y, dtype=float))
-                    x_exact, work = self._kkt(*guess)
-                    if x_exact is not None:
-                        x_new = x_exact
+                    # OSQP stopped at its iteration limit: its last iterate may still
+                    # name the optimal active set, which the refinement then solves
+                    # exactly (and verifies); only if it does not is the step a fallback.
+                    x_new, work = self._recovered(failed, sol_x, sol_y)
+                    if x_new is None:
+                        return self._fallback(failed, u_ref, ups_prev, t0, it + 1, qp_iters)
+                else:
+                    x_new = np.array(sol_x, dtype=float)
+                    if not _finite(x_new):
+                        return self._fallback(
+                            "fallback_nonfinite", u_ref, ups_prev, t0, it + 1, qp_iters
+                        )
+                    if c.refine_active_set:
+                        guess = self._active_set(x_new, np.asarray(sol_y, dtype=float))
+                        x_exact, work = self._kkt(*guess)
+                        if x_exact is not None:
+                            x_new = x_exact
             it += 1
             if not limb_on:  # a plain QP: one iteration is exact
                 x, converged = x_new, True
@@ -897,13 +924,39 @@ class StrideMpc:
         self._solver.warm_start(x=x, y=y)
 
     def _qp(self, q, px, new_cost):
-        """Solve the current QP: ``(failure status or None, iterations, x, y)``."""
+        """Solve the current QP: ``(failure status or None, iterations, x, y)``; on a
+        failure ``x`` and ``y`` are None, except at OSQP's iteration limit, where they
+        are its last iterate (for :meth:`_recovered`)."""
         if self._dense is not None:
             return self._dense.solve(self._p, q, self._A, self._l, self._u)
         status, n_iter, sol_x, sol_y, info = self._osqp(q, px) if new_cost else self._osqp()
         if status not in _SOLVED:
-            return _FAIL_STATUS.get(status, f"fallback_osqp_{info.status}"), n_iter, None, None
+            failed = _FAIL_STATUS.get(status, f"fallback_osqp_{info.status}")
+            if status == _MAX_ITER:
+                return failed, n_iter, sol_x, sol_y
+            return failed, n_iter, None, None
         return None, n_iter, sol_x, sol_y
+
+    def _recovered(self, failed, sol_x, sol_y):
+        """The QP's exact optimum from the active set of OSQP's last iterate when OSQP
+        stopped at its iteration limit (``failed == "fallback_max_iter"``): the
+        refinement's result, which it returns only when it passes the optimality test
+        (:meth:`_kkt`), with up to :data:`_RECOVERY_ROUNDS` working-set corrections:
+        ``(x, (low, up))`` with its active set, or ``(None, None)`` when the refinement
+        is off, the iterate is not finite or the refinement does not end on the optimum.
+        """
+        if failed != "fallback_max_iter" or not self.config.refine_active_set:
+            return None, None
+        if sol_x is None or sol_y is None:
+            return None, None
+        x = np.array(sol_x, dtype=float)
+        y = np.asarray(sol_y, dtype=float)
+        if not (_finite(x) and _finite(y)):
+            return None, None
+        x_exact, work = self._kkt(*self._active_set(x, y), rounds=_RECOVERY_ROUNDS)
+        if x_exact is not None:
+            self.qp_recoveries += 1
+        return x_exact, work
 
     def _osqp(self, q=None, px=None):
         """Load the current QP into OSQP (``q`` and ``P`` only when given) and solve it.
@@ -961,7 +1014,7 @@ class StrideMpc:
         r = self._A @ x
         return (r - self._l) < -y, (self._u - r) < y
 
-    def _kkt(self, low, up):
+    def _kkt(self, low, up, rounds: int = _ACTIVE_SET_ROUNDS):
         """Exact minimiser of the current QP, starting from the active set ``low``/``up``.
 
         Each round solves the equality-constrained QP on the working set by the Schur
@@ -978,7 +1031,7 @@ class StrideMpc:
         if self._p_inv is None:
             return None, None
         low, up = low.copy(), up.copy()
-        for _ in range(_ACTIVE_SET_ROUNDS):
+        for _ in range(rounds):
             idx = (low | up).nonzero()[0]
             if idx.size == 0:
                 xs = self._x_unc

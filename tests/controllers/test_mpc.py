@@ -231,15 +231,46 @@ def test_infeasible_bounds_with_infeasible_hold_shrink_towards_reference():
     assert np.max(limb_values(res.u) - mpc.limb_bounds.upper) > -1e-3
 
 
+MAX_ITER_ARGS = (np.array([-0.2, 0.1, 0.05]), np.zeros(3), np.array([0.2, 0.3, 0.1]), 0.2, 1.0,
+                 np.zeros(3))  # fmt: skip
+
+
 @OSQP_ONLY
-def test_max_iter_one_falls_back():
-    mpc = StrideMpc(GEOM, MpcConfig(osqp_max_iter=1))
-    args = (np.array([-0.2, 0.1, 0.05]), np.zeros(3), np.array([0.2, 0.3, 0.1]), 0.2, 1.0,
-            np.zeros(3))  # fmt: skip
-    res = mpc.step(*args)
+def test_max_iter_one_falls_back_without_the_refinement():
+    cfg = MpcConfig(osqp_max_iter=1, refine_active_set=False, qp_hot_start=False)
+    mpc = StrideMpc(GEOM, cfg)
+    res = mpc.step(*MAX_ITER_ARGS)
     assert res.status == "fallback_max_iter" and res.fallback
     assert_feasible(mpc, res.u)
-    assert np.allclose(res.u, args[2])
+    assert np.allclose(res.u, MAX_ITER_ARGS[2])
+    assert mpc.qp_recoveries == 0
+
+
+@OSQP_ONLY
+def test_a_qp_at_the_iteration_limit_is_solved_from_its_last_iterate(monkeypatch):
+    """OSQP stopped after one ADMM iteration: the refinement from that iterate's active
+    set gives the QP's exact optimum, the stride of a solve OSQP converged on itself
+    (4000 iterations allowed). With no working-set correction allowed the refinement
+    cannot get there from OSQP's rough iterate, and the step falls back as before."""
+    import controllers.mpc as mpc_module
+
+    converged = StrideMpc(GEOM, MpcConfig(qp_hot_start=False)).step(*MAX_ITER_ARGS)
+    assert converged.status == "solved" and converged.qp_iters > 1
+    assert converged.active.any() or np.any(converged.delta_horizon != 0.0)
+    cut = MpcConfig(osqp_max_iter=1, qp_hot_start=False)
+    mpc = StrideMpc(GEOM, cut)
+    res = mpc.step(*MAX_ITER_ARGS)
+    assert res.status == "solved" and not res.fallback
+    assert 1 <= res.qp_iters <= res.sqp_iters  # at most one ADMM iteration per QP
+    assert mpc.qp_recoveries >= 1
+    assert np.max(np.abs(res.u - converged.u)) <= 1e-12
+    assert_feasible(mpc, res.u)
+
+    monkeypatch.setattr(mpc_module, "_RECOVERY_ROUNDS", 0)
+    mpc = StrideMpc(GEOM, cut)
+    res = mpc.step(*MAX_ITER_ARGS)
+    assert res.status == "fallback_max_iter" and res.fallback
+    assert mpc.qp_recoveries == 0
 
 
 @pytest.mark.parametrize("where", ["xi", "z_ref", "gamma", "upsilon_prev", "u_ref"])
@@ -706,15 +737,15 @@ def test_osqp_gets_the_steps_cost_when_called_after_a_hot_start(monkeypatch):
     monkeypatch.setattr(solver, "update", lambda **k: (log[-1].append("q" in k), update(**k)))
     monkeypatch.setattr(solver, "solve", lambda **k: (log[-1].append("solve"), solve(**k))[1])
 
-    def kkt_failing_before_later_solves(low, up):
+    def kkt_failing_before_later_solves(low, up, **kw):
         # As it is: the hot guess (the step's first call) and the refinement of a solve;
         # failed: a later SQP iteration's try from the previous QP's set, so that the
         # solver is called then.
         if not log[-1]:
-            x, work = kkt(low, up)
+            x, work = kkt(low, up, **kw)
             log[-1].append("hot" if x is not None else "cold")
             return x, work
-        return kkt(low, up) if log[-1][-1] == "solve" else (None, None)
+        return kkt(low, up, **kw) if log[-1][-1] == "solve" else (None, None)
 
     def logged(*a, **k):
         log.append([])
@@ -735,6 +766,11 @@ def test_osqp_starts_from_the_last_exact_solution_after_hot_started_steps(monkey
     """When the steps before did without OSQP, its own last solution is stale: it is
     started from the last step's exact solution (primal x; multipliers of the right
     signs on that QP's active rows) instead."""
+    import controllers.mpc as mpc_module
+
+    # One working-set correction from the hot guess: more steps go on to OSQP after
+    # hot-started ones (the path under test; the corrections' number does not enter it).
+    monkeypatch.setattr(mpc_module, "_HOT_START_ROUNDS", 1)
     mpc = StrideMpc(GEOM, dataclasses.replace(PAPER_BOUNDS, qp_hot_start=True))
     solver = mpc._solver
     log = []  # per step: ("warm", x, y) and "solve" in order

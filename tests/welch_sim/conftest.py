@@ -26,7 +26,11 @@ TRANSITION_CLEAN = (
 
 
 class FaultySolver:
-    """Wraps the controller's OSQP object and spoils chosen solves."""
+    """Wraps the controller's OSQP object and spoils chosen solves.
+
+    ``"max_iter"`` reports the iteration limit with a useless (non-finite) last iterate,
+    which nothing can recover; ``"max_iter_recoverable"`` reports it with the solve's
+    real iterate, from which the MPC's refinement recovers the exact optimum."""
 
     def __init__(self, real, faults: dict[int, str]):
         self.real, self.faults, self.calls = real, faults, 0
@@ -51,6 +55,10 @@ class FaultySolver:
             info.status_val = int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE)
         elif fault == "max_iter":
             info.status_val = int(osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
+            x[:] = np.nan
+        elif fault == "max_iter_recoverable":
+            info.status = "max_iter"
+            info.status_val = int(osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
         elif fault == "nan":
             info.status_val = int(osqp.SolverStatus.OSQP_SOLVED)
             x[:] = np.nan
@@ -60,7 +68,8 @@ class FaultySolver:
 @pytest.fixture
 def inject_solver_faults():
     """``inject(mpc, faults)``: spoil the MPC's solves numbered in ``faults`` (1-based call
-    count -> "exception" | "infeasible" | "max_iter" | "nan"); returns the wrapper."""
+    count -> "exception" | "infeasible" | "max_iter" | "max_iter_recoverable" | "nan");
+    returns the wrapper."""
 
     def inject(mpc, faults: dict[int, str]) -> FaultySolver:
         mpc._solver = FaultySolver(mpc._solver, faults)

@@ -42,7 +42,12 @@ def _in_range(q, tol=1e-3):
 
 
 def test_injected_solver_faults_fall_back_and_the_run_continues(inject_solver_faults):
-    s = with_overrides(load_scenario("paper_kinematic"), run={"duration": 3.0})
+    # The solver on every step (no hot start), so that its n-th solve is the n-th step's.
+    s = with_overrides(
+        load_scenario("paper_kinematic"),
+        run={"duration": 3.0},
+        controller={"qp_hot_start": False},
+    )
     geom, _ = make_geometry(s)
     controller = make_controller(s, geom)
     mpc = controller.policy.mpc  # the paper's MPC behind the interface
@@ -61,6 +66,28 @@ def test_injected_solver_faults_fall_back_and_the_run_continues(inject_solver_fa
     assert summarize(r)["mpc_fallbacks"] == int(np.sum(r.mpc_fallback)) >= len(faults)
     assert np.all(np.isfinite(r.u)) and np.all(np.isfinite(r.q_cmd))
     assert _in_range(r.q)
+
+
+def test_solves_stopped_at_the_iteration_limit_are_recovered_exactly(inject_solver_faults):
+    """OSQP stopped at its iteration limit with its iterate as it is: the MPC solves each
+    such QP exactly from that iterate's active set, so the run has no fallback and its
+    strides are those of the run without the faults, to the bit."""
+    s = with_overrides(
+        load_scenario("paper_kinematic"),
+        run={"duration": 3.0},
+        controller={"qp_hot_start": False},
+    )
+    geom, _ = make_geometry(s)
+    clean = run_loop(s, controller=make_controller(s, geom))
+    controller = make_controller(s, geom)
+    mpc = controller.policy.mpc
+    faults = dict.fromkeys((5, 20, 60, 100, 140, 250), "max_iter_recoverable")
+    solver = inject_solver_faults(mpc, faults)
+    r = run_loop(s, controller=controller)
+    assert solver.calls >= max(faults)  # every fault was injected
+    assert not np.any(r.mpc_fallback) and set(r.mpc_status) == {"solved"}
+    assert mpc.qp_recoveries == len(faults)
+    assert np.array_equal(r.u, clean.u)
 
 
 # ---- diverged physics --------------------------------------------------------------
