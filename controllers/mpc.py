@@ -61,7 +61,7 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
   constraint is active. The QP of a later SQP iteration is first tried by the same
   refinement from the previous QP's active set; OSQP is called when it fails.
   When OSQP stops at its iteration limit, the refinement is tried from its last
-  iterate's active set (up to ``_RECOVERY_ROUNDS`` working-set corrections): if it
+  iterate's active set (``_RECOVERY_ROUNDS`` rounds of it): if it
   ends on the exact optimum (the same test) the step goes on with it, as after a
   solve; only otherwise is the step a ``"fallback_max_iter"``
   (``StrideMpc.qp_recoveries`` counts the QPs so recovered).
@@ -73,7 +73,7 @@ Decisions where the paper is silent (defaults of :class:`MpcConfig`):
 * Hot start (``qp_hot_start``, on by default): the first QP of a step is first tried
   by that refinement from the previous step's final active set without its limb rows
   (linearised at another point; the refinement adds those that bind), with up to
-  ``_HOT_START_ROUNDS`` working-set corrections, and OSQP is called only when the
+  ``_HOT_START_ROUNDS`` rounds, and OSQP is called only when the
   refinement does not end on an optimum. Each QP has one optimum
   (P is positive definite) and the refinement returns a point only when it passes the
   optimality test (rows within 1e-9, no multiplier wrong-signed beyond the dual
@@ -182,12 +182,14 @@ _OSQP_INFTY = 1e30  # OSQP's infinity (the wrapper clips bounds to it the same w
 # (the dual tolerances are ~1e-8) and far above the subnormal range.
 _DUAL_FLUSH = 1e-200
 _REFINE_TOL = 1e-9  # [m | rad] row tolerance for accepting the active-set refinement
-_ACTIVE_SET_ROUNDS = 4  # working-set corrections of the KKT refinement
-# Working-set corrections from the hot start's guess (the last step's active set): a
-# step whose active set changed by more rows than a few still ends on the refinement.
+# Rounds of the KKT refinement: each solves on the working set and either accepts the
+# point or drops or adds one row, so N rounds allow N - 1 working-set corrections.
+_ACTIVE_SET_ROUNDS = 4
+# Rounds from the hot start's guess (the last step's active set): a step whose active
+# set changed by more rows than a few still ends on the refinement.
 _HOT_START_ROUNDS = 12
-# Working-set corrections when recovering a QP at OSQP's iteration limit (rare: the
-# step would otherwise be a fallback, so more rounds than usual are worth trying).
+# Rounds when recovering a QP at OSQP's iteration limit (rare: the step would otherwise
+# be a fallback, so many are allowed; 4 recovered every such QP probed so far).
 _RECOVERY_ROUNDS = 24
 _MAX_ITER = int(osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
 _BISECTION_POINTS = 16  # points per bisection round
@@ -941,7 +943,7 @@ class StrideMpc:
         """The QP's exact optimum from the active set of OSQP's last iterate when OSQP
         stopped at its iteration limit (``failed == "fallback_max_iter"``): the
         refinement's result, which it returns only when it passes the optimality test
-        (:meth:`_kkt`), with up to :data:`_RECOVERY_ROUNDS` working-set corrections:
+        (:meth:`_kkt`), in up to :data:`_RECOVERY_ROUNDS` rounds:
         ``(x, (low, up))`` with its active set, or ``(None, None)`` when the refinement
         is off, the iterate is not finite or the refinement does not end on the optimum.
         """

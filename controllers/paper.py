@@ -224,6 +224,12 @@ class PaperStridePolicy:
         loads = LoadKernel(self.load_model, pattern, bounds, gamma, heading, anchor)
         return StackedKernel(limb, loads)
 
+    @property
+    def qp_recoveries(self) -> int:
+        """QPs OSQP left at its iteration limit that the MPCs solved exactly from its
+        last iterate (:meth:`controllers.mpc.StrideMpc._recovered`), over all gaits."""
+        return sum(mpc.qp_recoveries for mpc in self._mpcs.values())
+
     def mpc_for(self, pattern: GaitPattern) -> StrideMpc:
         """The MPC whose limb rows are those of ``pattern``."""
         mpc = self._mpcs.get(pattern)

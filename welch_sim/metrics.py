@@ -118,6 +118,9 @@ def summarize(result) -> dict:
         "mpc_ms_median": float(np.median(ms)) if len(ms) and np.all(np.isfinite(ms)) else None,
         "mpc_ms_p99": float(np.percentile(ms, 99)) if len(ms) and np.all(np.isfinite(ms)) else None,
         "mpc_fallbacks": int(result.mpc_fallback.sum()),
+        # QPs OSQP left at its iteration limit that the MPC then solved exactly (steps
+        # "solved", not fallbacks); None for a plug-in policy
+        "mpc_qp_recoveries": getattr(result, "mpc_qp_recoveries", None),
         "mpc_fallback_share": share,
         "mpc_fallbacks_excessive": bool(share > s.run.max_fallback_share),
         "max_fallback_share": s.run.max_fallback_share,

@@ -138,6 +138,8 @@ class RunResult:
     servo: object = None  # controllers.servo.ServoSpeeds of a speed-limited run, else None
     retiming: object = None  # controllers.servo.Retiming of a speed-limited run
     stride_scaled: int = 0  # ticks whose stride the servo-speed governor scaled back
+    # QPs at OSQP's iteration limit the paper's MPC solved exactly (None: another policy)
+    mpc_qp_recoveries: int | None = None
     cups: dict | None = None  # welch_sim.vacuum.VacuumCups.report() of a vacuum-cup run
     pose_seen: np.ndarray | None = None  # (n, 3) the pose the controller was given
     loads: object = None  # welch_sim.loads.LoadMonitor of a physics run (None: kinematic)
@@ -908,6 +910,9 @@ class Session:
             servo=p.servo,
             retiming=p.retiming,
             stride_scaled=getattr(getattr(self.controller, "governor", None), "scaled", 0),
+            mpc_qp_recoveries=getattr(
+                getattr(self.controller, "policy", None), "qp_recoveries", None
+            ),
             cups=vac.report() if (vac := getattr(self.plant, "vacuum", None)) is not None else None,
             loads=self.loads,
             surfaces=self.surfaces,

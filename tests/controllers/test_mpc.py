@@ -248,16 +248,19 @@ def test_max_iter_one_falls_back_without_the_refinement():
 
 @OSQP_ONLY
 def test_a_qp_at_the_iteration_limit_is_solved_from_its_last_iterate(monkeypatch):
-    """OSQP stopped after one ADMM iteration: the refinement from that iterate's active
-    set gives the QP's exact optimum, the stride of a solve OSQP converged on itself
-    (4000 iterations allowed). With no working-set correction allowed the refinement
-    cannot get there from OSQP's rough iterate, and the step falls back as before."""
+    """OSQP stopped after one ADMM iteration at every QP of the step: the refinement
+    from each iterate's active set gives the QP's exact optimum, so the step's stride is
+    the one the same nonlinear problem has when solved independently (SLSQP on the
+    independently built cost), and the one OSQP's own converged solves give. With a
+    single refinement round (no working-set correction) it cannot get there from the
+    rough iterate, whose active set lacks the binding limb row, and the step falls back
+    as before."""
     import controllers.mpc as mpc_module
 
-    converged = StrideMpc(GEOM, MpcConfig(qp_hot_start=False)).step(*MAX_ITER_ARGS)
+    cfg = MpcConfig(qp_hot_start=False)
+    converged = StrideMpc(GEOM, cfg).step(*MAX_ITER_ARGS)
     assert converged.status == "solved" and converged.qp_iters > 1
-    assert converged.active.any() or np.any(converged.delta_horizon != 0.0)
-    cut = MpcConfig(osqp_max_iter=1, qp_hot_start=False)
+    cut = dataclasses.replace(cfg, osqp_max_iter=1)
     mpc = StrideMpc(GEOM, cut)
     res = mpc.step(*MAX_ITER_ARGS)
     assert res.status == "solved" and not res.fallback
@@ -265,8 +268,50 @@ def test_a_qp_at_the_iteration_limit_is_solved_from_its_last_iterate(monkeypatch
     assert mpc.qp_recoveries >= 1
     assert np.max(np.abs(res.u - converged.u)) <= 1e-12
     assert_feasible(mpc, res.u)
+    # a constrained optimum: a limb row binds (the stride is not the unconstrained one)
+    assert np.max(np.abs(res.delta_horizon.ravel() - mpc._x_unc)) > 1e-4
+    hi, lo = mpc.limb_bounds.upper, mpc.limb_bounds.lower
+    base = MAX_ITER_ARGS[2] + MAX_ITER_ARGS[5]
 
-    monkeypatch.setattr(mpc_module, "_RECOVERY_ROUNDS", 0)
+    def moves_of(x):
+        return base + np.cumsum(np.reshape(x, (cfg.n_c, 3)), axis=0)
+
+    cost, *_ = independent_cost(cfg, MAX_ITER_ARGS)
+    dmin, dmax = np.tile(cfg.delta_min, cfg.n_c), np.tile(cfg.delta_max, cfg.n_c)
+    umin = np.asarray(cfg.upsilon_min) - MAX_ITER_ARGS[5]
+    umax = np.asarray(cfg.upsilon_max) - MAX_ITER_ARGS[5]
+    j0 = cost(np.zeros(6))[0]
+    sol = minimize(
+        lambda x: cost(x)[0] - j0,
+        np.zeros(6),
+        jac=lambda x: cost(x)[1],
+        method="SLSQP",
+        bounds=list(zip(dmin, dmax, strict=True)),
+        constraints=[
+            {
+                "type": "ineq",
+                "fun": lambda x: np.tile(hi, cfg.n_c) - limb_values(moves_of(x)).ravel(),
+            },
+            {
+                "type": "ineq",
+                "fun": lambda x: limb_values(moves_of(x)).ravel() - np.tile(lo, cfg.n_c),
+            },
+            {
+                "type": "ineq",
+                "fun": lambda x: np.concatenate(
+                    [
+                        np.cumsum(x.reshape(-1, 3), 0).ravel() - np.tile(umin, cfg.n_c),
+                        np.tile(umax, cfg.n_c) - np.cumsum(x.reshape(-1, 3), 0).ravel(),
+                    ]
+                ),
+            },
+        ],
+        options={"ftol": 1e-12, "maxiter": 500},
+    )
+    assert sol.success
+    assert np.max(np.abs(res.u - (base + sol.x[:3]))) <= 1e-5
+
+    monkeypatch.setattr(mpc_module, "_RECOVERY_ROUNDS", 1)
     mpc = StrideMpc(GEOM, cut)
     res = mpc.step(*MAX_ITER_ARGS)
     assert res.status == "fallback_max_iter" and res.fallback
@@ -768,9 +813,10 @@ def test_osqp_starts_from_the_last_exact_solution_after_hot_started_steps(monkey
     signs on that QP's active rows) instead."""
     import controllers.mpc as mpc_module
 
-    # One working-set correction from the hot guess: more steps go on to OSQP after
-    # hot-started ones (the path under test; the corrections' number does not enter it).
-    monkeypatch.setattr(mpc_module, "_HOT_START_ROUNDS", 1)
+    # Two refinement rounds from the hot guess (one working-set correction): more steps
+    # go on to OSQP after hot-started ones (the path under test; the number of rounds
+    # does not enter it).
+    monkeypatch.setattr(mpc_module, "_HOT_START_ROUNDS", 2)
     mpc = StrideMpc(GEOM, dataclasses.replace(PAPER_BOUNDS, qp_hot_start=True))
     solver = mpc._solver
     log = []  # per step: ("warm", x, y) and "solve" in order

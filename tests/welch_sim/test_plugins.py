@@ -71,6 +71,7 @@ def test_a_stride_plugin_beside_the_scenario_walks_its_strides(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["controller"] == "stride policy const:make"
     assert summary["qp_solver"] is None and summary["qp_hot_start"] is None  # no MPC ran
+    assert summary["mpc_qp_recoveries"] is None
     assert summary["joint_limit_violations"] == 0 and summary["policy_error"] is None
     rows = _rows(out / "timeseries.csv")
     assert len(rows) == 600

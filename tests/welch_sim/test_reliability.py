@@ -42,7 +42,8 @@ def _in_range(q, tol=1e-3):
 
 
 def test_injected_solver_faults_fall_back_and_the_run_continues(inject_solver_faults):
-    # The solver on every step (no hot start), so that its n-th solve is the n-th step's.
+    # The solver on every step (no hot start), so that the faults land in the first
+    # seconds (a step's later SQP iterations may call it too).
     s = with_overrides(
         load_scenario("paper_kinematic"),
         run={"duration": 3.0},
@@ -64,6 +65,7 @@ def test_injected_solver_faults_fall_back_and_the_run_continues(inject_solver_fa
     ):
         assert expected in statuses
     assert summarize(r)["mpc_fallbacks"] == int(np.sum(r.mpc_fallback)) >= len(faults)
+    assert summarize(r)["mpc_qp_recoveries"] == 0  # a non-finite last iterate: no recovery
     assert np.all(np.isfinite(r.u)) and np.all(np.isfinite(r.q_cmd))
     assert _in_range(r.q)
 
@@ -88,6 +90,9 @@ def test_solves_stopped_at_the_iteration_limit_are_recovered_exactly(inject_solv
     assert not np.any(r.mpc_fallback) and set(r.mpc_status) == {"solved"}
     assert mpc.qp_recoveries == len(faults)
     assert np.array_equal(r.u, clean.u)
+    # summary.json counts them (and none in the run without the faults)
+    assert summarize(r)["mpc_qp_recoveries"] == len(faults)
+    assert summarize(clean)["mpc_qp_recoveries"] == 0
 
 
 # ---- diverged physics --------------------------------------------------------------
