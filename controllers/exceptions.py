@@ -5,6 +5,23 @@ class WelchError(Exception):
     """Base class of every error raised on purpose by welch-sim."""
 
 
+class KeyedError(WelchError):
+    """An error whose message may be ``"<key>: <rule>"`` (``gait.duty: must be in (0,
+    1), got 1.5``): ``key`` and ``rule`` are its parts, for a caller that names the
+    value's source (a scenario file) itself; None where the message is not of that
+    form."""
+
+    def __init__(self, message: str, key: str | None = None, rule: str | None = None):
+        super().__init__(message)
+        self.key = key
+        self.rule = rule
+
+    @classmethod
+    def of(cls, key: str, rule: str):
+        """The error ``"<key>: <rule>"`` with its parts kept."""
+        return cls(f"{key}: {rule}", key=key, rule=rule)
+
+
 class ParameterError(WelchError):
     """A robot parameter file is missing a key or holds a value outside its rule."""
 

@@ -138,7 +138,7 @@ import math
 
 import numpy as np
 
-from controllers.exceptions import WelchError
+from controllers.exceptions import KeyedError
 from controllers.frames import express, express_xy, place, place_xy, relative_pose3
 from controllers.gait_pattern import NAMED_GAITS, GaitPattern, GaitPatternError, make_pattern
 from controllers.geometry import N_LEGS, RobotGeometry
@@ -155,7 +155,7 @@ SWING_FRAMES = ("body", "world")
 SURFACE_LEGS = ("swing", "all")
 
 
-class GaitError(WelchError):
+class GaitError(KeyedError):
     """The gait was configured or driven in a way it cannot honour."""
 
 
@@ -242,29 +242,36 @@ class GaitConfig:
         try:
             pattern = make_pattern(self.type, self.duty, self.offsets, where=src)
         except GaitPatternError as exc:
-            raise GaitError(str(exc)) from None
+            raise GaitError(str(exc), key=exc.key, rule=exc.rule) from None
         object.__setattr__(self, "_pattern", pattern)
         last = -math.inf
         for k, entry in enumerate(self.switch):
             at, kind = entry
             if not (math.isfinite(at) and at > last and at >= 0.0):
-                raise GaitError(
-                    f"{src}.switch[{k}].at: must be finite, >= 0 and after the previous "
-                    f"switch ({last!r} s), got {at!r}"
+                raise GaitError.of(
+                    f"{src}.switch[{k}].at",
+                    f"must be finite, >= 0 and after the previous switch ({last!r} s), got {at!r}",
                 )
             if kind not in NAMED_GAITS:
-                raise GaitError(f"{src}.switch[{k}].type: {not_one_of(kind, NAMED_GAITS)}")
+                raise GaitError.of(f"{src}.switch[{k}].type", not_one_of(kind, NAMED_GAITS))
             last = at
         if not (math.isfinite(self.lift_height) and self.lift_height >= 0.0):
-            raise GaitError(f"{src}.lift_height: must be in [0, inf) m, got {self.lift_height!r}")
+            raise GaitError.of(
+                f"{src}.lift_height", f"must be in [0, inf) m, got {self.lift_height!r}"
+            )
         if not (self.lift_speed > 0.0):  # inf allowed: no bound (a fixed lift)
-            raise GaitError(f"{src}.lift_speed: must be in (0, inf] m/s, got {self.lift_speed!r}")
+            raise GaitError.of(
+                f"{src}.lift_speed", f"must be in (0, inf] m/s, got {self.lift_speed!r}"
+            )
         if not (math.isfinite(self.suction_lead) and self.suction_lead >= 0.0):
-            raise GaitError(f"{src}.suction_lead: must be in [0, T/2) s, got {self.suction_lead!r}")
+            raise GaitError.of(
+                f"{src}.suction_lead", f"must be in [0, T/2) s, got {self.suction_lead!r}"
+            )
         if not (math.isfinite(self.suction_engage) and self.suction_engage > self.suction_lead):
-            raise GaitError(
-                f"{src}.suction_engage: must be in (suction_lead = {self.suction_lead!r}, T/2) "
-                f"s, got {self.suction_engage!r}"
+            raise GaitError.of(
+                f"{src}.suction_engage",
+                f"must be in (suction_lead = {self.suction_lead!r}, T/2) "
+                f"s, got {self.suction_engage!r}",
             )
         for key, allowed in (
             ("swing_profile", SWING_PROFILES),
@@ -272,12 +279,14 @@ class GaitConfig:
             ("surface_legs", SURFACE_LEGS),
         ):
             if getattr(self, key) not in allowed:
-                raise GaitError(f"{src}.{key}: {not_one_of(getattr(self, key), allowed)}")
+                raise GaitError.of(f"{src}.{key}", not_one_of(getattr(self, key), allowed))
         if not (math.isfinite(self.press_depth) and self.press_depth >= 0.0):
-            raise GaitError(f"{src}.press_depth: must be in [0, inf) m, got {self.press_depth!r}")
+            raise GaitError.of(
+                f"{src}.press_depth", f"must be in [0, inf) m, got {self.press_depth!r}"
+            )
         hold = self.landing_hold
         if hold is not None and not (math.isfinite(hold) and hold >= 0.0):
-            raise GaitError(f"{src}.landing_hold: must be in [0, inf) s, got {hold!r}")
+            raise GaitError.of(f"{src}.landing_hold", f"must be in [0, inf) s, got {hold!r}")
 
     @property
     def pattern(self) -> GaitPattern:

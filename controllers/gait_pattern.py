@@ -69,7 +69,7 @@ import math
 
 import numpy as np
 
-from controllers.exceptions import WelchError
+from controllers.exceptions import KeyedError
 from controllers.messages import not_one_of
 
 NAMED_GAITS = ("tripod", "ripple", "wave")  # the patterns with a name (and no offsets)
@@ -77,7 +77,7 @@ GAIT_TYPES = (*NAMED_GAITS, "custom")
 _STABILITY_TOL = 1e-9  # [m] a support margin below this is not stable
 
 
-class GaitPatternError(WelchError):
+class GaitPatternError(KeyedError):
     """A gait pattern that cannot be walked (bad offsets, too few feet, unstable)."""
 
 
@@ -206,7 +206,7 @@ def preset(name: str) -> GaitPattern:
         return GaitPattern("ripple", 2.0 / 3.0, (0.0, third, 2 * third, 0.0, third, 2 * third))
     if name == "wave":
         return GaitPattern("wave", 5.0 / 6.0, tuple(j / 6.0 for j in range(6)))
-    raise GaitPatternError(f"gait.type: {not_one_of(name, NAMED_GAITS)}")
+    raise GaitPatternError.of("gait.type", not_one_of(name, NAMED_GAITS))
 
 
 TRIPOD = preset("tripod")
@@ -221,18 +221,18 @@ def make_pattern(kind: str, duty=None, offsets=None, where: str = "gait") -> Gai
             ``custom``, or a pattern :func:`check_pattern` rejects.
     """
     if kind not in GAIT_TYPES:
-        raise GaitPatternError(f"{where}.type: {not_one_of(kind, GAIT_TYPES)}")
+        raise GaitPatternError.of(f"{where}.type", not_one_of(kind, GAIT_TYPES))
     if kind != "custom":
         if duty is not None or offsets is not None:
             key = "duty" if duty is not None else "offsets"
-            raise GaitPatternError(
-                f'{where}.{key}: is allowed only with type = "custom", got type = {kind!r}'
+            raise GaitPatternError.of(
+                f"{where}.{key}", f'is allowed only with type = "custom", got type = {kind!r}'
             )
         return preset(kind)
     if duty is None or offsets is None:
         key = "duty" if duty is None else "offsets"
-        raise GaitPatternError(
-            f'{where}.{key}: is missing (type = "custom" needs duty and offsets)'
+        raise GaitPatternError.of(
+            f"{where}.{key}", 'is missing (type = "custom" needs duty and offsets)'
         )
     pat = GaitPattern("custom", float(duty), tuple(float(a) for a in offsets))
     check_pattern(pat, where)
@@ -247,21 +247,23 @@ def check_pattern(pat: GaitPattern, where: str = "gait", feet_xy=None) -> None:
     """
     b = pat.duty
     if not (math.isfinite(b) and 0.0 < b < 1.0):
-        raise GaitPatternError(f"{where}.duty: must be in (0, 1), got {b!r}")
+        raise GaitPatternError.of(f"{where}.duty", f"must be in (0, 1), got {b!r}")
     if len(pat.offsets) != 6:
-        raise GaitPatternError(f"{where}.offsets: must hold 6 values, got {len(pat.offsets)}")
+        raise GaitPatternError.of(f"{where}.offsets", f"must hold 6 values, got {len(pat.offsets)}")
     for j, a in enumerate(pat.offsets):
         if not (math.isfinite(a) and 0.0 <= a <= b + 1e-12):
-            raise GaitPatternError(
-                f"{where}.offsets[{j}]: must be in [0, duty = {b:.6g}] (a swing of 1 - duty "
-                f"that ends inside the stride period), got {a!r}"
+            raise GaitPatternError.of(
+                f"{where}.offsets[{j}]",
+                f"must be in [0, duty = {b:.6g}] (a swing of 1 - duty "
+                f"that ends inside the stride period), got {a!r}",
             )
     for stance in pat.support_sets():
         if len(stance) < 3:
             legs = ", ".join(str(j + 1) for j in stance) or "none"
-            raise GaitPatternError(
-                f"{where}.offsets: must keep at least 3 feet in stance at every instant, got "
-                f"only {len(stance)} feet in stance (legs {legs})"
+            raise GaitPatternError.of(
+                f"{where}.offsets",
+                "must keep at least 3 feet in stance at every instant, got "
+                f"only {len(stance)} feet in stance (legs {legs})",
             )
     if feet_xy is None:
         ang = np.arange(6) * (np.pi / 3.0)
@@ -270,7 +272,8 @@ def check_pattern(pat: GaitPattern, where: str = "gait", feet_xy=None) -> None:
         m = support_margin(feet_xy, stance)
         if not m > _STABILITY_TOL:
             legs = ", ".join(str(j + 1) for j in stance)
-            raise GaitPatternError(
-                f"{where}.offsets: must keep the body centre inside the stance feet's support "
-                f"polygon at every instant, got stance legs {legs} (margin {m:.4g} m)"
+            raise GaitPatternError.of(
+                f"{where}.offsets",
+                "must keep the body centre inside the stance feet's support "
+                f"polygon at every instant, got stance legs {legs} (margin {m:.4g} m)",
             )

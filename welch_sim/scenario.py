@@ -422,9 +422,9 @@ def _controller_tables(
         raise _err(src, "controller", str(exc)) from None
     try:
         gait_cfg = dataclasses.replace(base.gait, **gait_kw)
-    except WelchError as exc:  # GaitConfig's messages are "gait.<key>: <rule>"
-        key, _, rule = str(exc).partition(": ")
-        if key.startswith("gait"):
+    except WelchError as exc:  # GaitConfig's errors name their key (gait.<key>) and rule
+        key, rule = getattr(exc, "key", None), getattr(exc, "rule", None)
+        if key is not None and rule is not None:
             raise _err(src, key, rule) from None
         raise _err(src, "gait", str(exc)) from None
 

@@ -112,6 +112,31 @@ def test_custom_gait_rejected(duty, offsets, words):
     with pytest.raises(GaitError, match=r".*") as exc:
         GaitConfig(type="custom", duty=duty, offsets=offsets)
     assert words in str(exc.value) and "\n" not in str(exc.value)
+    # the key and the rule travel as parts of the error (a scenario names its file
+    # before them), and the message is the two joined
+    key, rule = exc.value.key, exc.value.rule
+    assert key.startswith("gait.") and (words in key or words in rule)
+    assert str(exc.value) == f"{key}: {rule}"
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "key"),
+    [
+        ("lift_height", -0.01, "gait.lift_height"),
+        ("lift_speed", 0.0, "gait.lift_speed"),
+        ("suction_lead", -1.0, "gait.suction_lead"),
+        ("swing_frame", "moon", "gait.swing_frame"),
+        ("landing_hold", math.nan, "gait.landing_hold"),
+        ("switch", ((1.0, "gallop"),), "gait.switch[0].type"),
+    ],
+)
+def test_a_gait_config_error_names_its_key(field, value, key):
+    with pytest.raises(GaitError) as exc:
+        GaitConfig(**{field: value})
+    assert exc.value.key == key
+    assert str(exc.value) == f"{key}: {exc.value.rule}"
+    shown = value[0][1] if field == "switch" else value  # the value the rule names
+    assert repr(shown) in exc.value.rule
 
 
 def test_custom_gait_accepted_and_preset_keys_checked():
