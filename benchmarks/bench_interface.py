@@ -19,7 +19,6 @@ CPU times and the medians are reported beside it. Results in
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -29,6 +28,8 @@ import tarfile
 import tempfile
 import time
 from pathlib import Path
+
+from _args import parse_no_options
 
 ROOT = Path(__file__).resolve().parent.parent
 BEFORE = "fe1c515"  # the last commit with the tick spread over runner, plant and gait
@@ -74,9 +75,7 @@ def run(src: Path, name: str) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    ).parse_args(argv)
+    parse_no_options(__doc__, argv)  # no options: --help says what it does and writes
     t_start = time.perf_counter()
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:

@@ -299,12 +299,7 @@ def time_own_runs(gait: str) -> dict:
     best: dict[str, float] = {}
     for _ in range(SOLVER_PASSES):
         for name, (geom, cfg, steps) in runs.items():
-            mpc = StrideMpc(geom, cfg)
-            ms = []
-            for args, limb in steps:
-                t0 = time.perf_counter()
-                mpc.step(*args, limb=limb)
-                ms.append((time.perf_counter() - t0) * 1e3)
+            ms = replay(StrideMpc(geom, cfg), steps)[0]
             best[name] = min(best.get(name, math.inf), float(np.median(ms)))
     own, tripod = best[f"paper_{gait}_kinematic"], best["paper_kinematic"]
     return {

@@ -29,7 +29,6 @@ schedule of render processes can finish the video sooner. Results go to
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -44,6 +43,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+from _args import parse_no_options  # noqa: E402
 
 from controllers.geometry import RobotGeometry  # noqa: E402
 from controllers.params import load_params  # noqa: E402
@@ -181,9 +182,7 @@ def make_run_floor(sizes, runs, cpus) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    ).parse_args(argv)
+    parse_no_options(__doc__, argv)  # no options: --help says what it does and writes
     t_start = time.perf_counter()
     geom = RobotGeometry.from_params()
     plant = PhysicsPlant(geom, 0.01, "floor", 0.002, params=load_params())

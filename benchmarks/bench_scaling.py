@@ -12,7 +12,6 @@ passes (by median) is reported, as in ``bench_mpc.py``. Results go to
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -25,6 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from _args import parse_no_options  # noqa: E402
 from bench_mpc import record_states  # noqa: E402
 
 from controllers.geometry import RobotGeometry  # noqa: E402
@@ -69,9 +69,7 @@ def time_config(geom, cfg, records):
 
 
 def main(argv: list[str] | None = None) -> int:
-    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    ).parse_args(argv)
+    parse_no_options(__doc__, argv)  # no options: --help says what it does and writes
     t_start = time.perf_counter()
     geom = RobotGeometry.from_params()
     records = record_states(StrideMpc(geom, MpcConfig()))

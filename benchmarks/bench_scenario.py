@@ -41,7 +41,6 @@ functions by own time and by cumulative time, and the cost of writing the output
 
 from __future__ import annotations
 
-import argparse
 import cProfile
 import json
 import os
@@ -56,6 +55,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+from _args import parse_no_options  # noqa: E402
 
 from controllers.gait import TripodGait  # noqa: E402
 from welch_sim import loads as loads_module  # noqa: E402
@@ -333,9 +334,7 @@ def output_costs(res):
 
 
 def main(argv: list[str] | None = None) -> int:
-    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    ).parse_args(argv)
+    parse_no_options(__doc__, argv)  # no options: --help says what it does and writes
     t_start = time.perf_counter()
     kin = load_scenario("paper_kinematic")
     phys = with_overrides(load_scenario("paper"), run={"mode": "physics", "video": False})

@@ -11,11 +11,12 @@ a constant sample count per second of reference. Results go to
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import time
 from pathlib import Path
+
+from _args import parse_no_options
 
 from controllers.planning import segment
 from controllers.references import LineReference, Reference
@@ -41,9 +42,7 @@ class Counting(Reference):
 
 
 def main(argv: list[str] | None = None) -> None:
-    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    ).parse_args(argv)
+    parse_no_options(__doc__, argv)  # no options: --help says what it does and writes
     rows = []
     for length in (1000.0, 4000.0, 20000.0):
         ref = Counting(LineReference([0.0, 0.0], [0.1, 0.0], duration=length))

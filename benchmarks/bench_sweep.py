@@ -11,7 +11,6 @@ go to ``benchmarks/results/sweep.json``.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -21,6 +20,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from _args import parse_no_options  # noqa: E402
 
 from welch_sim.sweep import run_sweep, sweep_from_dict  # noqa: E402
 
@@ -33,9 +34,7 @@ RESULT = ROOT / "benchmarks" / "results" / "sweep.json"
 
 
 def main(argv: list[str] | None = None) -> int:
-    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    ).parse_args(argv)
+    parse_no_options(__doc__, argv)  # no options: --help says what it does and writes
     t_start = time.perf_counter()
     sweep = sweep_from_dict(
         {

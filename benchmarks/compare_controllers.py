@@ -11,7 +11,6 @@ table.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -21,6 +20,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+from _args import parse_no_options  # noqa: E402
 
 from welch_sim.metrics import summarize  # noqa: E402
 from welch_sim.runner import run_loop  # noqa: E402
@@ -43,9 +44,7 @@ KEYS = (
 
 
 def main(argv: list[str] | None = None) -> int:
-    argparse.ArgumentParser(  # no options: --help says what the benchmark does and writes
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    ).parse_args(argv)
+    parse_no_options(__doc__, argv)  # no options: --help says what it does and writes
     t0 = time.perf_counter()
     table = {}
     for name in SCENARIOS:

@@ -6,10 +6,10 @@ class WelchError(Exception):
 
 
 class KeyedError(WelchError):
-    """An error whose message may be ``"<key>: <rule>"`` (``gait.duty: must be in (0,
-    1), got 1.5``): ``key`` and ``rule`` are its parts, for a caller that names the
-    value's source (a scenario file) itself; None where the message is not of that
-    form."""
+    """An error about one configuration value: ``key`` (``gait.duty``) and ``rule``
+    (``must be in (0, 1), got 1.5``) are the parts of its message, for a caller that
+    names the value's source (a scenario file, a command-line flag) itself; None where
+    the message does not name one value."""
 
     def __init__(self, message: str, key: str | None = None, rule: str | None = None):
         super().__init__(message)

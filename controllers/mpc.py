@@ -822,7 +822,7 @@ class StrideMpc:
                     # OSQP stopped at its iteration limit: its last iterate may still
                     # name the optimal active set, which the refinement then solves
                     # exactly (and verifies); only if it does not is the step a fallback.
-                    x_new, work = self._recovered(failed, sol_x, sol_y)
+                    x_new, work = self._recovered(sol_x, sol_y)
                     if x_new is None:
                         return self._fallback(failed, u_ref, ups_prev, t0, it + 1, qp_iters)
                 else:
@@ -939,17 +939,16 @@ class StrideMpc:
             return failed, n_iter, None, None
         return None, n_iter, sol_x, sol_y
 
-    def _recovered(self, failed, sol_x, sol_y):
-        """The QP's exact optimum from the active set of OSQP's last iterate when OSQP
-        stopped at its iteration limit (``failed == "fallback_max_iter"``): the
+    def _recovered(self, sol_x, sol_y):
+        """The QP's exact optimum from the active set of the failed solve's last iterate
+        (:meth:`_qp` gives one only where OSQP stopped at its iteration limit): the
         refinement's result, which it returns only when it passes the optimality test
         (:meth:`_kkt`), in up to :data:`_RECOVERY_ROUNDS` rounds:
-        ``(x, (low, up))`` with its active set, or ``(None, None)`` when the refinement
-        is off, the iterate is not finite or the refinement does not end on the optimum.
+        ``(x, (low, up))`` with its active set, or ``(None, None)`` when there is no
+        iterate, the refinement is off, the iterate is not finite or the refinement does
+        not end on the optimum.
         """
-        if failed != "fallback_max_iter" or not self.config.refine_active_set:
-            return None, None
-        if sol_x is None or sol_y is None:
+        if sol_x is None or sol_y is None or not self.config.refine_active_set:
             return None, None
         x = np.array(sol_x, dtype=float)
         y = np.asarray(sol_y, dtype=float)

@@ -1,6 +1,12 @@
 """Exceptions of the simulator wrapper (rooted in the controllers' tree)."""
 
-from controllers.exceptions import ParameterError, SolverError, TrajectoryError, WelchError
+from controllers.exceptions import (
+    KeyedError,
+    ParameterError,
+    SolverError,
+    TrajectoryError,
+    WelchError,
+)
 
 WelchSimError = WelchError
 
@@ -11,18 +17,13 @@ def one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
 
 
-class ScenarioError(WelchSimError):
+class ScenarioError(KeyedError):
     """A scenario file, flag or output directory is unusable.
 
     ``key`` (``run.duration``) and ``rule`` (``must be > 0, got -1``) are the parts of a
     ``"<file>: <key>: <rule>"`` message, for a caller that names the value's real source
     (a command-line flag) instead; None where the message is not of that form.
     """
-
-    def __init__(self, message: str, key: str | None = None, rule: str | None = None):
-        super().__init__(message)
-        self.key = key
-        self.rule = rule
 
 
 class ModelBuildError(WelchSimError):

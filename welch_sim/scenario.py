@@ -15,7 +15,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from controllers.exceptions import WelchError
+from controllers.exceptions import KeyedError, WelchError
 from controllers.gait import GaitConfig
 from controllers.gait_pattern import GAIT_TYPES, NAMED_GAITS
 from controllers.loads_model import LoadBounds
@@ -423,9 +423,8 @@ def _controller_tables(
     try:
         gait_cfg = dataclasses.replace(base.gait, **gait_kw)
     except WelchError as exc:  # GaitConfig's errors name their key (gait.<key>) and rule
-        key, rule = getattr(exc, "key", None), getattr(exc, "rule", None)
-        if key is not None and rule is not None:
-            raise _err(src, key, rule) from None
+        if isinstance(exc, KeyedError) and exc.key is not None:
+            raise _err(src, exc.key, exc.rule) from None
         raise _err(src, "gait", str(exc)) from None
 
     try:

@@ -146,6 +146,44 @@ def test_qp_cost_matches_independent_cost():
 
 
 # ---- acceptance 3: active stretch constraint ----------------------------------------------
+def slsqp_stride(mpc, args, n_moves):
+    """The stride of the MPC's nonlinear problem for ``args`` solved by SLSQP on the
+    independently built cost: the bounds on Delta upsilon and upsilon and the limb
+    constraints (of :mod:`controllers.limb`) on the first ``n_moves`` moves."""
+    cfg = mpc.config
+    ups_prev = args[5]
+    base = args[2] + ups_prev
+    hi_t = np.tile(mpc.limb_bounds.upper, n_moves)
+    lo_t = np.tile(mpc.limb_bounds.lower, n_moves)
+
+    def moves_of(x):
+        return base + np.cumsum(np.reshape(x, (cfg.n_c, 3)), axis=0)[:n_moves]
+
+    def upsilon_slack(x):
+        ups = ups_prev + np.cumsum(np.reshape(x, (cfg.n_c, 3)), axis=0)
+        return np.concatenate([(ups - cfg.upsilon_min).ravel(), (cfg.upsilon_max - ups).ravel()])
+
+    cost, *_ = independent_cost(cfg, args)
+    j0 = cost(np.zeros(3 * cfg.n_c))[0]  # subtracted: SLSQP's ftol is absolute
+    sol = minimize(
+        lambda x: cost(x)[0] - j0,
+        np.zeros(3 * cfg.n_c),
+        jac=lambda x: cost(x)[1],
+        method="SLSQP",
+        bounds=list(
+            zip(np.tile(cfg.delta_min, cfg.n_c), np.tile(cfg.delta_max, cfg.n_c), strict=True)
+        ),
+        constraints=[
+            {"type": "ineq", "fun": lambda x: hi_t - limb_values(moves_of(x)).ravel()},
+            {"type": "ineq", "fun": lambda x: limb_values(moves_of(x)).ravel() - lo_t},
+            {"type": "ineq", "fun": upsilon_slack},
+        ],
+        options={"ftol": 1e-12, "maxiter": 500},
+    )
+    assert sol.success
+    return base + sol.x[:3]
+
+
 STRETCH_CASES = {
     "one_leg": (np.array([0.2, 0.6, 0.1]), np.array([-0.5, -0.3, 0.0])),
     # Straight ahead: legs 1 and 4 reach the stretch limit together (nearly parallel rows).
@@ -183,24 +221,7 @@ def test_stretch_violating_optimum_is_projected_on_the_boundary(all_moves, case)
         assert np.all(res.active[violated[0]])
 
     # Same nonlinear problem solved by SLSQP on the independently built cost.
-    cost, *_ = independent_cost(cfg, args)
-    hi_t, lo_t = np.tile(hi, n_moves), np.tile(lo, n_moves)
-    bounds = list(zip(np.tile(cfg.delta_min, 2), np.tile(cfg.delta_max, 2), strict=True))
-    j0 = cost(np.zeros(6))[0]  # subtracted: SLSQP's ftol is absolute
-    sol = minimize(
-        lambda x: cost(x)[0] - j0,
-        np.zeros(6),
-        jac=lambda x: cost(x)[1],
-        method="SLSQP",
-        bounds=bounds,
-        constraints=[
-            {"type": "ineq", "fun": lambda x: hi_t - limb_values(moves_of(x)).ravel()},
-            {"type": "ineq", "fun": lambda x: limb_values(moves_of(x)).ravel() - lo_t},
-        ],
-        options={"ftol": 1e-12, "maxiter": 500},
-    )
-    assert sol.success
-    assert np.max(np.abs(res.u - (base + sol.x[:3]))) <= 1e-5
+    assert np.max(np.abs(res.u - slsqp_stride(mpc, args, n_moves))) <= 1e-5
 
 
 # ---- acceptance 4: forced failures ----------------------------------------------------------
@@ -268,48 +289,9 @@ def test_a_qp_at_the_iteration_limit_is_solved_from_its_last_iterate(monkeypatch
     assert mpc.qp_recoveries >= 1
     assert np.max(np.abs(res.u - converged.u)) <= 1e-12
     assert_feasible(mpc, res.u)
-    # a constrained optimum: a limb row binds (the stride is not the unconstrained one)
+    # a constrained optimum (a row binds: the stride is not the unconstrained one)
     assert np.max(np.abs(res.delta_horizon.ravel() - mpc._x_unc)) > 1e-4
-    hi, lo = mpc.limb_bounds.upper, mpc.limb_bounds.lower
-    base = MAX_ITER_ARGS[2] + MAX_ITER_ARGS[5]
-
-    def moves_of(x):
-        return base + np.cumsum(np.reshape(x, (cfg.n_c, 3)), axis=0)
-
-    cost, *_ = independent_cost(cfg, MAX_ITER_ARGS)
-    dmin, dmax = np.tile(cfg.delta_min, cfg.n_c), np.tile(cfg.delta_max, cfg.n_c)
-    umin = np.asarray(cfg.upsilon_min) - MAX_ITER_ARGS[5]
-    umax = np.asarray(cfg.upsilon_max) - MAX_ITER_ARGS[5]
-    j0 = cost(np.zeros(6))[0]
-    sol = minimize(
-        lambda x: cost(x)[0] - j0,
-        np.zeros(6),
-        jac=lambda x: cost(x)[1],
-        method="SLSQP",
-        bounds=list(zip(dmin, dmax, strict=True)),
-        constraints=[
-            {
-                "type": "ineq",
-                "fun": lambda x: np.tile(hi, cfg.n_c) - limb_values(moves_of(x)).ravel(),
-            },
-            {
-                "type": "ineq",
-                "fun": lambda x: limb_values(moves_of(x)).ravel() - np.tile(lo, cfg.n_c),
-            },
-            {
-                "type": "ineq",
-                "fun": lambda x: np.concatenate(
-                    [
-                        np.cumsum(x.reshape(-1, 3), 0).ravel() - np.tile(umin, cfg.n_c),
-                        np.tile(umax, cfg.n_c) - np.cumsum(x.reshape(-1, 3), 0).ravel(),
-                    ]
-                ),
-            },
-        ],
-        options={"ftol": 1e-12, "maxiter": 500},
-    )
-    assert sol.success
-    assert np.max(np.abs(res.u - (base + sol.x[:3]))) <= 1e-5
+    assert np.max(np.abs(res.u - slsqp_stride(mpc, MAX_ITER_ARGS, cfg.n_c))) <= 1e-5
 
     monkeypatch.setattr(mpc_module, "_RECOVERY_ROUNDS", 1)
     mpc = StrideMpc(GEOM, cut)
